@@ -1,0 +1,445 @@
+//! The accuracy yardstick: run recordings through the pipeline and score them against
+//! their ground truth (metrics defined in shared/datasets/README.md).
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Vector2, Vector3};
+use serde::Serialize;
+use thiserror::Error;
+
+use crate::imu::{ImportError, Manifest, Recording, RecordingSpec, Truth, load_recording};
+use crate::nav::{Footfall, ImuSample, InputCounters, NavConfig, NavEvent, NavSnapshot, Pipeline};
+
+#[derive(Debug, Error)]
+pub enum EvalError {
+    #[error(transparent)]
+    Import(#[from] ImportError),
+    #[error("{path}:{line}: {message}")]
+    Waypoints {
+        path: PathBuf,
+        line: usize,
+        message: String,
+    },
+    #[error("{path}: {message}")]
+    Truth { path: PathBuf, message: String },
+}
+
+/// Everything a processed walk produced.
+#[derive(Debug, Clone)]
+pub struct WalkResult {
+    /// (time, position) of every processed sample after alignment.
+    pub track: Vec<(f64, Vector3<f64>)>,
+    pub footfalls: Vec<Footfall>,
+    pub final_state: NavSnapshot,
+    pub standstills: usize,
+    pub gaps: usize,
+}
+
+/// Runs samples through a fresh pipeline, keeping the track.
+pub fn run_walk(samples: &[ImuSample], cfg: &NavConfig, rate_hz: f64) -> WalkResult {
+    let mut p = Pipeline::new(cfg.clone(), rate_hz);
+    let mut track = Vec::with_capacity(samples.len());
+    let mut footfalls = Vec::new();
+    let mut standstills = 0;
+    let mut gaps = 0;
+    let mut ev = Vec::new();
+    let mut aligned = false;
+    let mut handle = |ev: &mut Vec<NavEvent>, p: &Pipeline, track: &mut Vec<(f64, Vector3<f64>)>| {
+        for e in ev.drain(..) {
+            match e {
+                NavEvent::Aligned { .. } => aligned = true,
+                NavEvent::Footfall(f) => footfalls.push(f),
+                NavEvent::StandstillStart { .. } => standstills += 1,
+                NavEvent::Gap { .. } => gaps += 1,
+                NavEvent::StandstillEnd { .. } => {}
+            }
+        }
+        if aligned && track.last().is_none_or(|(t, _)| *t != p.time_s()) {
+            track.push((p.time_s(), p.position_n()));
+        }
+    };
+    for s in samples {
+        p.push_into(s, &mut ev);
+        handle(&mut ev, &p, &mut track);
+    }
+    ev.extend(p.finish());
+    // The delay line flushes several samples at once: record the final position.
+    handle(&mut ev, &p, &mut track);
+    WalkResult {
+        track,
+        footfalls,
+        final_state: p.snapshot(),
+        standstills,
+        gaps,
+    }
+}
+
+impl WalkResult {
+    /// Position at time `t` (linear interpolation; clamped to the ends).
+    pub fn position_at(&self, t: f64) -> Option<Vector3<f64>> {
+        let tr = &self.track;
+        let first = tr.first()?;
+        let last = tr.last()?;
+        if t <= first.0 {
+            return Some(first.1);
+        }
+        if t >= last.0 {
+            return Some(last.1);
+        }
+        let i = tr.partition_point(|(ti, _)| *ti <= t);
+        let (t0, p0) = tr[i - 1];
+        let (t1, p1) = tr[i];
+        let a = if t1 > t0 { (t - t0) / (t1 - t0) } else { 0.0 };
+        Some(p0 + (p1 - p0) * a)
+    }
+
+    /// Odometer reading at time `t` (footfalls up to and including t).
+    pub fn distance_at(&self, t: f64) -> f64 {
+        self.footfalls
+            .iter()
+            .take_while(|f| f.t_s <= t)
+            .map(|f| f.stride_length_m)
+            .sum()
+    }
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+#[serde(untagged)]
+pub enum TruthMetrics {
+    ClosedLoop {
+        return_error_m: f64,
+        return_error_3d_m: f64,
+        return_error_pct: f64,
+    },
+    Waypoints {
+        waypoint_rmse_m: f64,
+        waypoint_max_m: f64,
+        final_error_m: f64,
+        truth_path_m: f64,
+        rmse_pct: f64,
+        waypoints: usize,
+    },
+    Distance {
+        measured_distance_m: f64,
+        distance_error_pct: f64,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        step_error: Option<i64>,
+    },
+    None {},
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct RecordingReport {
+    pub name: String,
+    pub samples: usize,
+    pub duration_s: f64,
+    pub steps: u64,
+    pub distance_m: f64,
+    #[serde(flatten)]
+    pub truth: TruthMetrics,
+    pub distance_3d_m: f64,
+    pub final_position_m: [f64; 3],
+    pub heading_sigma_deg: f64,
+    pub position_sigma_m: f64,
+    pub truncated_rows: usize,
+    pub input: InputCounters,
+}
+
+#[derive(Debug, Clone, Serialize, Default)]
+pub struct Summary {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub closed_loop_median_pct: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub closed_loop_max_pct: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub waypoint_median_rmse_pct: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub waypoint_max_rmse_pct: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub distance_median_abs_error_pct: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub step_exact_fraction: Option<f64>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct EvalReport {
+    pub recordings: Vec<RecordingReport>,
+    pub summary: Summary,
+}
+
+pub fn median(v: &[f64]) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let n = s.len();
+    Some(if n % 2 == 1 {
+        s[n / 2]
+    } else {
+        0.5 * (s[n / 2 - 1] + s[n / 2])
+    })
+}
+
+fn max(v: &[f64]) -> Option<f64> {
+    v.iter().copied().reduce(f64::max)
+}
+
+/// Reads a waypoint CSV `time_s,x_m,y_m` (a header line is allowed).
+pub fn load_waypoints(path: &Path) -> Result<Vec<(f64, Vector2<f64>)>, EvalError> {
+    let text = std::fs::read_to_string(path).map_err(|source| {
+        EvalError::Import(ImportError::Io {
+            path: path.to_path_buf(),
+            source,
+        })
+    })?;
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() {
+            continue;
+        }
+        let f: Vec<&str> = line.split(',').map(str::trim).collect();
+        let nums: Option<Vec<f64>> = f.iter().map(|x| x.parse::<f64>().ok()).collect();
+        match nums {
+            Some(n) if n.len() >= 3 => out.push((n[0], Vector2::new(n[1], n[2]))),
+            _ if i == 0 => continue, // header
+            _ => {
+                return Err(EvalError::Waypoints {
+                    path: path.to_path_buf(),
+                    line: i + 1,
+                    message: format!("expected time_s,x_m,y_m numbers, got {line:?}"),
+                });
+            }
+        }
+    }
+    if out.len() < 2 {
+        return Err(EvalError::Truth {
+            path: path.to_path_buf(),
+            message: "at least two waypoints are needed".into(),
+        });
+    }
+    Ok(out)
+}
+
+/// Waypoint metrics: both tracks relative to the first waypoint, the estimate rotated
+/// by the single best-fitting rotation (no reflection, no scale).
+pub fn waypoint_metrics(walk: &WalkResult, wps: &[(f64, Vector2<f64>)]) -> TruthMetrics {
+    let t0 = wps[0].1;
+    let e0 = walk.position_at(wps[0].0).map_or(Vector2::zeros(), |p| p.xy());
+    let pairs: Vec<(Vector2<f64>, Vector2<f64>)> = wps
+        .iter()
+        .map(|(t, p)| {
+            let e = walk.position_at(*t).map_or(Vector2::zeros(), |q| q.xy()) - e0;
+            (e, p - t0)
+        })
+        .collect();
+    // Best rotation angle: maximise sum t . R e  ->  atan2(sum e x t, sum e . t).
+    let (mut sc, mut sd) = (0.0, 0.0);
+    for (e, t) in &pairs {
+        sd += e.dot(t);
+        sc += e.x * t.y - e.y * t.x;
+    }
+    let th = sc.atan2(sd);
+    let (s, c) = th.sin_cos();
+    let mut sq = 0.0;
+    let mut mx: f64 = 0.0;
+    let mut last = 0.0;
+    for (e, t) in &pairs {
+        let r = Vector2::new(c * e.x - s * e.y, s * e.x + c * e.y);
+        let d = (r - t).norm();
+        sq += d * d;
+        mx = mx.max(d);
+        last = d;
+    }
+    let rmse = (sq / pairs.len() as f64).sqrt();
+    let path: f64 = wps.windows(2).map(|w| (w[1].1 - w[0].1).norm()).sum();
+    TruthMetrics::Waypoints {
+        waypoint_rmse_m: rmse,
+        waypoint_max_m: mx,
+        final_error_m: last,
+        truth_path_m: path,
+        rmse_pct: if path > 0.0 { 100.0 * rmse / path } else { f64::NAN },
+        waypoints: pairs.len(),
+    }
+}
+
+pub fn closed_loop_metrics(walk: &WalkResult) -> TruthMetrics {
+    let end = walk.final_state.position_n;
+    let start = walk.track.first().map_or(Vector3::zeros(), |(_, p)| *p);
+    let d = end - start;
+    let dist = walk.final_state.distance_m;
+    let e = d.xy().norm();
+    TruthMetrics::ClosedLoop {
+        return_error_m: e,
+        return_error_3d_m: d.norm(),
+        return_error_pct: if dist > 0.0 { 100.0 * e / dist } else { f64::NAN },
+    }
+}
+
+pub fn distance_metrics(walk: &WalkResult, meters: f64, from_s: f64, to_s: f64, steps: Option<u64>) -> TruthMetrics {
+    let measured = walk.distance_at(to_s) - walk.distance_at(from_s);
+    let n = walk
+        .footfalls
+        .iter()
+        .filter(|f| f.t_s > from_s && f.t_s <= to_s)
+        .count() as i64;
+    TruthMetrics::Distance {
+        measured_distance_m: measured,
+        distance_error_pct: 100.0 * (measured - meters) / meters,
+        step_error: steps.map(|s| n - s as i64),
+    }
+}
+
+/// Scores one recording.
+pub fn evaluate_recording(
+    spec: &RecordingSpec,
+    manifest: &Manifest,
+    cfg: &NavConfig,
+) -> Result<(RecordingReport, WalkResult), EvalError> {
+    let rec: Recording = load_recording(spec, &manifest.dir)?;
+    let walk = run_walk(&rec.samples, cfg, spec.rate_hz);
+    let truth = match &spec.truth {
+        Some(Truth::ClosedLoop { .. }) => closed_loop_metrics(&walk),
+        Some(Truth::Waypoints { file, .. }) => {
+            let wps = load_waypoints(&manifest.resolve(file))?;
+            waypoint_metrics(&walk, &wps)
+        }
+        Some(Truth::Distance {
+            meters,
+            from_s,
+            to_s,
+            steps,
+            ..
+        }) => distance_metrics(&walk, *meters, *from_s, *to_s, *steps),
+        None => TruthMetrics::None {},
+    };
+    let fs = &walk.final_state;
+    let report = RecordingReport {
+        name: spec.name.clone(),
+        samples: rec.samples.len(),
+        duration_s: rec.duration_s(),
+        steps: fs.steps,
+        distance_m: fs.distance_m,
+        truth,
+        distance_3d_m: fs.distance_3d_m,
+        final_position_m: fs.position_n.into(),
+        heading_sigma_deg: fs.drift.heading_sigma_rad.to_degrees(),
+        position_sigma_m: fs.drift.position_sigma_m,
+        truncated_rows: rec.stats.truncated,
+        input: fs.counters,
+    };
+    Ok((report, walk))
+}
+
+pub fn summarise(recs: &[RecordingReport]) -> Summary {
+    let mut cl = Vec::new();
+    let mut wp = Vec::new();
+    let mut dist = Vec::new();
+    let mut steps = Vec::new();
+    for r in recs {
+        match &r.truth {
+            TruthMetrics::ClosedLoop {
+                return_error_pct, ..
+            } => cl.push(*return_error_pct),
+            TruthMetrics::Waypoints { rmse_pct, .. } => wp.push(*rmse_pct),
+            TruthMetrics::Distance {
+                distance_error_pct,
+                step_error,
+                ..
+            } => {
+                dist.push(distance_error_pct.abs());
+                if let Some(e) = step_error {
+                    steps.push(*e == 0);
+                }
+            }
+            TruthMetrics::None {} => {}
+        }
+    }
+    Summary {
+        closed_loop_median_pct: median(&cl),
+        closed_loop_max_pct: max(&cl),
+        waypoint_median_rmse_pct: median(&wp),
+        waypoint_max_rmse_pct: max(&wp),
+        distance_median_abs_error_pct: median(&dist),
+        step_exact_fraction: (!steps.is_empty())
+            .then(|| steps.iter().filter(|b| **b).count() as f64 / steps.len() as f64),
+    }
+}
+
+/// Scores every recording of a manifest whose name matches `filter`.
+pub fn evaluate_manifest(
+    manifest: &Manifest,
+    cfg: &NavConfig,
+    filter: Option<&regex::Regex>,
+) -> Result<EvalReport, EvalError> {
+    let mut recs = Vec::new();
+    for spec in &manifest.recordings {
+        if filter.is_some_and(|re| !re.is_match(&spec.name)) {
+            continue;
+        }
+        let (r, _) = evaluate_recording(spec, manifest, cfg)?;
+        recs.push(r);
+    }
+    let summary = summarise(&recs);
+    Ok(EvalReport {
+        recordings: recs,
+        summary,
+    })
+}
+
+/// The readable table of `pdr eval`.
+pub fn format_table(rep: &EvalReport) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{:<24} {:>8} {:>8} {:>6} {:>9}  result",
+        "recording", "samples", "time s", "steps", "dist m"
+    );
+    for r in &rep.recordings {
+        let res = match &r.truth {
+            TruthMetrics::ClosedLoop {
+                return_error_m,
+                return_error_pct,
+                ..
+            } => format!("return error {return_error_m:.3} m = {return_error_pct:.2}%"),
+            TruthMetrics::Waypoints {
+                waypoint_rmse_m,
+                waypoint_max_m,
+                truth_path_m,
+                rmse_pct,
+                ..
+            } => format!(
+                "waypoint RMSE {waypoint_rmse_m:.3} m ({rmse_pct:.2}%), max {waypoint_max_m:.3} m, truth path {truth_path_m:.1} m"
+            ),
+            TruthMetrics::Distance {
+                measured_distance_m,
+                distance_error_pct,
+                step_error,
+            } => format!(
+                "distance {measured_distance_m:.2} m ({distance_error_pct:+.2}%){}",
+                step_error.map_or(String::new(), |e| format!(", step error {e:+}"))
+            ),
+            TruthMetrics::None {} => "no truth".into(),
+        };
+        let _ = writeln!(
+            s,
+            "{:<24} {:>8} {:>8.1} {:>6} {:>9.2}  {}",
+            r.name, r.samples, r.duration_s, r.steps, r.distance_m, res
+        );
+    }
+    let sm = &rep.summary;
+    let mut line = |k: &str, v: Option<f64>, unit: &str| {
+        if let Some(v) = v {
+            let _ = writeln!(s, "{k:<32} {v:.3}{unit}");
+        }
+    };
+    line("closed-loop median", sm.closed_loop_median_pct, " %");
+    line("closed-loop max", sm.closed_loop_max_pct, " %");
+    line("waypoint median RMSE", sm.waypoint_median_rmse_pct, " %");
+    line("waypoint max RMSE", sm.waypoint_max_rmse_pct, " %");
+    line("distance median |error|", sm.distance_median_abs_error_pct, " %");
+    line("step count exact", sm.step_exact_fraction, "");
+    s
+}

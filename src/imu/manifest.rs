@@ -1,0 +1,235 @@
+//! The recording manifest (schema: shared/datasets/README.md).
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+use thiserror::Error;
+
+#[derive(Debug, Error)]
+pub enum ManifestError {
+    #[error("{path}: cannot read the manifest: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("{path}: recording {name:?}: {message}")]
+    Invalid {
+        path: PathBuf,
+        name: String,
+        message: String,
+    },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+pub enum TimeUnit {
+    #[serde(rename = "s")]
+    S,
+    #[serde(rename = "ms")]
+    Ms,
+    #[serde(rename = "us")]
+    Us,
+}
+
+impl TimeUnit {
+    pub fn to_seconds(self) -> f64 {
+        match self {
+            TimeUnit::S => 1.0,
+            TimeUnit::Ms => 1e-3,
+            TimeUnit::Us => 1e-6,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+pub enum GyroUnit {
+    #[serde(rename = "rad/s")]
+    RadPerS,
+    #[serde(rename = "deg/s")]
+    DegPerS,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+pub enum AccelUnit {
+    #[serde(rename = "m/s^2")]
+    MPerS2,
+    #[serde(rename = "g")]
+    G,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+pub enum MagUnit {
+    #[serde(rename = "gauss")]
+    Gauss,
+    #[serde(rename = "uT")]
+    MicroTesla,
+    #[serde(rename = "nT")]
+    NanoTesla,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimeSpec {
+    pub column: usize,
+    pub unit: TimeUnit,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VecSpec<U> {
+    pub columns: [usize; 3],
+    pub unit: U,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(tag = "kind", deny_unknown_fields)]
+pub enum Truth {
+    #[serde(rename = "closed-loop")]
+    ClosedLoop {
+        tolerance_m: Option<f64>,
+        path_m: Option<f64>,
+        note: Option<String>,
+    },
+    #[serde(rename = "waypoints")]
+    Waypoints { file: PathBuf, note: Option<String> },
+    #[serde(rename = "distance")]
+    Distance {
+        meters: f64,
+        from_s: f64,
+        to_s: f64,
+        steps: Option<u64>,
+        note: Option<String>,
+    },
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RecordingSpec {
+    pub name: String,
+    pub file: PathBuf,
+    pub source: Option<String>,
+    pub sensor: Option<String>,
+    pub rate_hz: f64,
+    #[serde(default = "default_delimiter")]
+    pub delimiter: String,
+    #[serde(default)]
+    pub skip_lines: usize,
+    pub min_fields: Option<usize>,
+    pub time: Option<TimeSpec>,
+    pub gyro: VecSpec<GyroUnit>,
+    pub accel: VecSpec<AccelUnit>,
+    pub mag: Option<VecSpec<MagUnit>>,
+    /// Optional sensor temperature column in degC (not in the shared schema's table,
+    /// but recordings made by `pdr` carry it).
+    pub temperature: Option<usize>,
+    pub truth: Option<Truth>,
+}
+
+fn default_delimiter() -> String {
+    ",".to_string()
+}
+
+/// How fields of a row are separated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Delimiter {
+    Char(char),
+    Whitespace,
+}
+
+impl RecordingSpec {
+    pub fn delimiter(&self) -> Result<Delimiter, String> {
+        match self.delimiter.as_str() {
+            "whitespace" => Ok(Delimiter::Whitespace),
+            "," => Ok(Delimiter::Char(',')),
+            ";" => Ok(Delimiter::Char(';')),
+            "\t" => Ok(Delimiter::Char('\t')),
+            other => Err(format!(
+                "delimiter {other:?} is not one of \",\", \";\", \"\\t\" or \"whitespace\""
+            )),
+        }
+    }
+
+    /// The highest column index any value is read from.
+    pub fn max_column(&self) -> usize {
+        let mut m = self.gyro.columns.iter().chain(&self.accel.columns).copied().max().unwrap_or(0);
+        if let Some(t) = &self.time {
+            m = m.max(t.column);
+        }
+        if let Some(mag) = &self.mag {
+            m = m.max(mag.columns.iter().copied().max().unwrap_or(0));
+        }
+        if let Some(c) = self.temperature {
+            m = m.max(c);
+        }
+        m
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ManifestFile {
+    #[serde(default)]
+    recording: Vec<RecordingSpec>,
+}
+
+/// A parsed manifest; recording paths are resolved against its folder.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Manifest {
+    pub path: PathBuf,
+    pub dir: PathBuf,
+    pub recordings: Vec<RecordingSpec>,
+}
+
+impl Manifest {
+    pub fn load(path: &Path) -> Result<Self, ManifestError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ManifestError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse(&text, path)
+    }
+
+    pub fn parse(text: &str, path: &Path) -> Result<Self, ManifestError> {
+        let file: ManifestFile = toml::from_str(text).map_err(|e| ManifestError::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        let mut seen = std::collections::HashSet::new();
+        for r in &file.recording {
+            let invalid = |message: String| ManifestError::Invalid {
+                path: path.to_path_buf(),
+                name: r.name.clone(),
+                message,
+            };
+            if !seen.insert(r.name.clone()) {
+                return Err(invalid("the name is used twice".into()));
+            }
+            if !(r.rate_hz.is_finite() && r.rate_hz > 0.0) {
+                return Err(invalid(format!("rate_hz must be positive, got {}", r.rate_hz)));
+            }
+            r.delimiter().map_err(invalid)?;
+            if let Some(Truth::Distance { meters, from_s, to_s, .. }) = &r.truth {
+                if !(*meters > 0.0 && to_s > from_s) {
+                    return Err(invalid(
+                        "distance truth needs meters > 0 and to_s > from_s".into(),
+                    ));
+                }
+            }
+        }
+        Ok(Self {
+            path: path.to_path_buf(),
+            dir,
+            recordings: file.recording,
+        })
+    }
+
+    pub fn resolve(&self, p: &Path) -> PathBuf {
+        if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            self.dir.join(p)
+        }
+    }
+}

@@ -1,0 +1,296 @@
+//! Navigation settings. Every field has a default; unknown keys are rejected so that a
+//! typo in a config file is an error, not a silently ignored setting.
+
+use serde::{Deserialize, Serialize};
+
+use super::compensation::SensorCompensation;
+use super::types::STANDARD_GRAVITY;
+
+/// Which stance detector drives the zero-velocity updates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DetectorKind {
+    /// Windowed generalised likelihood ratio test on gyro and accelerometer (SHOE):
+    /// every stance sample gets a zero-velocity update.
+    Shoe,
+    /// The seed paper's method: in each segment the sample of least |omega| under a
+    /// threshold is the footfall instant, confirmed by the accelerometers.
+    Segment,
+}
+
+/// The sensor axis that points forward (toes) on the boot; heading 0 is its horizontal
+/// projection at the initial alignment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+pub enum ForwardAxis {
+    #[serde(rename = "x")]
+    X,
+    #[serde(rename = "-x")]
+    NegX,
+    #[serde(rename = "y")]
+    Y,
+    #[serde(rename = "-y")]
+    NegY,
+    #[serde(rename = "z")]
+    Z,
+    #[serde(rename = "-z")]
+    NegZ,
+}
+
+impl ForwardAxis {
+    pub fn unit(self) -> nalgebra::Vector3<f64> {
+        use nalgebra::Vector3;
+        match self {
+            ForwardAxis::X => Vector3::x(),
+            ForwardAxis::NegX => -Vector3::x(),
+            ForwardAxis::Y => Vector3::y(),
+            ForwardAxis::NegY => -Vector3::y(),
+            ForwardAxis::Z => Vector3::z(),
+            ForwardAxis::NegZ => -Vector3::z(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ShoeConfig {
+    /// Window of the test statistic, s (centred on the sample, so it is also the lag
+    /// of the pipeline's output: half of it).
+    pub window_s: f64,
+    /// Angular-rate scale of the statistic, rad/s: the RMS rate that counts as moving.
+    pub gyro_tol_rps: f64,
+    /// Specific-force scale, m/s^2: RMS deviation from a gravity-only reading that
+    /// counts as moving.
+    pub accel_tol_mps2: f64,
+    /// Threshold on the normalised statistic (stance when below).
+    pub threshold: f64,
+}
+
+impl Default for ShoeConfig {
+    fn default() -> Self {
+        Self {
+            window_s: 0.04,
+            gyro_tol_rps: 0.6,
+            accel_tol_mps2: 1.5,
+            threshold: 1.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SegmentConfig {
+    /// Segment length, s (the paper: 0.5 s).
+    pub segment_s: f64,
+    /// The least |omega| of a segment must be under this to mark a footfall, rad/s.
+    pub gyro_threshold_rps: f64,
+    /// Confirm each candidate with the accelerometers (rejects mid-air minima).
+    pub accel_confirm: bool,
+    /// Allowed deviation of |f| from gravity at the candidate, m/s^2.
+    pub accel_tol_mps2: f64,
+}
+
+impl Default for SegmentConfig {
+    fn default() -> Self {
+        Self {
+            segment_s: 0.5,
+            gyro_threshold_rps: 0.6,
+            accel_confirm: true,
+            accel_tol_mps2: 1.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct StepConfig {
+    /// A stance phase must last this long before it counts as a footfall, s.
+    pub min_stance_s: f64,
+    /// A footfall closer than this (3-D) to the previous one is the same stance, m.
+    pub min_stride_m: f64,
+    /// Strides averaged for the speed and cadence figures.
+    pub speed_strides: usize,
+}
+
+impl Default for StepConfig {
+    fn default() -> Self {
+        Self {
+            min_stance_s: 0.04,
+            min_stride_m: 0.15,
+            speed_strides: 4,
+        }
+    }
+}
+
+/// Sensor noise and bias stability: the filter's process model. Datasheet units.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ImuNoise {
+    /// Gyro angle random walk, deg/sqrt(h).
+    pub gyro_arw_deg_per_sqrt_h: f64,
+    /// Accelerometer velocity random walk, (m/s)/sqrt(h).
+    pub accel_vrw_mps_per_sqrt_h: f64,
+    /// Gyro bias instability, deg/h.
+    pub gyro_bias_instability_deg_per_h: f64,
+    /// Accelerometer bias instability, mg.
+    pub accel_bias_instability_mg: f64,
+    /// Correlation time of the bias instability, s (the bias is a random walk reaching
+    /// the instability in this time).
+    pub bias_tau_s: f64,
+    /// 1-sigma of the gyro bias right after the initial alignment, deg/s (before the
+    /// standstill estimate is folded in).
+    pub initial_gyro_bias_deg_s: f64,
+    /// 1-sigma of the accelerometer bias at the start, mg.
+    pub initial_accel_bias_mg: f64,
+}
+
+impl Default for ImuNoise {
+    fn default() -> Self {
+        Self {
+            gyro_arw_deg_per_sqrt_h: 2.0,
+            accel_vrw_mps_per_sqrt_h: 2.0,
+            gyro_bias_instability_deg_per_h: 30.0,
+            accel_bias_instability_mg: 2.0,
+            bias_tau_s: 100.0,
+            initial_gyro_bias_deg_s: 0.3,
+            initial_accel_bias_mg: 10.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FilterConfig {
+    /// 1-sigma of the zero-velocity pseudo-measurement, m/s.
+    pub zupt_sigma_mps: f64,
+    /// 1-sigma of the zero angular-rate pseudo-measurement while standing still, deg/s.
+    pub zaru_sigma_deg_s: f64,
+    /// 1-sigma of the heading-hold pseudo-measurement while standing still, deg.
+    pub heading_hold_sigma_deg: f64,
+    /// 1-sigma of roll and pitch right after alignment, deg.
+    pub initial_tilt_deg: f64,
+}
+
+impl Default for FilterConfig {
+    fn default() -> Self {
+        Self {
+            zupt_sigma_mps: 0.01,
+            zaru_sigma_deg_s: 0.5,
+            heading_hold_sigma_deg: 0.05,
+            initial_tilt_deg: 0.5,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct NavConfig {
+    /// Local gravity, m/s^2.
+    pub gravity_mps2: f64,
+    pub detector: DetectorKind,
+    pub forward_axis: ForwardAxis,
+    /// Initial alignment: stationary time to average, s (alignment also happens when
+    /// motion starts after at least `align_min_s`).
+    pub align_s: f64,
+    pub align_min_s: f64,
+    /// No motion for this long is a standstill: the gyro bias is re-estimated, s.
+    pub min_standstill_s: f64,
+    /// RMS angular rate under which the stance counts as standing still, rad/s.
+    pub standstill_gyro_rps: f64,
+    /// A time step longer than this many nominal periods is a gap (counted, bridged).
+    pub gap_factor: f64,
+    /// Gaps longer than this are not integrated through (the state is held), s.
+    pub max_bridge_s: f64,
+    pub shoe: ShoeConfig,
+    pub segment: SegmentConfig,
+    pub step: StepConfig,
+    pub imu: ImuNoise,
+    pub filter: FilterConfig,
+    pub compensation: SensorCompensation,
+}
+
+impl Default for NavConfig {
+    fn default() -> Self {
+        Self {
+            gravity_mps2: STANDARD_GRAVITY,
+            detector: DetectorKind::Shoe,
+            forward_axis: ForwardAxis::X,
+            align_s: 1.0,
+            align_min_s: 0.2,
+            min_standstill_s: 2.0,
+            standstill_gyro_rps: 0.1,
+            gap_factor: 1.8,
+            max_bridge_s: 0.25,
+            shoe: ShoeConfig::default(),
+            segment: SegmentConfig::default(),
+            step: StepConfig::default(),
+            imu: ImuNoise::default(),
+            filter: FilterConfig::default(),
+            compensation: SensorCompensation::default(),
+        }
+    }
+}
+
+impl NavConfig {
+    /// Checks ranges; returns the first offending key and why.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        fn pos(key: &str, v: f64) -> Result<(), (String, String)> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err((key.to_string(), format!("must be a positive number, got {v}")))
+            }
+        }
+        fn nonneg(key: &str, v: f64) -> Result<(), (String, String)> {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err((key.to_string(), format!("must be zero or positive, got {v}")))
+            }
+        }
+        pos("nav.gravity_mps2", self.gravity_mps2)?;
+        pos("nav.align_s", self.align_s)?;
+        pos("nav.align_min_s", self.align_min_s)?;
+        pos("nav.min_standstill_s", self.min_standstill_s)?;
+        pos("nav.standstill_gyro_rps", self.standstill_gyro_rps)?;
+        if !(self.gap_factor.is_finite() && self.gap_factor > 1.0) {
+            return Err((
+                "nav.gap_factor".into(),
+                format!("must be greater than 1, got {}", self.gap_factor),
+            ));
+        }
+        pos("nav.max_bridge_s", self.max_bridge_s)?;
+        pos("nav.shoe.window_s", self.shoe.window_s)?;
+        pos("nav.shoe.gyro_tol_rps", self.shoe.gyro_tol_rps)?;
+        pos("nav.shoe.accel_tol_mps2", self.shoe.accel_tol_mps2)?;
+        pos("nav.shoe.threshold", self.shoe.threshold)?;
+        pos("nav.segment.segment_s", self.segment.segment_s)?;
+        pos("nav.segment.gyro_threshold_rps", self.segment.gyro_threshold_rps)?;
+        pos("nav.segment.accel_tol_mps2", self.segment.accel_tol_mps2)?;
+        nonneg("nav.step.min_stance_s", self.step.min_stance_s)?;
+        nonneg("nav.step.min_stride_m", self.step.min_stride_m)?;
+        if self.step.speed_strides == 0 {
+            return Err(("nav.step.speed_strides".into(), "must be at least 1".into()));
+        }
+        pos("nav.imu.gyro_arw_deg_per_sqrt_h", self.imu.gyro_arw_deg_per_sqrt_h)?;
+        pos("nav.imu.accel_vrw_mps_per_sqrt_h", self.imu.accel_vrw_mps_per_sqrt_h)?;
+        nonneg(
+            "nav.imu.gyro_bias_instability_deg_per_h",
+            self.imu.gyro_bias_instability_deg_per_h,
+        )?;
+        nonneg(
+            "nav.imu.accel_bias_instability_mg",
+            self.imu.accel_bias_instability_mg,
+        )?;
+        pos("nav.imu.bias_tau_s", self.imu.bias_tau_s)?;
+        pos("nav.imu.initial_gyro_bias_deg_s", self.imu.initial_gyro_bias_deg_s)?;
+        pos("nav.imu.initial_accel_bias_mg", self.imu.initial_accel_bias_mg)?;
+        pos("nav.filter.zupt_sigma_mps", self.filter.zupt_sigma_mps)?;
+        pos("nav.filter.zaru_sigma_deg_s", self.filter.zaru_sigma_deg_s)?;
+        pos("nav.filter.heading_hold_sigma_deg", self.filter.heading_hold_sigma_deg)?;
+        pos("nav.filter.initial_tilt_deg", self.filter.initial_tilt_deg)?;
+        self.compensation
+            .validate()
+            .map_err(|(k, m)| (format!("nav.compensation.{k}"), m))?;
+        Ok(())
+    }
+}

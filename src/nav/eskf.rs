@@ -1,0 +1,289 @@
+//! The 15-state error-state Kalman filter: position, velocity, attitude, gyro bias,
+//! accelerometer bias (3 each, blocks 0..5 in that order).
+//!
+//! The covariance is stored as a 5x5 grid of 3x3 blocks, so the propagation can skip
+//! the zero blocks of the transition matrix: F = I + N with only four non-zero blocks
+//!   N[p][v] = dt I,  N[v][th] = -[f_n x] dt,  N[v][ba] = -C dt,  N[th][bg] = -C dt.
+//! `F P F^T` then costs about twenty 3x3 products instead of two dense 15x15 ones.
+//! [`Cov15::propagate_dense`] is the plain reference it is tested against.
+
+use nalgebra::{Matrix3, SMatrix, Vector3};
+
+pub const P: usize = 0;
+pub const V: usize = 1;
+pub const TH: usize = 2;
+pub const BG: usize = 3;
+pub const BA: usize = 4;
+
+/// Symmetric 15x15 covariance as 3x3 blocks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Cov15 {
+    pub b: [[Matrix3<f64>; 5]; 5],
+}
+
+/// The non-zero blocks of N = F - I.
+#[derive(Debug, Clone, Copy)]
+pub struct Transition {
+    pub dt: f64,
+    /// -[f_n x] dt
+    pub v_th: Matrix3<f64>,
+    /// -C_nb dt (used for both the velocity/accel-bias and attitude/gyro-bias blocks)
+    pub neg_c_dt: Matrix3<f64>,
+}
+
+impl Transition {
+    pub fn new(c_nb: &Matrix3<f64>, f_n: &Vector3<f64>, dt: f64) -> Self {
+        Self {
+            dt,
+            v_th: -f_n.cross_matrix() * dt,
+            neg_c_dt: -c_nb * dt,
+        }
+    }
+
+    pub fn dense(&self) -> SMatrix<f64, 15, 15> {
+        let mut f = SMatrix::<f64, 15, 15>::identity();
+        f.fixed_view_mut::<3, 3>(3 * P, 3 * V)
+            .copy_from(&(Matrix3::identity() * self.dt));
+        f.fixed_view_mut::<3, 3>(3 * V, 3 * TH).copy_from(&self.v_th);
+        f.fixed_view_mut::<3, 3>(3 * V, 3 * BA).copy_from(&self.neg_c_dt);
+        f.fixed_view_mut::<3, 3>(3 * TH, 3 * BG).copy_from(&self.neg_c_dt);
+        f
+    }
+}
+
+impl Cov15 {
+    pub fn zeros() -> Self {
+        Self {
+            b: [[Matrix3::zeros(); 5]; 5],
+        }
+    }
+
+    pub fn from_diagonal_blocks(d: [f64; 5]) -> Self {
+        let mut c = Self::zeros();
+        for (i, v) in d.iter().enumerate() {
+            c.b[i][i] = Matrix3::identity() * *v;
+        }
+        c
+    }
+
+    pub fn to_dense(&self) -> SMatrix<f64, 15, 15> {
+        let mut m = SMatrix::<f64, 15, 15>::zeros();
+        for i in 0..5 {
+            for j in 0..5 {
+                m.fixed_view_mut::<3, 3>(3 * i, 3 * j).copy_from(&self.b[i][j]);
+            }
+        }
+        m
+    }
+
+    pub fn from_dense(m: &SMatrix<f64, 15, 15>) -> Self {
+        let mut c = Self::zeros();
+        for i in 0..5 {
+            for j in 0..5 {
+                c.b[i][j] = m.fixed_view::<3, 3>(3 * i, 3 * j).into_owned();
+            }
+        }
+        c
+    }
+
+    /// P <- F P F^T + Q, with Q block-diagonal (isotropic per block, variances per step).
+    pub fn propagate(&mut self, t: &Transition, q: &[f64; 5]) {
+        let b = &self.b;
+        let dt = t.dt;
+        // G = F P: only rows p, v, th change.
+        let mut g = *b;
+        for j in 0..5 {
+            g[P][j] = b[P][j] + b[V][j] * dt;
+            g[V][j] = b[V][j] + t.v_th * b[TH][j] + t.neg_c_dt * b[BA][j];
+            g[TH][j] = b[TH][j] + t.neg_c_dt * b[BG][j];
+        }
+        // P' = G F^T: only columns p, v, th change; compute the upper triangle, mirror.
+        let v_th_t = t.v_th.transpose();
+        let nc_t = t.neg_c_dt.transpose();
+        let mut out = g;
+        for i in 0..5 {
+            // column th (i <= TH), column v (i <= V), column p (i <= P)
+            if i <= TH {
+                out[i][TH] = g[i][TH] + g[i][BG] * nc_t;
+            }
+            if i <= V {
+                out[i][V] = g[i][V] + g[i][TH] * v_th_t + g[i][BA] * nc_t;
+            }
+            if i == P {
+                out[i][P] = g[i][P] + g[i][V] * dt;
+            }
+        }
+        // Mirror from the upper triangle: the lower blocks of columns p, v, th.
+        for i in 0..5 {
+            for j in 0..i {
+                out[i][j] = out[j][i].transpose();
+            }
+        }
+        for (i, qi) in q.iter().enumerate() {
+            out[i][i][(0, 0)] += qi;
+            out[i][i][(1, 1)] += qi;
+            out[i][i][(2, 2)] += qi;
+        }
+        self.b = out;
+    }
+
+    /// Plain dense reference of [`Cov15::propagate`].
+    pub fn propagate_dense(&mut self, t: &Transition, q: &[f64; 5]) {
+        let f = t.dense();
+        let mut p = f * self.to_dense() * f.transpose();
+        for (i, qi) in q.iter().enumerate() {
+            for k in 0..3 {
+                p[(3 * i + k, 3 * i + k)] += qi;
+            }
+        }
+        *self = Self::from_dense(&p);
+    }
+
+    /// Measurement of one whole block, `y = x[h] + noise`, noise covariance `r` (3x3).
+    /// Returns the error-state correction, or None when the innovation covariance is
+    /// not invertible (the update is skipped).
+    pub fn update_block(
+        &mut self,
+        h: usize,
+        y: &Vector3<f64>,
+        r: &Matrix3<f64>,
+    ) -> Option<[Vector3<f64>; 5]> {
+        let s = self.b[h][h] + r;
+        let s_inv = s.try_inverse()?;
+        // M_i = P[i][h]; K_i = M_i S^-1; P_ij -= K_i M_j^T.
+        let m: [Matrix3<f64>; 5] = std::array::from_fn(|i| self.b[i][h]);
+        let k: [Matrix3<f64>; 5] = std::array::from_fn(|i| m[i] * s_inv);
+        let dx: [Vector3<f64>; 5] = std::array::from_fn(|i| k[i] * y);
+        for i in 0..5 {
+            for j in i..5 {
+                let d = k[i] * m[j].transpose();
+                self.b[i][j] -= d;
+                if i != j {
+                    self.b[j][i] = self.b[i][j].transpose();
+                }
+            }
+            // Keep the diagonal block exactly symmetric.
+            let bii = self.b[i][i];
+            self.b[i][i] = (bii + bii.transpose()) * 0.5;
+        }
+        Some(dx)
+    }
+
+    /// Scalar measurement of one component: `y = x[h][c] + noise`, variance `r`.
+    pub fn update_scalar(&mut self, h: usize, c: usize, y: f64, r: f64) -> Option<[Vector3<f64>; 5]> {
+        let s = self.b[h][h][(c, c)] + r;
+        if !(s > 0.0 && s.is_finite()) {
+            return None;
+        }
+        let m: [Vector3<f64>; 5] = std::array::from_fn(|i| self.b[i][h].column(c).into_owned());
+        let k: [Vector3<f64>; 5] = std::array::from_fn(|i| m[i] / s);
+        let dx: [Vector3<f64>; 5] = std::array::from_fn(|i| k[i] * y);
+        for i in 0..5 {
+            for j in i..5 {
+                let d = k[i] * m[j].transpose();
+                self.b[i][j] -= d;
+                if i != j {
+                    self.b[j][i] = self.b[i][j].transpose();
+                }
+            }
+        }
+        Some(dx)
+    }
+}
+
+/// The filter: covariance plus the per-step process noise.
+#[derive(Debug, Clone)]
+pub struct ErrorStateFilter {
+    pub cov: Cov15,
+    /// Continuous noise densities (variance per second) per block.
+    pub q_rate: [f64; 5],
+}
+
+impl ErrorStateFilter {
+    pub fn new(cov: Cov15, q_rate: [f64; 5]) -> Self {
+        Self { cov, q_rate }
+    }
+
+    #[inline]
+    pub fn predict(&mut self, t: &Transition) {
+        let dt = t.dt;
+        let q = self.q_rate.map(|v| v * dt);
+        self.cov.propagate(t, &q);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::UnitQuaternion;
+
+    fn random_spd(seed: u64) -> Cov15 {
+        // Deterministic pseudo-random SPD matrix A A^T + I.
+        let mut s = seed;
+        let mut next = || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((s >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        let a = SMatrix::<f64, 15, 15>::from_fn(|_, _| next());
+        Cov15::from_dense(&(a * a.transpose() + SMatrix::<f64, 15, 15>::identity()))
+    }
+
+    #[test]
+    fn structured_propagation_matches_dense() {
+        let q_nb = UnitQuaternion::from_euler_angles(0.3, -1.1, 2.0);
+        let c = q_nb.to_rotation_matrix().into_inner();
+        let t = Transition::new(&c, &Vector3::new(1.5, -3.0, 9.0), 0.004);
+        let q = [1e-6, 2e-5, 3e-7, 1e-9, 1e-8];
+        for seed in 1..5 {
+            let mut a = random_spd(seed);
+            let mut b = a;
+            a.propagate(&t, &q);
+            b.propagate_dense(&t, &q);
+            let d = (a.to_dense() - b.to_dense()).abs().max();
+            assert!(d < 1e-12, "max difference {d}");
+        }
+    }
+
+    #[test]
+    fn block_update_matches_textbook_kalman() {
+        let p0 = random_spd(7);
+        let r = Matrix3::from_diagonal(&Vector3::new(0.01, 0.02, 0.03));
+        let y = Vector3::new(0.1, -0.2, 0.05);
+        let mut p = p0;
+        let dx = p.update_block(V, &y, &r).unwrap();
+        // Textbook: H = [0 I 0 0 0].
+        let mut h = SMatrix::<f64, 3, 15>::zeros();
+        h.fixed_view_mut::<3, 3>(0, 3).copy_from(&Matrix3::identity());
+        let pd = p0.to_dense();
+        let s = h * pd * h.transpose() + r;
+        let k = pd * h.transpose() * s.try_inverse().unwrap();
+        let dx_ref = k * y;
+        let p_ref = (SMatrix::<f64, 15, 15>::identity() - k * h) * pd;
+        for i in 0..5 {
+            for c in 0..3 {
+                assert!((dx[i][c] - dx_ref[3 * i + c]).abs() < 1e-12);
+            }
+        }
+        assert!((p.to_dense() - p_ref).abs().max() < 1e-10);
+    }
+
+    /// Known answer: a scalar random constant observed repeatedly. With prior variance
+    /// p0 and n measurements of variance r, the posterior variance is 1/(1/p0 + n/r) and
+    /// the estimate the precision-weighted mean.
+    #[test]
+    fn repeated_measurements_of_a_constant() {
+        let mut cov = Cov15::from_diagonal_blocks([1.0, 1.0, 1.0, 4.0, 1.0]);
+        let r = 0.25;
+        let meas = [1.1, 0.9, 1.05, 0.95, 1.0, 1.2, 0.8];
+        let mut x = 0.0;
+        for m in meas {
+            let dx = cov.update_scalar(BG, 1, m - x, r).unwrap();
+            x += dx[BG][1];
+        }
+        let n = meas.len() as f64;
+        let post = 1.0 / (1.0 / 4.0 + n / r);
+        assert!((cov.b[BG][BG][(1, 1)] - post).abs() < 1e-12);
+        let mean_w = (meas.iter().sum::<f64>() / r) * post;
+        assert!((x - mean_w).abs() < 1e-12);
+    }
+}

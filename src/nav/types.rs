@@ -1,0 +1,189 @@
+//! Data that crosses the navigation core's boundary.
+
+use nalgebra::{UnitQuaternion, Vector3};
+use serde::Serialize;
+
+/// 1 g in m/s^2 (the conventional standard gravity).
+pub const STANDARD_GRAVITY: f64 = 9.80665;
+
+/// One IMU sample in SI units, sensor axes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImuSample {
+    /// Sample time in seconds on the recording's (or link's) own clock.
+    pub t_s: f64,
+    /// Angular rate, rad/s, body frame.
+    pub gyro_rps: Vector3<f64>,
+    /// Specific force, m/s^2, body frame (gravity included).
+    pub accel_mps2: Vector3<f64>,
+    /// Magnetic field in microtesla, body frame, where the IMU has a magnetometer.
+    pub mag_ut: Option<Vector3<f64>>,
+    /// Sensor temperature in degC, where known (drives the scale-factor polynomials).
+    pub temp_c: Option<f64>,
+}
+
+impl ImuSample {
+    pub fn new(t_s: f64, gyro_rps: Vector3<f64>, accel_mps2: Vector3<f64>) -> Self {
+        Self {
+            t_s,
+            gyro_rps,
+            accel_mps2,
+            mag_ut: None,
+            temp_c: None,
+        }
+    }
+
+    pub(crate) fn is_finite(&self) -> bool {
+        self.t_s.is_finite()
+            && self.gyro_rps.iter().all(|v| v.is_finite())
+            && self.accel_mps2.iter().all(|v| v.is_finite())
+            && self.temp_c.is_none_or(f64::is_finite)
+    }
+}
+
+/// A footfall of the instrumented foot: the start of a stance phase after a real swing.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Footfall {
+    /// Step number, 1-based.
+    pub step: u64,
+    /// Time of the stance instant (the sample of least angular rate in the stance so far).
+    pub t_s: f64,
+    /// Position of the foot at rest, navigation frame, m.
+    #[serde(serialize_with = "ser_vec3")]
+    pub position_n: Vector3<f64>,
+    /// Displacement since the previous footfall (or the start), navigation frame, m.
+    #[serde(serialize_with = "ser_vec3")]
+    pub stride_n: Vector3<f64>,
+    /// Horizontal stride length, m.
+    pub stride_length_m: f64,
+    /// Time since the previous footfall, s (0 for the first).
+    pub stride_time_s: f64,
+}
+
+fn ser_vec3<S: serde::Serializer>(v: &Vector3<f64>, s: S) -> Result<S::Ok, S::Error> {
+    use serde::ser::SerializeTuple;
+    let mut t = s.serialize_tuple(3)?;
+    for x in v.iter() {
+        t.serialize_element(x)?;
+    }
+    t.end()
+}
+
+/// Discrete things that happened, in time order.
+#[derive(Debug, Clone, PartialEq)]
+pub enum NavEvent {
+    /// Initial alignment done: navigation starts at `t_s`.
+    Aligned {
+        t_s: f64,
+        roll_rad: f64,
+        pitch_rad: f64,
+        gyro_bias_rps: Vector3<f64>,
+    },
+    Footfall(Footfall),
+    /// No motion for at least the configured standstill time.
+    StandstillStart { t_s: f64 },
+    /// Motion again; the gyro bias was re-estimated during the standstill.
+    StandstillEnd {
+        t_s: f64,
+        duration_s: f64,
+        gyro_bias_rps: Vector3<f64>,
+    },
+    /// The time step exceeded the gap threshold; the gap was bridged.
+    Gap { t_s: f64, dt_s: f64 },
+}
+
+/// Counters of what the input stream looked like.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct InputCounters {
+    /// Samples handed to the pipeline.
+    pub received: u64,
+    /// Samples used for navigation.
+    pub accepted: u64,
+    /// Samples dropped because their time did not advance (duplicates, out of order).
+    pub duplicates: u64,
+    /// Samples dropped for a NaN or infinite value.
+    pub non_finite: u64,
+    /// Time steps longer than the gap threshold (bridged).
+    pub gaps: u64,
+    /// Total time inside those gaps, s.
+    pub gap_time_s: f64,
+    /// Samples consumed before the initial alignment (the walker was moving).
+    pub before_alignment: u64,
+}
+
+/// How far to trust the position: the filter's own uncertainty and the bias state.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct DriftStatus {
+    /// 1-sigma heading uncertainty, rad.
+    pub heading_sigma_rad: f64,
+    /// 1-sigma horizontal position uncertainty (DRMS), m.
+    pub position_sigma_m: f64,
+    /// Horizontal position covariance [xx, xy, yy], m^2 (for drawing the ellipse).
+    pub position_cov_xy: [f64; 3],
+    /// Current gyro bias estimate, rad/s, body frame.
+    pub gyro_bias_rps: [f64; 3],
+    /// Current accelerometer bias estimate, m/s^2, body frame.
+    pub accel_bias_mps2: [f64; 3],
+    /// Seconds since the gyro bias was last re-estimated in a standstill (or since the
+    /// initial alignment when there was none yet).
+    pub since_bias_update_s: f64,
+}
+
+/// The latest navigation state, cheap to copy to a UI.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NavSnapshot {
+    /// Time of the last processed sample.
+    pub t_s: f64,
+    pub aligned: bool,
+    /// Time navigation started (alignment), s.
+    pub start_t_s: f64,
+    pub position_n: Vector3<f64>,
+    pub velocity_n: Vector3<f64>,
+    pub attitude_nb: UnitQuaternion<f64>,
+    /// Heading of the forward axis, rad, counter-clockwise from the navigation x axis.
+    pub heading_rad: f64,
+    pub roll_rad: f64,
+    pub pitch_rad: f64,
+    pub steps: u64,
+    /// Odometer: sum of horizontal displacements between consecutive footfalls, m.
+    pub distance_m: f64,
+    /// The same in 3-D, m.
+    pub distance_3d_m: f64,
+    /// Horizontal length of the last stride, m.
+    pub stride_length_m: f64,
+    /// Footfalls of the instrumented foot per minute (strides per minute).
+    pub cadence_spm: f64,
+    /// Walking speed over the last strides, m/s.
+    pub speed_mps: f64,
+    /// The foot is in a stance phase (zero-velocity updates are being applied).
+    pub stance: bool,
+    /// The walker is standing still (gyro bias being re-estimated).
+    pub standstill: bool,
+    pub drift: DriftStatus,
+    pub counters: InputCounters,
+}
+
+impl Default for NavSnapshot {
+    fn default() -> Self {
+        Self {
+            t_s: 0.0,
+            aligned: false,
+            start_t_s: 0.0,
+            position_n: Vector3::zeros(),
+            velocity_n: Vector3::zeros(),
+            attitude_nb: UnitQuaternion::identity(),
+            heading_rad: 0.0,
+            roll_rad: 0.0,
+            pitch_rad: 0.0,
+            steps: 0,
+            distance_m: 0.0,
+            distance_3d_m: 0.0,
+            stride_length_m: 0.0,
+            cadence_spm: 0.0,
+            speed_mps: 0.0,
+            stance: false,
+            standstill: false,
+            drift: DriftStatus::default(),
+            counters: InputCounters::default(),
+        }
+    }
+}
