@@ -63,6 +63,16 @@ pub struct ShoeConfig {
     pub accel_tol_mps2: f64,
     /// Threshold on the normalised statistic (stance when below).
     pub threshold: f64,
+    /// A valley is a run of samples under this between two swings.
+    pub valley_threshold: f64,
+    /// A valley that never goes under `threshold` is still a stance when its least
+    /// statistic is under this (and the samples within `rescue_factor` of that least
+    /// value get zero-velocity updates): fast walking and stiff soles keep the foot
+    /// moving a little through the whole stance.
+    pub rescue_threshold: f64,
+    pub rescue_factor: f64,
+    /// A valley is decided at the latest after this long (bounds the delay), s.
+    pub max_valley_s: f64,
 }
 
 impl Default for ShoeConfig {
@@ -72,6 +82,10 @@ impl Default for ShoeConfig {
             gyro_tol_rps: 0.6,
             accel_tol_mps2: 1.5,
             threshold: 1.0,
+            valley_threshold: 10.0,
+            rescue_threshold: 5.0,
+            rescue_factor: 1.5,
+            max_valley_s: 0.5,
         }
     }
 }
@@ -136,8 +150,8 @@ pub struct ImuNoise {
     /// Correlation time of the bias instability, s (the bias is a random walk reaching
     /// the instability in this time).
     pub bias_tau_s: f64,
-    /// 1-sigma of the gyro bias right after the initial alignment, deg/s (before the
-    /// standstill estimate is folded in).
+    /// 1-sigma of the gyro bias after the initial alignment beyond the noise of the
+    /// standstill average (which is added), deg/s.
     pub initial_gyro_bias_deg_s: f64,
     /// 1-sigma of the accelerometer bias at the start, mg.
     pub initial_accel_bias_mg: f64,
@@ -148,10 +162,10 @@ impl Default for ImuNoise {
         Self {
             gyro_arw_deg_per_sqrt_h: 2.0,
             accel_vrw_mps_per_sqrt_h: 2.0,
-            gyro_bias_instability_deg_per_h: 30.0,
+            gyro_bias_instability_deg_per_h: 10.0,
             accel_bias_instability_mg: 2.0,
             bias_tau_s: 100.0,
-            initial_gyro_bias_deg_s: 0.3,
+            initial_gyro_bias_deg_s: 0.02,
             initial_accel_bias_mg: 10.0,
         }
     }
@@ -217,7 +231,7 @@ impl Default for NavConfig {
             align_s: 1.0,
             align_min_s: 0.2,
             min_standstill_s: 2.0,
-            standstill_gyro_rps: 0.1,
+            standstill_gyro_rps: 0.05,
             gap_factor: 1.8,
             max_bridge_s: 0.25,
             shoe: ShoeConfig::default(),
@@ -263,6 +277,10 @@ impl NavConfig {
         pos("nav.shoe.gyro_tol_rps", self.shoe.gyro_tol_rps)?;
         pos("nav.shoe.accel_tol_mps2", self.shoe.accel_tol_mps2)?;
         pos("nav.shoe.threshold", self.shoe.threshold)?;
+        pos("nav.shoe.valley_threshold", self.shoe.valley_threshold)?;
+        pos("nav.shoe.rescue_threshold", self.shoe.rescue_threshold)?;
+        pos("nav.shoe.rescue_factor", self.shoe.rescue_factor)?;
+        pos("nav.shoe.max_valley_s", self.shoe.max_valley_s)?;
         pos("nav.segment.segment_s", self.segment.segment_s)?;
         pos("nav.segment.gyro_threshold_rps", self.segment.gyro_threshold_rps)?;
         pos("nav.segment.accel_tol_mps2", self.segment.accel_tol_mps2)?;

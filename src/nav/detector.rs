@@ -24,6 +24,121 @@ pub(crate) struct Prepared {
     pub zupt: bool,
     /// The detector has decided this sample's flag.
     pub decided: bool,
+    /// Set by the [`StillDetector`]: no motion at all around this sample.
+    pub still: bool,
+    pub still_decided: bool,
+}
+
+/// Standing-still test over a centred window (look-ahead included, so the onset of a
+/// heel-off is seen before it reaches the sample): the mean rate is small, and the rate
+/// and specific force barely vary beyond the sensor's own noise. Bias-tolerant: the mean
+/// rate limit is well above any foot IMU's turn-on bias.
+#[derive(Debug, Clone)]
+pub struct StillDetector {
+    w: usize,
+    half: usize,
+    ring: VecDeque<(Vector3<f64>, Vector3<f64>)>,
+    sum_w: Vector3<f64>,
+    sum_w2: f64,
+    sum_f: Vector3<f64>,
+    sum_f2: f64,
+    pushes: usize,
+    max_mean_w2: f64,
+    max_var_w: f64,
+    max_var_f: f64,
+}
+
+impl StillDetector {
+    /// `window_s`: centred window; `gyro_rps`: allowed mean rate and rate spread beyond
+    /// noise; `noise_w`, `noise_f`: per-sample 1-sigma noise (per axis) of the sensor.
+    pub fn new(window_s: f64, rate_hz: f64, gyro_rps: f64, noise_w: f64, noise_f: f64) -> Self {
+        let mut w = (window_s * rate_hz).round().max(5.0) as usize;
+        if w % 2 == 0 {
+            w += 1;
+        }
+        // Variance of |x - mean|^2 summed over three axes: 3 sigma^2 for pure noise.
+        Self {
+            w,
+            half: w / 2,
+            ring: VecDeque::with_capacity(w + 1),
+            sum_w: Vector3::zeros(),
+            sum_w2: 0.0,
+            sum_f: Vector3::zeros(),
+            sum_f2: 0.0,
+            pushes: 0,
+            max_mean_w2: gyro_rps * gyro_rps,
+            max_var_w: 3.0 * (2.0 * noise_w).powi(2) + (0.5 * gyro_rps).powi(2),
+            max_var_f: 3.0 * (2.0 * noise_f).powi(2) + 0.2f64.powi(2),
+        }
+    }
+
+    pub fn lag(&self) -> usize {
+        self.half
+    }
+
+    fn resum(&mut self) {
+        self.sum_w = Vector3::zeros();
+        self.sum_f = Vector3::zeros();
+        self.sum_w2 = 0.0;
+        self.sum_f2 = 0.0;
+        for (f, w) in &self.ring {
+            self.sum_w += w;
+            self.sum_f += f;
+            self.sum_w2 += w.norm_squared();
+            self.sum_f2 += f.norm_squared();
+        }
+    }
+
+    fn still_now(&self) -> bool {
+        let n = self.ring.len().max(1) as f64;
+        let mw = self.sum_w / n;
+        let mf = self.sum_f / n;
+        let var_w = self.sum_w2 / n - mw.norm_squared();
+        let var_f = self.sum_f2 / n - mf.norm_squared();
+        mw.norm_squared() < self.max_mean_w2 && var_w < self.max_var_w && var_f < self.max_var_f
+    }
+
+    pub(crate) fn on_push(&mut self, d: &mut VecDeque<Prepared>) {
+        let Some(last) = d.back() else { return };
+        let (f, w) = (last.accel_mps2, last.gyro_rps);
+        if self.ring.len() == self.w {
+            if let Some((f0, w0)) = self.ring.pop_front() {
+                self.sum_w -= w0;
+                self.sum_f -= f0;
+                self.sum_w2 -= w0.norm_squared();
+                self.sum_f2 -= f0.norm_squared();
+            }
+        }
+        self.ring.push_back((f, w));
+        self.sum_w += w;
+        self.sum_f += f;
+        self.sum_w2 += w.norm_squared();
+        self.sum_f2 += f.norm_squared();
+        self.pushes += 1;
+        // Running sums drift by rounding: recompute them now and then.
+        if self.pushes % 4096 == 0 {
+            self.resum();
+        }
+        let n = d.len();
+        if n > self.half {
+            let full = self.ring.len() == self.w;
+            let e = &mut d[n - 1 - self.half];
+            // Until the window is full (start of stream) nothing is called still.
+            e.still = full && self.still_now();
+            e.still_decided = true;
+        }
+    }
+
+    pub(crate) fn flush(&mut self, d: &mut VecDeque<Prepared>) {
+        // The end of the stream: no look-ahead left; the last verdict stands.
+        let last = d.iter().rev().find(|p| p.still_decided).map(|p| p.still);
+        for p in d.iter_mut() {
+            if !p.still_decided {
+                p.still = last.unwrap_or(false);
+                p.still_decided = true;
+            }
+        }
+    }
 }
 
 /// SHOE (Skog et al., "Zero-velocity detection: an algorithm evaluation", 2010): the
@@ -38,9 +153,17 @@ pub struct ShoeDetector {
     inv_gtol2: f64,
     inv_atol2: f64,
     threshold: f64,
+    valley: f64,
+    rescue: f64,
+    rescue_factor: f64,
+    max_pending: usize,
     g: f64,
     /// The last W samples (specific force, rate), decided or not.
     ring: VecDeque<(Vector3<f64>, Vector3<f64>)>,
+    /// Samples of the current valley not yet decided: (seq, statistic).
+    pending: Vec<(u64, f64)>,
+    /// Some sample of the current valley was under the threshold.
+    satisfied: bool,
 }
 
 impl ShoeDetector {
@@ -55,17 +178,25 @@ impl ShoeDetector {
             inv_gtol2: 1.0 / (cfg.gyro_tol_rps * cfg.gyro_tol_rps),
             inv_atol2: 1.0 / (cfg.accel_tol_mps2 * cfg.accel_tol_mps2),
             threshold: cfg.threshold,
+            valley: cfg.valley_threshold,
+            rescue: cfg.rescue_threshold,
+            rescue_factor: cfg.rescue_factor,
+            max_pending: (cfg.max_valley_s * rate_hz).ceil().max(1.0) as usize,
             g: gravity_mps2,
             ring: VecDeque::with_capacity(w + 1),
+            pending: Vec::new(),
+            satisfied: false,
         }
     }
 
+    /// Look-ahead of the statistic window, samples. A rescued valley adds its own
+    /// duration (bounded by `max_valley_s`) to the delay.
     pub fn lag(&self) -> usize {
         self.half
     }
 
     /// The normalised statistic over ring entries `lo..hi`.
-    pub fn statistic(&self, lo: usize, hi: usize) -> f64 {
+    fn statistic(&self, lo: usize, hi: usize) -> f64 {
         let mut sf = Vector3::zeros();
         let mut sf2 = 0.0;
         let mut sw2 = 0.0;
@@ -84,14 +215,57 @@ impl ShoeDetector {
         (sw2 * self.inv_gtol2 + acc * self.inv_atol2) / nf
     }
 
-    /// Decides pending sample `c` of `d`, whose ring index is `ri`.
-    fn decide(&self, d: &mut VecDeque<Prepared>, c: usize, ri: usize) {
-        let lo = ri.saturating_sub(self.half);
-        let hi = (ri + self.half + 1).min(self.ring.len());
-        let t = self.statistic(lo, hi);
-        let e = &mut d[c];
-        e.zupt = t < self.threshold;
-        e.decided = true;
+    fn mark(d: &mut VecDeque<Prepared>, seq: u64, zupt: bool) {
+        let Some(front) = d.front() else { return };
+        if let Some(i) = seq.checked_sub(front.seq) {
+            if let Some(e) = d.get_mut(i as usize) {
+                e.zupt = zupt;
+                e.decided = true;
+            }
+        }
+    }
+
+    /// Decides the pending samples of a valley that never went under the threshold:
+    /// when its least statistic is under the rescue threshold the valley is a stance
+    /// too stiff for the fixed threshold (fast walking, a sensor on the shoe upper),
+    /// and the samples close to its minimum get zero-velocity updates.
+    fn close_valley(&mut self, d: &mut VecDeque<Prepared>) {
+        let tmin = self.pending.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+        let thr = if tmin < self.rescue {
+            (tmin * self.rescue_factor).min(self.valley)
+        } else {
+            f64::NEG_INFINITY
+        };
+        for (seq, t) in std::mem::take(&mut self.pending) {
+            Self::mark(d, seq, t <= thr);
+        }
+    }
+
+    fn classify(&mut self, d: &mut VecDeque<Prepared>, seq: u64, t: f64) {
+        if t >= self.valley {
+            if !self.pending.is_empty() {
+                self.close_valley(d);
+            }
+            self.satisfied = false;
+            Self::mark(d, seq, false);
+            return;
+        }
+        if t < self.threshold && !self.satisfied {
+            self.satisfied = true;
+            // The valley is an ordinary stance: its earlier samples follow the plain
+            // threshold.
+            for (sq, tt) in std::mem::take(&mut self.pending) {
+                Self::mark(d, sq, tt < self.threshold);
+            }
+        }
+        if self.satisfied {
+            Self::mark(d, seq, t < self.threshold);
+        } else {
+            self.pending.push((seq, t));
+            if self.pending.len() >= self.max_pending {
+                self.close_valley(d);
+            }
+        }
     }
 
     pub(crate) fn on_push(&mut self, d: &mut VecDeque<Prepared>) {
@@ -102,7 +276,11 @@ impl ShoeDetector {
         self.ring.push_back((last.accel_mps2, last.gyro_rps));
         let (n, r) = (d.len(), self.ring.len());
         if n > self.half && r > self.half {
-            self.decide(d, n - 1 - self.half, r - 1 - self.half);
+            let ri = r - 1 - self.half;
+            let lo = ri.saturating_sub(self.half);
+            let t = self.statistic(lo, r);
+            let seq = d[n - 1 - self.half].seq;
+            self.classify(d, seq, t);
         }
     }
 
@@ -110,10 +288,20 @@ impl ShoeDetector {
     pub(crate) fn flush(&mut self, d: &mut VecDeque<Prepared>) {
         let (n, r) = (d.len(), self.ring.len());
         for c in 0..n {
-            if !d[c].decided && r + c >= n {
-                self.decide(d, c, r + c - n);
+            if !d[c].decided && r + c >= n && !self.pending.iter().any(|p| p.0 == d[c].seq) {
+                let ri = r + c - n;
+                let lo = ri.saturating_sub(self.half);
+                let hi = (ri + self.half + 1).min(r);
+                let t = self.statistic(lo, hi);
+                let seq = d[c].seq;
+                self.classify(d, seq, t);
             }
-            d[c].decided = true;
+        }
+        if !self.pending.is_empty() {
+            self.close_valley(d);
+        }
+        for p in d.iter_mut() {
+            p.decided = true;
         }
     }
 }

@@ -7,7 +7,7 @@ use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
 use super::compensation::Compensation;
 use super::config::{DetectorKind, NavConfig};
-use super::detector::{Detector, Prepared, SegmentDetector, ShoeDetector};
+use super::detector::{Detector, Prepared, SegmentDetector, ShoeDetector, StillDetector};
 use super::eskf::{BA, BG, Cov15, ErrorStateFilter, P, TH, Transition, V};
 use super::strapdown::Strapdown;
 use super::types::{DriftStatus, Footfall, ImuSample, InputCounters, NavEvent, NavSnapshot};
@@ -19,10 +19,8 @@ const MAX_ACCEL_MPS2: f64 = 2000.0;
 /// Consecutive samples whose time goes backwards after which the clock is re-synced
 /// (a corrupt timestamp far ahead must not make the rest of the walk "duplicates").
 const CLOCK_RESYNC_SAMPLES: u32 = 64;
-/// Time constant of the smoothed motion test used for alignment and standstill, s.
-const STILL_TAU_S: f64 = 0.05;
-/// Tolerance on |f| - g for the standstill test, m/s^2.
-const STILL_ACCEL_TOL_MPS2: f64 = 0.5;
+/// Centred window of the standing-still test, s (half of it is look-ahead).
+const STILL_WINDOW_S: f64 = 0.25;
 
 #[derive(Debug, Default, Clone)]
 struct AlignAcc {
@@ -30,34 +28,6 @@ struct AlignAcc {
     t0: f64,
     sum_f: Vector3<f64>,
     sum_w: Vector3<f64>,
-}
-
-/// Exponential average of the motion of the (bias-corrected) samples.
-#[derive(Debug, Clone, Copy, Default)]
-struct StillTest {
-    w2: f64,
-    a2: f64,
-    primed: bool,
-}
-
-impl StillTest {
-    fn update(&mut self, w: &Vector3<f64>, f: &Vector3<f64>, g: f64, dt: f64) {
-        let aw = w.norm_squared();
-        let da = f.norm() - g;
-        let aa = da * da;
-        if !self.primed {
-            self.w2 = aw;
-            self.a2 = aa;
-            self.primed = true;
-        } else {
-            let k = (dt / STILL_TAU_S).clamp(0.0, 1.0);
-            self.w2 += k * (aw - self.w2);
-            self.a2 += k * (aa - self.a2);
-        }
-    }
-    fn still(&self, gyro_rps: f64, accel_mps2: f64) -> bool {
-        self.primed && self.w2 < gyro_rps * gyro_rps && self.a2 < accel_mps2 * accel_mps2
-    }
 }
 
 #[derive(Debug, Clone)]
@@ -78,7 +48,6 @@ struct Nav {
     stride_length_m: f64,
     recent: VecDeque<(f64, f64)>,
     // standstill
-    still: StillTest,
     still_since: Option<f64>,
     still_yaw_ref: f64,
     standstill: bool,
@@ -100,7 +69,7 @@ pub struct Pipeline {
     detector: Detector,
     prev: Option<Prepared>,
     align: AlignAcc,
-    align_still: StillTest,
+    still: StillDetector,
     nav: Option<Nav>,
     start_t: f64,
     t_s: f64,
@@ -109,6 +78,8 @@ pub struct Pipeline {
     r_zupt: Matrix3<f64>,
     r_zaru: Matrix3<f64>,
     r_hold: f64,
+    /// Per-sample gyro noise, rad/s (1-sigma per axis).
+    noise_w: f64,
 }
 
 fn yaw_of(q: &UnitQuaternion<f64>, fwd_b: &Vector3<f64>) -> f64 {
@@ -165,7 +136,17 @@ impl Pipeline {
             }
         };
         let zupt = cfg.filter.zupt_sigma_mps.powi(2);
-        let zaru = (cfg.filter.zaru_sigma_deg_s * DEG).powi(2);
+        // Per-sample noise of the sensor, from its random walks.
+        let noise_w = cfg.imu.gyro_arw_deg_per_sqrt_h * DEG / 60.0 * rate_hz.sqrt();
+        let noise_f = cfg.imu.accel_vrw_mps_per_sqrt_h / 60.0 * rate_hz.sqrt();
+        let zaru = (cfg.filter.zaru_sigma_deg_s * DEG).powi(2) + noise_w * noise_w;
+        let still = StillDetector::new(
+            STILL_WINDOW_S,
+            rate_hz,
+            cfg.standstill_gyro_rps,
+            noise_w,
+            noise_f,
+        );
         let hold = (cfg.filter.heading_hold_sigma_deg * DEG).powi(2);
         Self {
             comp: Compensation::new(&cfg.compensation),
@@ -176,11 +157,11 @@ impl Pipeline {
             backwards_run: 0,
             resync: false,
             seq: 0,
-            delay: VecDeque::with_capacity(detector.lag() + 2),
+            delay: VecDeque::with_capacity(detector.lag().max(still.lag()) + 2),
             detector,
             prev: None,
             align: AlignAcc::default(),
-            align_still: StillTest::default(),
+            still,
             nav: None,
             start_t: 0.0,
             t_s: 0.0,
@@ -188,6 +169,7 @@ impl Pipeline {
             r_zupt: Matrix3::identity() * zupt,
             r_zaru: Matrix3::identity() * zaru,
             r_hold: hold,
+            noise_w,
             cfg,
         }
     }
@@ -198,7 +180,7 @@ impl Pipeline {
 
     /// Samples of delay between input and output (the detector's look-ahead).
     pub fn lag_samples(&self) -> usize {
-        self.detector.lag()
+        self.detector.lag().max(self.still.lag())
     }
 
     /// Feeds one sample; returns what happened as a result (events of samples that
@@ -259,10 +241,13 @@ impl Pipeline {
             gap,
             zupt: false,
             decided: false,
+            still: false,
+            still_decided: false,
         });
         self.seq += 1;
         self.detector.on_push(&mut self.delay);
-        while self.delay.front().is_some_and(|p| p.decided) {
+        self.still.on_push(&mut self.delay);
+        while self.delay.front().is_some_and(|p| p.decided && p.still_decided) {
             if let Some(p) = self.delay.pop_front() {
                 self.process(&p, ev);
             }
@@ -273,6 +258,7 @@ impl Pipeline {
     pub fn finish(&mut self) -> Vec<NavEvent> {
         let mut ev = Vec::new();
         self.detector.flush(&mut self.delay);
+        self.still.flush(&mut self.delay);
         while let Some(p) = self.delay.pop_front() {
             self.process(&p, &mut ev);
         }
@@ -299,15 +285,8 @@ impl Pipeline {
     }
 
     fn try_align(&mut self, s: &Prepared, ev: &mut Vec<NavEvent>) {
-        let g = self.cfg.gravity_mps2;
-        self.align_still
-            .update(&s.gyro_rps, &s.accel_mps2, g, s.dt_s.min(self.cfg.max_bridge_s));
-        // Before alignment the bias is unknown; a looser test than the standstill's.
-        let still = self
-            .align_still
-            .still(2.0 * self.cfg.standstill_gyro_rps, 2.0 * STILL_ACCEL_TOL_MPS2);
         let a = &mut self.align;
-        if still && !s.gap {
+        if s.still && !s.gap {
             if a.n == 0 {
                 a.t0 = s.t_s;
             }
@@ -341,7 +320,7 @@ impl Pipeline {
             1e-8,
             self.cfg.filter.zupt_sigma_mps.powi(2),
             tilt * tilt,
-            (imu.initial_gyro_bias_deg_s * DEG).powi(2),
+            (imu.initial_gyro_bias_deg_s * DEG).powi(2) + self.noise_w * self.noise_w / n,
             (imu.initial_accel_bias_mg * 1e-3 * g).powi(2),
         ]);
         cov.b[TH][TH][(2, 2)] = (0.01 * DEG).powi(2);
@@ -366,7 +345,6 @@ impl Pipeline {
             distance_3d_m: 0.0,
             stride_length_m: 0.0,
             recent: VecDeque::with_capacity(self.cfg.step.speed_strides + 1),
-            still: StillTest::default(),
             still_since: Some(a.t0),
             still_yaw_ref: 0.0,
             standstill: false,
@@ -385,7 +363,6 @@ impl Pipeline {
     fn navigate(&mut self, s: &Prepared, ev: &mut Vec<NavEvent>) {
         let Some(nav) = self.nav.as_mut() else { return };
         let Some(prev) = self.prev else { return };
-        let g = self.cfg.gravity_mps2;
         let dt = s.dt_s;
         let w1 = s.gyro_rps - nav.bg;
         let f1 = s.accel_mps2 - nav.ba;
@@ -411,12 +388,7 @@ impl Pipeline {
         }
 
         // Standstill: gyro bias re-estimation (zero angular rate) and heading hold.
-        nav.still.update(&w1, &f1, g, dt.min(self.cfg.max_bridge_s));
-        let still_now = s.zupt
-            && nav
-                .still
-                .still(self.cfg.standstill_gyro_rps, STILL_ACCEL_TOL_MPS2);
-        if still_now {
+        if s.still {
             let since = match nav.still_since {
                 Some(t) => t,
                 None => {
@@ -453,47 +425,51 @@ impl Pipeline {
             nav.still_since = None;
         }
 
-        // Footfalls: a stance after a real swing.
+        // Footfalls: a stance after a real swing. Confirmed once the stance has lasted
+        // `min_stance_s`, or when a shorter one ends (rescued stiff stances are short).
         if s.zupt {
             nav.stance_run += 1;
             if nav.stance_run == 1 {
                 nav.stance_start_t = s.t_s;
                 nav.stance_done = false;
             }
-            let confirmed = self.detector.marks_instants()
-                || s.t_s - nav.stance_start_t >= self.cfg.step.min_stance_s;
-            if !nav.stance_done && confirmed {
-                nav.stance_done = true;
-                let p = nav.sd.p_n;
-                let d = p - nav.last_fall_p;
-                if d.norm() >= self.cfg.step.min_stride_m {
-                    let len = d.xy().norm();
-                    let t = nav.stance_start_t;
-                    let stride_t = nav.last_fall_t.map_or(0.0, |t0| t - t0);
-                    nav.steps += 1;
-                    nav.distance_m += len;
-                    nav.distance_3d_m += d.norm();
-                    nav.stride_length_m = len;
-                    if stride_t > 0.0 {
-                        if nav.recent.len() == self.cfg.step.speed_strides {
-                            nav.recent.pop_front();
-                        }
-                        nav.recent.push_back((len, stride_t));
-                    }
-                    nav.last_fall_p = p;
-                    nav.last_fall_t = Some(t);
-                    ev.push(NavEvent::Footfall(Footfall {
-                        step: nav.steps,
-                        t_s: t,
-                        position_n: p,
-                        stride_n: d,
-                        stride_length_m: len,
-                        stride_time_s: stride_t,
-                    }));
-                }
-            }
-        } else {
+        }
+        let confirm = !nav.stance_done
+            && (self.detector.marks_instants()
+                || !s.zupt
+                || s.t_s - nav.stance_start_t >= self.cfg.step.min_stance_s);
+        if !s.zupt {
             nav.stance_run = 0;
+        }
+        if confirm {
+            nav.stance_done = true;
+            let p = nav.sd.p_n;
+            let d = p - nav.last_fall_p;
+            if d.norm() >= self.cfg.step.min_stride_m {
+                let len = d.xy().norm();
+                let t = nav.stance_start_t;
+                let stride_t = nav.last_fall_t.map_or(0.0, |t0| t - t0);
+                nav.steps += 1;
+                nav.distance_m += len;
+                nav.distance_3d_m += d.norm();
+                nav.stride_length_m = len;
+                if stride_t > 0.0 {
+                    if nav.recent.len() == self.cfg.step.speed_strides {
+                        nav.recent.pop_front();
+                    }
+                    nav.recent.push_back((len, stride_t));
+                }
+                nav.last_fall_p = p;
+                nav.last_fall_t = Some(t);
+                ev.push(NavEvent::Footfall(Footfall {
+                    step: nav.steps,
+                    t_s: t,
+                    position_n: p,
+                    stride_n: d,
+                    stride_length_m: len,
+                    stride_time_s: stride_t,
+                }));
+            }
         }
     }
 
