@@ -182,6 +182,10 @@ pub struct FilterConfig {
     pub heading_hold_sigma_deg: f64,
     /// 1-sigma of roll and pitch right after alignment, deg.
     pub initial_tilt_deg: f64,
+    /// A rescued stance (see `nav.shoe.rescue_threshold`) is used only while the
+    /// solution's speed is under this, m/s: velocity drift over one stride stays far
+    /// below it, a foot in mid-swing does not.
+    pub weak_stance_max_speed_mps: f64,
 }
 
 impl Default for FilterConfig {
@@ -191,6 +195,7 @@ impl Default for FilterConfig {
             zaru_sigma_deg_s: 0.5,
             heading_hold_sigma_deg: 0.05,
             initial_tilt_deg: 0.5,
+            weak_stance_max_speed_mps: 0.6,
         }
     }
 }
@@ -306,6 +311,10 @@ impl NavConfig {
         pos("nav.filter.zaru_sigma_deg_s", self.filter.zaru_sigma_deg_s)?;
         pos("nav.filter.heading_hold_sigma_deg", self.filter.heading_hold_sigma_deg)?;
         pos("nav.filter.initial_tilt_deg", self.filter.initial_tilt_deg)?;
+        pos(
+            "nav.filter.weak_stance_max_speed_mps",
+            self.filter.weak_stance_max_speed_mps,
+        )?;
         self.compensation
             .validate()
             .map_err(|(k, m)| (format!("nav.compensation.{k}"), m))?;

@@ -22,6 +22,9 @@ pub(crate) struct Prepared {
     pub gap: bool,
     /// Set by the detector: apply a zero-velocity update at this sample.
     pub zupt: bool,
+    /// The stance was rescued from a valley that never met the plain threshold: the
+    /// navigation confirms it against its own velocity before using it.
+    pub weak: bool,
     /// The detector has decided this sample's flag.
     pub decided: bool,
     /// Set by the [`StillDetector`]: no motion at all around this sample.
@@ -215,11 +218,12 @@ impl ShoeDetector {
         (sw2 * self.inv_gtol2 + acc * self.inv_atol2) / nf
     }
 
-    fn mark(d: &mut VecDeque<Prepared>, seq: u64, zupt: bool) {
+    fn mark(d: &mut VecDeque<Prepared>, seq: u64, zupt: bool, weak: bool) {
         let Some(front) = d.front() else { return };
         if let Some(i) = seq.checked_sub(front.seq) {
             if let Some(e) = d.get_mut(i as usize) {
                 e.zupt = zupt;
+                e.weak = weak && zupt;
                 e.decided = true;
             }
         }
@@ -237,7 +241,7 @@ impl ShoeDetector {
             f64::NEG_INFINITY
         };
         for (seq, t) in std::mem::take(&mut self.pending) {
-            Self::mark(d, seq, t <= thr);
+            Self::mark(d, seq, t <= thr, true);
         }
     }
 
@@ -247,7 +251,7 @@ impl ShoeDetector {
                 self.close_valley(d);
             }
             self.satisfied = false;
-            Self::mark(d, seq, false);
+            Self::mark(d, seq, false, false);
             return;
         }
         if t < self.threshold && !self.satisfied {
@@ -255,11 +259,11 @@ impl ShoeDetector {
             // The valley is an ordinary stance: its earlier samples follow the plain
             // threshold.
             for (sq, tt) in std::mem::take(&mut self.pending) {
-                Self::mark(d, sq, tt < self.threshold);
+                Self::mark(d, sq, tt < self.threshold, false);
             }
         }
         if self.satisfied {
-            Self::mark(d, seq, t < self.threshold);
+            Self::mark(d, seq, t < self.threshold, false);
         } else {
             self.pending.push((seq, t));
             if self.pending.len() >= self.max_pending {

@@ -240,6 +240,7 @@ impl Pipeline {
             accel_mps2: f,
             gap,
             zupt: false,
+            weak: false,
             decided: false,
             still: false,
             still_decided: false,
@@ -380,7 +381,10 @@ impl Pipeline {
             nav.kf.predict(&Transition::new(&c, &f_n, dt.min(10.0)));
         }
 
-        if s.zupt {
+        // A rescued (weak) stance where the solution says the foot moves faster than any
+        // drift could explain is a mid-air lull, not a footfall.
+        let zupt = s.zupt && !(s.weak && nav.sd.v_n.norm() > self.cfg.filter.weak_stance_max_speed_mps);
+        if zupt {
             let y = -nav.sd.v_n;
             if let Some(dx) = nav.kf.cov.update_block(V, &y, &self.r_zupt) {
                 inject(nav, &dx);
@@ -427,7 +431,7 @@ impl Pipeline {
 
         // Footfalls: a stance after a real swing. Confirmed once the stance has lasted
         // `min_stance_s`, or when a shorter one ends (rescued stiff stances are short).
-        if s.zupt {
+        if zupt {
             nav.stance_run += 1;
             if nav.stance_run == 1 {
                 nav.stance_start_t = s.t_s;
@@ -436,9 +440,9 @@ impl Pipeline {
         }
         let confirm = !nav.stance_done
             && (self.detector.marks_instants()
-                || !s.zupt
+                || !zupt
                 || s.t_s - nav.stance_start_t >= self.cfg.step.min_stance_s);
-        if !s.zupt {
+        if !zupt {
             nav.stance_run = 0;
         }
         if confirm {
