@@ -9,3 +9,4 @@ pub mod config;
 pub mod eval;
 pub mod imu;
 pub mod nav;
+pub mod sim;

@@ -22,6 +22,8 @@ pub enum EvalError {
     },
     #[error("{path}: {message}")]
     Truth { path: PathBuf, message: String },
+    #[error("{path}: navigation never started: {reason}")]
+    NotAligned { path: PathBuf, reason: String },
 }
 
 /// Everything a processed walk produced.
@@ -33,6 +35,8 @@ pub struct WalkResult {
     pub final_state: NavSnapshot,
     pub standstills: usize,
     pub gaps: usize,
+    /// Why the walk never aligned, when it did not.
+    pub unaligned_reason: Option<String>,
 }
 
 /// Runs samples through a fresh pipeline, keeping the track.
@@ -65,12 +69,20 @@ pub fn run_walk(samples: &[ImuSample], cfg: &NavConfig, rate_hz: f64) -> WalkRes
     ev.extend(p.finish());
     // The delay line flushes several samples at once: record the final position.
     handle(&mut ev, &p, &mut track);
+    let unaligned_reason = if p.aligned() {
+        None
+    } else {
+        Some(p.unaligned_reason().unwrap_or_else(|| {
+            "no standstill at the start (the walker must stand still for a moment)".into()
+        }))
+    };
     WalkResult {
         track,
         footfalls,
         final_state: p.snapshot(),
         standstills,
         gaps,
+        unaligned_reason,
     }
 }
 
@@ -299,6 +311,12 @@ pub fn evaluate_recording(
 ) -> Result<(RecordingReport, WalkResult), EvalError> {
     let rec: Recording = load_recording(spec, &manifest.dir)?;
     let walk = run_walk(&rec.samples, cfg, spec.rate_hz);
+    if let Some(reason) = &walk.unaligned_reason {
+        return Err(EvalError::NotAligned {
+            path: rec.path.clone(),
+            reason: reason.clone(),
+        });
+    }
     let truth = match &spec.truth {
         Some(Truth::ClosedLoop { .. }) => closed_loop_metrics(&walk),
         Some(Truth::Waypoints { file, .. }) => {

@@ -186,6 +186,10 @@ pub struct FilterConfig {
     /// solution's speed is under this, m/s: velocity drift over one stride stays far
     /// below it, a foot in mid-swing does not.
     pub weak_stance_max_speed_mps: f64,
+    /// At the start of each standstill the gyro bias uncertainty is widened by this
+    /// much per square root of the minutes since the last bias update (1-sigma,
+    /// deg/s), so the standstill re-estimates a bias that has wandered.
+    pub bias_wander_deg_s_per_sqrt_min: f64,
 }
 
 impl Default for FilterConfig {
@@ -196,6 +200,7 @@ impl Default for FilterConfig {
             heading_hold_sigma_deg: 0.05,
             initial_tilt_deg: 0.5,
             weak_stance_max_speed_mps: 0.6,
+            bias_wander_deg_s_per_sqrt_min: 0.1,
         }
     }
 }
@@ -314,6 +319,10 @@ impl NavConfig {
         pos(
             "nav.filter.weak_stance_max_speed_mps",
             self.filter.weak_stance_max_speed_mps,
+        )?;
+        nonneg(
+            "nav.filter.bias_wander_deg_s_per_sqrt_min",
+            self.filter.bias_wander_deg_s_per_sqrt_min,
         )?;
         self.compensation
             .validate()

@@ -49,6 +49,7 @@ pub struct StillDetector {
     max_mean_w2: f64,
     max_var_w: f64,
     max_var_f: f64,
+    last_verdict: bool,
 }
 
 impl StillDetector {
@@ -72,6 +73,7 @@ impl StillDetector {
             max_mean_w2: gyro_rps * gyro_rps,
             max_var_w: 3.0 * (2.0 * noise_w).powi(2) + (0.5 * gyro_rps).powi(2),
             max_var_f: 3.0 * (2.0 * noise_f).powi(2) + 0.2f64.powi(2),
+            last_verdict: false,
         }
     }
 
@@ -129,15 +131,15 @@ impl StillDetector {
             // Until the window is full (start of stream) nothing is called still.
             e.still = full && self.still_now();
             e.still_decided = true;
+            self.last_verdict = e.still;
         }
     }
 
     pub(crate) fn flush(&mut self, d: &mut VecDeque<Prepared>) {
         // The end of the stream: no look-ahead left; the last verdict stands.
-        let last = d.iter().rev().find(|p| p.still_decided).map(|p| p.still);
         for p in d.iter_mut() {
             if !p.still_decided {
-                p.still = last.unwrap_or(false);
+                p.still = self.last_verdict;
                 p.still_decided = true;
             }
         }

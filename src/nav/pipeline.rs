@@ -80,6 +80,8 @@ pub struct Pipeline {
     r_hold: f64,
     /// Per-sample gyro noise, rad/s (1-sigma per axis).
     noise_w: f64,
+    /// |f| of the last standstill rejected for alignment because it was not gravity.
+    misread_gravity_mps2: Option<f64>,
 }
 
 fn yaw_of(q: &UnitQuaternion<f64>, fwd_b: &Vector3<f64>) -> f64 {
@@ -170,6 +172,7 @@ impl Pipeline {
             r_zaru: Matrix3::identity() * zaru,
             r_hold: hold,
             noise_w,
+            misread_gravity_mps2: None,
             cfg,
         }
     }
@@ -310,9 +313,17 @@ impl Pipeline {
         let n = a.n.max(1) as f64;
         let mean_f = a.sum_f / n;
         let mean_w = a.sum_w / n;
+        let g = self.cfg.gravity_mps2;
+        // At rest the accelerometer must read gravity; anything else is a wrong unit, a
+        // dead sensor or a scale error too big to navigate with.
+        if !(0.8 * g..=1.2 * g).contains(&mean_f.norm()) {
+            self.misread_gravity_mps2 = Some(mean_f.norm());
+            self.counters.before_alignment += a.n as u64;
+            self.align = AlignAcc::default();
+            return;
+        }
         let q = level_attitude(&mean_f, &self.forward_b);
         let imu = &self.cfg.imu;
-        let g = self.cfg.gravity_mps2;
         let (roll, pitch, _) = q.euler_angles();
         // Initial covariance: position known (the origin), at rest, tilt from gravity,
         // heading defined as 0, biases from the datasheet-level priors.
@@ -404,6 +415,12 @@ impl Pipeline {
             if s.t_s - since >= self.cfg.min_standstill_s {
                 if !nav.standstill {
                     nav.standstill = true;
+                    // The bias may have wandered since it was last seen (warm-up,
+                    // temperature) more than its random walk says: open its uncertainty
+                    // so the standstill re-estimates it rather than nudging the old value.
+                    let r = self.cfg.filter.bias_wander_deg_s_per_sqrt_min * DEG;
+                    let minutes = (s.t_s - nav.last_bias_update_t).max(0.0) / 60.0;
+                    nav.kf.cov.b[BG][BG] += Matrix3::identity() * (r * r * minutes);
                     ev.push(NavEvent::StandstillStart { t_s: s.t_s });
                 }
                 let y = s.gyro_rps - nav.bg;
@@ -475,6 +492,24 @@ impl Pipeline {
                 }));
             }
         }
+    }
+
+    /// Why navigation has not started yet, if there is a reason beyond "no standstill
+    /// seen yet".
+    pub fn unaligned_reason(&self) -> Option<String> {
+        if self.nav.is_some() {
+            return None;
+        }
+        self.misread_gravity_mps2.map(|f| {
+            format!(
+                "the accelerometer reads {f:.3} m/s^2 at rest, not gravity ({:.3} m/s^2): check its unit and scale",
+                self.cfg.gravity_mps2
+            )
+        })
+    }
+
+    pub fn aligned(&self) -> bool {
+        self.nav.is_some()
     }
 
     /// Current position in the navigation frame, m (zero before alignment).
