@@ -11,7 +11,11 @@ use pdr::eval::{evaluate_manifest, format_table};
 use pdr::imu::Manifest;
 
 #[derive(Parser)]
-#[command(name = "pdr", version, about = "Personal dead reckoning from a boot-mounted IMU")]
+#[command(
+    name = "pdr",
+    version,
+    about = "Personal dead reckoning from a boot-mounted IMU"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,

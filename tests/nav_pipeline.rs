@@ -59,7 +59,11 @@ fn ideal_walk_is_reproduced_closely() {
     assert_eq!(f.len(), gait.strides, "one footfall per stride");
     let snap = p.snapshot();
     let dist = gait.strides as f64 * gait.stride_m;
-    assert!((snap.distance_m - dist).abs() < 0.01 * dist, "odometer {}", snap.distance_m);
+    assert!(
+        (snap.distance_m - dist).abs() < 0.01 * dist,
+        "odometer {}",
+        snap.distance_m
+    );
     // Heading 0 along the forward axis: the walk goes along x of the navigation frame.
     let dir = p.position_n().xy().normalize();
     assert!(dir.x > 0.999, "walk direction {dir}");
@@ -77,7 +81,11 @@ fn shoe_footfalls_fall_in_true_stances() {
     let dt = 1.0 / gait.rate_hz;
     for fall in &f {
         let k = (fall.t_s * gait.rate_hz).round() as usize;
-        assert!(truth[k].stance, "footfall at {} is not in a stance", fall.t_s);
+        assert!(
+            truth[k].stance,
+            "footfall at {} is not in a stance",
+            fall.t_s
+        );
         // The detected stance begins within a few samples of the true touchdown.
         let mut j = k;
         while j > 0 && truth[j - 1].stance {
@@ -118,7 +126,10 @@ fn segment_detector_rejects_mid_air_minima() {
             .all(|f| truth[(f.t_s * gait.rate_hz).round() as usize].stance)
     };
     let (_, ev) = run(&cfg, &imu, gait.rate_hz);
-    assert!(in_stance(&ev), "with accelerometer confirmation no footfall is mid-air");
+    assert!(
+        in_stance(&ev),
+        "with accelerometer confirmation no footfall is mid-air"
+    );
     let cfg = NavConfig {
         segment: pdr::nav::SegmentConfig {
             accel_confirm: false,
@@ -127,7 +138,10 @@ fn segment_detector_rejects_mid_air_minima() {
         ..cfg
     };
     let (_, ev) = run(&cfg, &imu, gait.rate_hz);
-    assert!(!in_stance(&ev), "without it the lulls are taken for footfalls");
+    assert!(
+        !in_stance(&ev),
+        "without it the lulls are taken for footfalls"
+    );
 }
 
 #[test]
@@ -148,10 +162,16 @@ fn standstill_reestimates_gyro_bias() {
         }
     }
     let (p, ev) = run(&NavConfig::default(), &imu, gait.rate_hz);
-    assert!(ev.iter().any(|e| matches!(e, NavEvent::StandstillStart { .. })));
+    assert!(
+        ev.iter()
+            .any(|e| matches!(e, NavEvent::StandstillStart { .. }))
+    );
     let snap = p.snapshot();
     let est = Vector3::from(snap.drift.gyro_bias_rps);
-    assert!((est - bias).norm() < 0.2 * bias.norm(), "bias estimate {est} vs {bias}");
+    assert!(
+        (est - bias).norm() < 0.2 * bias.norm(),
+        "bias estimate {est} vs {bias}"
+    );
     assert!(snap.standstill);
     assert!(snap.drift.since_bias_update_s < 0.5);
 }
@@ -239,7 +259,10 @@ fn causality() {
         for cut in [1, 500, 1234, 2900, 4321] {
             let part = record(cut);
             assert_eq!(part.len(), cut);
-            assert!(part == full[..cut], "outputs differ when cut at sample {cut}");
+            assert!(
+                part == full[..cut],
+                "outputs differ when cut at sample {cut}"
+            );
         }
     }
 }
@@ -258,7 +281,14 @@ fn arb_f64() -> impl Strategy<Value = f64> {
 fn arb_sample() -> impl Strategy<Value = (f64, [f64; 6], bool)> {
     (
         prop_oneof![4 => 0.0f64..0.02, 1 => -1.0f64..1.0, 1 => any::<f64>(), 1 => Just(0.0)],
-        [arb_f64(), arb_f64(), arb_f64(), arb_f64(), arb_f64(), arb_f64()],
+        [
+            arb_f64(),
+            arb_f64(),
+            arb_f64(),
+            arb_f64(),
+            arb_f64(),
+            arb_f64(),
+        ],
         any::<bool>(),
     )
 }
@@ -297,4 +327,3 @@ proptest! {
         }
     }
 }
-

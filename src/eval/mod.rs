@@ -48,20 +48,21 @@ pub fn run_walk(samples: &[ImuSample], cfg: &NavConfig, rate_hz: f64) -> WalkRes
     let mut gaps = 0;
     let mut ev = Vec::new();
     let mut aligned = false;
-    let mut handle = |ev: &mut Vec<NavEvent>, p: &Pipeline, track: &mut Vec<(f64, Vector3<f64>)>| {
-        for e in ev.drain(..) {
-            match e {
-                NavEvent::Aligned { .. } => aligned = true,
-                NavEvent::Footfall(f) => footfalls.push(f),
-                NavEvent::StandstillStart { .. } => standstills += 1,
-                NavEvent::Gap { .. } => gaps += 1,
-                NavEvent::StandstillEnd { .. } => {}
+    let mut handle =
+        |ev: &mut Vec<NavEvent>, p: &Pipeline, track: &mut Vec<(f64, Vector3<f64>)>| {
+            for e in ev.drain(..) {
+                match e {
+                    NavEvent::Aligned { .. } => aligned = true,
+                    NavEvent::Footfall(f) => footfalls.push(f),
+                    NavEvent::StandstillStart { .. } => standstills += 1,
+                    NavEvent::Gap { .. } => gaps += 1,
+                    NavEvent::StandstillEnd { .. } => {}
+                }
             }
-        }
-        if aligned && track.last().is_none_or(|(t, _)| *t != p.time_s()) {
-            track.push((p.time_s(), p.position_n()));
-        }
-    };
+            if aligned && track.last().is_none_or(|(t, _)| *t != p.time_s()) {
+                track.push((p.time_s(), p.position_n()));
+            }
+        };
     for s in samples {
         p.push_into(s, &mut ev);
         handle(&mut ev, &p, &mut track);
@@ -238,7 +239,9 @@ pub fn load_waypoints(path: &Path) -> Result<Vec<(f64, Vector2<f64>)>, EvalError
 /// by the single best-fitting rotation (no reflection, no scale).
 pub fn waypoint_metrics(walk: &WalkResult, wps: &[(f64, Vector2<f64>)]) -> TruthMetrics {
     let t0 = wps[0].1;
-    let e0 = walk.position_at(wps[0].0).map_or(Vector2::zeros(), |p| p.xy());
+    let e0 = walk
+        .position_at(wps[0].0)
+        .map_or(Vector2::zeros(), |p| p.xy());
     let pairs: Vec<(Vector2<f64>, Vector2<f64>)> = wps
         .iter()
         .map(|(t, p)| {
@@ -271,7 +274,11 @@ pub fn waypoint_metrics(walk: &WalkResult, wps: &[(f64, Vector2<f64>)]) -> Truth
         waypoint_max_m: mx,
         final_error_m: last,
         truth_path_m: path,
-        rmse_pct: if path > 0.0 { 100.0 * rmse / path } else { f64::NAN },
+        rmse_pct: if path > 0.0 {
+            100.0 * rmse / path
+        } else {
+            f64::NAN
+        },
         waypoints: pairs.len(),
     }
 }
@@ -285,11 +292,21 @@ pub fn closed_loop_metrics(walk: &WalkResult) -> TruthMetrics {
     TruthMetrics::ClosedLoop {
         return_error_m: e,
         return_error_3d_m: d.norm(),
-        return_error_pct: if dist > 0.0 { 100.0 * e / dist } else { f64::NAN },
+        return_error_pct: if dist > 0.0 {
+            100.0 * e / dist
+        } else {
+            f64::NAN
+        },
     }
 }
 
-pub fn distance_metrics(walk: &WalkResult, meters: f64, from_s: f64, to_s: f64, steps: Option<u64>) -> TruthMetrics {
+pub fn distance_metrics(
+    walk: &WalkResult,
+    meters: f64,
+    from_s: f64,
+    to_s: f64,
+    steps: Option<u64>,
+) -> TruthMetrics {
     let measured = walk.distance_at(to_s) - walk.distance_at(from_s);
     let n = walk
         .footfalls
@@ -457,7 +474,11 @@ pub fn format_table(rep: &EvalReport) -> String {
     line("closed-loop max", sm.closed_loop_max_pct, " %");
     line("waypoint median RMSE", sm.waypoint_median_rmse_pct, " %");
     line("waypoint max RMSE", sm.waypoint_max_rmse_pct, " %");
-    line("distance median |error|", sm.distance_median_abs_error_pct, " %");
+    line(
+        "distance median |error|",
+        sm.distance_median_abs_error_pct,
+        " %",
+    );
     line("step count exact", sm.step_exact_fraction, "");
     s
 }

@@ -219,7 +219,10 @@ gyro = {{ columns = [1, 2, 3], unit = "deg/s" }}
 accel = {{ columns = [4, 5, 6], unit = "g" }}
 "#
         );
-        Manifest::parse(&text, Path::new("m.toml")).unwrap().recordings.remove(0)
+        Manifest::parse(&text, Path::new("m.toml"))
+            .unwrap()
+            .recordings
+            .remove(0)
     }
 
     #[test]
@@ -239,7 +242,9 @@ accel = {{ columns = [4, 5, 6], unit = "g" }}
     fn bad_number_names_file_and_line() {
         let s = spec("");
         let text = "h\n0,1,2,3,4,5,6\n0,1,x2,3,4,5,6\n0,1,2,3,4,5,6\n";
-        let e = parse_recording(&s, text, Path::new("walk.csv")).unwrap_err().to_string();
+        let e = parse_recording(&s, text, Path::new("walk.csv"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("walk.csv:3"), "{e}");
         assert!(e.contains("gyro y"), "{e}");
     }
@@ -271,7 +276,9 @@ rate_hz = 100.0
 gyro = { columns = [1, 2, 3], unit = "rpm" }
 accel = { columns = [4, 5, 6], unit = "g" }
 "#;
-        let e = Manifest::parse(text, Path::new("m.toml")).unwrap_err().to_string();
+        let e = Manifest::parse(text, Path::new("m.toml"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("m.toml") && e.contains("rpm"), "{e}");
     }
 }

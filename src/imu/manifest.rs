@@ -152,7 +152,14 @@ impl RecordingSpec {
 
     /// The highest column index any value is read from.
     pub fn max_column(&self) -> usize {
-        let mut m = self.gyro.columns.iter().chain(&self.accel.columns).copied().max().unwrap_or(0);
+        let mut m = self
+            .gyro
+            .columns
+            .iter()
+            .chain(&self.accel.columns)
+            .copied()
+            .max()
+            .unwrap_or(0);
         if let Some(t) = &self.time {
             m = m.max(t.column);
         }
@@ -207,15 +214,23 @@ impl Manifest {
                 return Err(invalid("the name is used twice".into()));
             }
             if !(r.rate_hz.is_finite() && r.rate_hz > 0.0) {
-                return Err(invalid(format!("rate_hz must be positive, got {}", r.rate_hz)));
+                return Err(invalid(format!(
+                    "rate_hz must be positive, got {}",
+                    r.rate_hz
+                )));
             }
             r.delimiter().map_err(invalid)?;
-            if let Some(Truth::Distance { meters, from_s, to_s, .. }) = &r.truth {
-                if !(*meters > 0.0 && to_s > from_s) {
-                    return Err(invalid(
-                        "distance truth needs meters > 0 and to_s > from_s".into(),
-                    ));
-                }
+            if let Some(Truth::Distance {
+                meters,
+                from_s,
+                to_s,
+                ..
+            }) = &r.truth
+                && !(*meters > 0.0 && to_s > from_s)
+            {
+                return Err(invalid(
+                    "distance truth needs meters > 0 and to_s > from_s".into(),
+                ));
             }
         }
         Ok(Self {

@@ -210,7 +210,11 @@ mod tests {
         let mut cfg = SensorCompensation::default();
         cfg.gyro.g_sensitivity[2][0] = 0.001;
         let c = Compensation::new(&cfg);
-        let (w, _) = c.apply(&Vector3::new(0.0, 0.0, 0.5), &Vector3::new(2.0, 0.0, 9.8), None);
+        let (w, _) = c.apply(
+            &Vector3::new(0.0, 0.0, 0.5),
+            &Vector3::new(2.0, 0.0, 9.8),
+            None,
+        );
         assert!((w.z - (0.5 - 2.0 * 0.001)).abs() < 1e-12);
     }
 
@@ -221,7 +225,11 @@ mod tests {
         cfg.gyro.scale_temp[0] = [0.001, 0.0, 0.0];
         cfg.accel.scale = [0.0, 0.02, 0.0];
         let c = Compensation::new(&cfg);
-        let (w, f) = c.apply(&Vector3::new(1.02, 0.0, 0.0), &Vector3::new(0.0, 1.02, 0.0), Some(35.0));
+        let (w, f) = c.apply(
+            &Vector3::new(1.02, 0.0, 0.0),
+            &Vector3::new(0.0, 1.02, 0.0),
+            Some(35.0),
+        );
         // 10 degC above reference: scale 1.01
         assert!((w.x - 1.0).abs() < 1e-9, "{w}");
         assert!((f.y - 1.0).abs() < 1e-12);

@@ -261,14 +261,20 @@ impl NavConfig {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err((key.to_string(), format!("must be a positive number, got {v}")))
+                Err((
+                    key.to_string(),
+                    format!("must be a positive number, got {v}"),
+                ))
             }
         }
         fn nonneg(key: &str, v: f64) -> Result<(), (String, String)> {
             if v.is_finite() && v >= 0.0 {
                 Ok(())
             } else {
-                Err((key.to_string(), format!("must be zero or positive, got {v}")))
+                Err((
+                    key.to_string(),
+                    format!("must be zero or positive, got {v}"),
+                ))
             }
         }
         pos("nav.gravity_mps2", self.gravity_mps2)?;
@@ -292,15 +298,24 @@ impl NavConfig {
         pos("nav.shoe.rescue_factor", self.shoe.rescue_factor)?;
         pos("nav.shoe.max_valley_s", self.shoe.max_valley_s)?;
         pos("nav.segment.segment_s", self.segment.segment_s)?;
-        pos("nav.segment.gyro_threshold_rps", self.segment.gyro_threshold_rps)?;
+        pos(
+            "nav.segment.gyro_threshold_rps",
+            self.segment.gyro_threshold_rps,
+        )?;
         pos("nav.segment.accel_tol_mps2", self.segment.accel_tol_mps2)?;
         nonneg("nav.step.min_stance_s", self.step.min_stance_s)?;
         nonneg("nav.step.min_stride_m", self.step.min_stride_m)?;
         if self.step.speed_strides == 0 {
             return Err(("nav.step.speed_strides".into(), "must be at least 1".into()));
         }
-        pos("nav.imu.gyro_arw_deg_per_sqrt_h", self.imu.gyro_arw_deg_per_sqrt_h)?;
-        pos("nav.imu.accel_vrw_mps_per_sqrt_h", self.imu.accel_vrw_mps_per_sqrt_h)?;
+        pos(
+            "nav.imu.gyro_arw_deg_per_sqrt_h",
+            self.imu.gyro_arw_deg_per_sqrt_h,
+        )?;
+        pos(
+            "nav.imu.accel_vrw_mps_per_sqrt_h",
+            self.imu.accel_vrw_mps_per_sqrt_h,
+        )?;
         nonneg(
             "nav.imu.gyro_bias_instability_deg_per_h",
             self.imu.gyro_bias_instability_deg_per_h,
@@ -310,11 +325,20 @@ impl NavConfig {
             self.imu.accel_bias_instability_mg,
         )?;
         pos("nav.imu.bias_tau_s", self.imu.bias_tau_s)?;
-        pos("nav.imu.initial_gyro_bias_deg_s", self.imu.initial_gyro_bias_deg_s)?;
-        pos("nav.imu.initial_accel_bias_mg", self.imu.initial_accel_bias_mg)?;
+        pos(
+            "nav.imu.initial_gyro_bias_deg_s",
+            self.imu.initial_gyro_bias_deg_s,
+        )?;
+        pos(
+            "nav.imu.initial_accel_bias_mg",
+            self.imu.initial_accel_bias_mg,
+        )?;
         pos("nav.filter.zupt_sigma_mps", self.filter.zupt_sigma_mps)?;
         pos("nav.filter.zaru_sigma_deg_s", self.filter.zaru_sigma_deg_s)?;
-        pos("nav.filter.heading_hold_sigma_deg", self.filter.heading_hold_sigma_deg)?;
+        pos(
+            "nav.filter.heading_hold_sigma_deg",
+            self.filter.heading_hold_sigma_deg,
+        )?;
         pos("nav.filter.initial_tilt_deg", self.filter.initial_tilt_deg)?;
         pos(
             "nav.filter.weak_stance_max_speed_mps",

@@ -57,7 +57,7 @@ impl StillDetector {
     /// noise; `noise_w`, `noise_f`: per-sample 1-sigma noise (per axis) of the sensor.
     pub fn new(window_s: f64, rate_hz: f64, gyro_rps: f64, noise_w: f64, noise_f: f64) -> Self {
         let mut w = (window_s * rate_hz).round().max(5.0) as usize;
-        if w % 2 == 0 {
+        if w.is_multiple_of(2) {
             w += 1;
         }
         // Variance of |x - mean|^2 summed over three axes: 3 sigma^2 for pure noise.
@@ -106,13 +106,13 @@ impl StillDetector {
     pub(crate) fn on_push(&mut self, d: &mut VecDeque<Prepared>) {
         let Some(last) = d.back() else { return };
         let (f, w) = (last.accel_mps2, last.gyro_rps);
-        if self.ring.len() == self.w {
-            if let Some((f0, w0)) = self.ring.pop_front() {
-                self.sum_w -= w0;
-                self.sum_f -= f0;
-                self.sum_w2 -= w0.norm_squared();
-                self.sum_f2 -= f0.norm_squared();
-            }
+        if self.ring.len() == self.w
+            && let Some((f0, w0)) = self.ring.pop_front()
+        {
+            self.sum_w -= w0;
+            self.sum_f -= f0;
+            self.sum_w2 -= w0.norm_squared();
+            self.sum_f2 -= f0.norm_squared();
         }
         self.ring.push_back((f, w));
         self.sum_w += w;
@@ -121,7 +121,7 @@ impl StillDetector {
         self.sum_f2 += f.norm_squared();
         self.pushes += 1;
         // Running sums drift by rounding: recompute them now and then.
-        if self.pushes % 4096 == 0 {
+        if self.pushes.is_multiple_of(4096) {
             self.resum();
         }
         let n = d.len();
@@ -174,7 +174,7 @@ pub struct ShoeDetector {
 impl ShoeDetector {
     pub fn new(cfg: &ShoeConfig, rate_hz: f64, gravity_mps2: f64) -> Self {
         let mut w = (cfg.window_s * rate_hz).round().max(3.0) as usize;
-        if w % 2 == 0 {
+        if w.is_multiple_of(2) {
             w += 1;
         }
         Self {
@@ -222,12 +222,12 @@ impl ShoeDetector {
 
     fn mark(d: &mut VecDeque<Prepared>, seq: u64, zupt: bool, weak: bool) {
         let Some(front) = d.front() else { return };
-        if let Some(i) = seq.checked_sub(front.seq) {
-            if let Some(e) = d.get_mut(i as usize) {
-                e.zupt = zupt;
-                e.weak = weak && zupt;
-                e.decided = true;
-            }
+        if let Some(i) = seq.checked_sub(front.seq)
+            && let Some(e) = d.get_mut(i as usize)
+        {
+            e.zupt = zupt;
+            e.weak = weak && zupt;
+            e.decided = true;
         }
     }
 
@@ -236,7 +236,11 @@ impl ShoeDetector {
     /// too stiff for the fixed threshold (fast walking, a sensor on the shoe upper),
     /// and the samples close to its minimum get zero-velocity updates.
     fn close_valley(&mut self, d: &mut VecDeque<Prepared>) {
-        let tmin = self.pending.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+        let tmin = self
+            .pending
+            .iter()
+            .map(|p| p.1)
+            .fold(f64::INFINITY, f64::min);
         let thr = if tmin < self.rescue {
             (tmin * self.rescue_factor).min(self.valley)
         } else {

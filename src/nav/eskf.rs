@@ -7,6 +7,9 @@
 //! `F P F^T` then costs about twenty 3x3 products instead of two dense 15x15 ones.
 //! [`Cov15::propagate_dense`] is the plain reference it is tested against.
 
+// Block-matrix code reads best with explicit block indices.
+#![allow(clippy::needless_range_loop)]
+
 use nalgebra::{Matrix3, SMatrix, Vector3};
 
 pub const P: usize = 0;
@@ -44,9 +47,12 @@ impl Transition {
         let mut f = SMatrix::<f64, 15, 15>::identity();
         f.fixed_view_mut::<3, 3>(3 * P, 3 * V)
             .copy_from(&(Matrix3::identity() * self.dt));
-        f.fixed_view_mut::<3, 3>(3 * V, 3 * TH).copy_from(&self.v_th);
-        f.fixed_view_mut::<3, 3>(3 * V, 3 * BA).copy_from(&self.neg_c_dt);
-        f.fixed_view_mut::<3, 3>(3 * TH, 3 * BG).copy_from(&self.neg_c_dt);
+        f.fixed_view_mut::<3, 3>(3 * V, 3 * TH)
+            .copy_from(&self.v_th);
+        f.fixed_view_mut::<3, 3>(3 * V, 3 * BA)
+            .copy_from(&self.neg_c_dt);
+        f.fixed_view_mut::<3, 3>(3 * TH, 3 * BG)
+            .copy_from(&self.neg_c_dt);
         f
     }
 }
@@ -70,7 +76,8 @@ impl Cov15 {
         let mut m = SMatrix::<f64, 15, 15>::zeros();
         for i in 0..5 {
             for j in 0..5 {
-                m.fixed_view_mut::<3, 3>(3 * i, 3 * j).copy_from(&self.b[i][j]);
+                m.fixed_view_mut::<3, 3>(3 * i, 3 * j)
+                    .copy_from(&self.b[i][j]);
             }
         }
         m
@@ -170,7 +177,13 @@ impl Cov15 {
     }
 
     /// Scalar measurement of one component: `y = x[h][c] + noise`, variance `r`.
-    pub fn update_scalar(&mut self, h: usize, c: usize, y: f64, r: f64) -> Option<[Vector3<f64>; 5]> {
+    pub fn update_scalar(
+        &mut self,
+        h: usize,
+        c: usize,
+        y: f64,
+        r: f64,
+    ) -> Option<[Vector3<f64>; 5]> {
         let s = self.b[h][h][(c, c)] + r;
         if !(s > 0.0 && s.is_finite()) {
             return None;
@@ -221,7 +234,9 @@ mod tests {
         // Deterministic pseudo-random SPD matrix A A^T + I.
         let mut s = seed;
         let mut next = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((s >> 11) as f64 / (1u64 << 53) as f64) - 0.5
         };
         let a = SMatrix::<f64, 15, 15>::from_fn(|_, _| next());
@@ -253,7 +268,8 @@ mod tests {
         let dx = p.update_block(V, &y, &r).unwrap();
         // Textbook: H = [0 I 0 0 0].
         let mut h = SMatrix::<f64, 3, 15>::zeros();
-        h.fixed_view_mut::<3, 3>(0, 3).copy_from(&Matrix3::identity());
+        h.fixed_view_mut::<3, 3>(0, 3)
+            .copy_from(&Matrix3::identity());
         let pd = p0.to_dense();
         let s = h * pd * h.transpose() + r;
         let k = pd * h.transpose() * s.try_inverse().unwrap();

@@ -251,7 +251,11 @@ impl Pipeline {
         self.seq += 1;
         self.detector.on_push(&mut self.delay);
         self.still.on_push(&mut self.delay);
-        while self.delay.front().is_some_and(|p| p.decided && p.still_decided) {
+        while self
+            .delay
+            .front()
+            .is_some_and(|p| p.decided && p.still_decided)
+        {
             if let Some(p) = self.delay.pop_front() {
                 self.process(&p, ev);
             }
@@ -394,7 +398,8 @@ impl Pipeline {
 
         // A rescued (weak) stance where the solution says the foot moves faster than any
         // drift could explain is a mid-air lull, not a footfall.
-        let zupt = s.zupt && !(s.weak && nav.sd.v_n.norm() > self.cfg.filter.weak_stance_max_speed_mps);
+        let zupt =
+            s.zupt && !(s.weak && nav.sd.v_n.norm() > self.cfg.filter.weak_stance_max_speed_mps);
         if zupt {
             let y = -nav.sd.v_n;
             if let Some(dx) = nav.kf.cov.update_block(V, &y, &self.r_zupt) {
@@ -571,11 +576,12 @@ impl Pipeline {
             snap.speed_mps = dist / time;
         }
         // A walker who stopped is not walking at the last stride's speed.
-        if let Some(t0) = nav.last_fall_t {
-            if nav.standstill || self.t_s - t0 > 3.0 * (time / nav.recent.len().max(1) as f64).max(0.5) {
-                snap.speed_mps = 0.0;
-                snap.cadence_spm = 0.0;
-            }
+        if let Some(t0) = nav.last_fall_t
+            && (nav.standstill
+                || self.t_s - t0 > 3.0 * (time / nav.recent.len().max(1) as f64).max(0.5))
+        {
+            snap.speed_mps = 0.0;
+            snap.cadence_spm = 0.0;
         }
         snap.standstill = nav.standstill;
         snap.drift = DriftStatus {

@@ -80,7 +80,9 @@ pub enum NavEvent {
     },
     Footfall(Footfall),
     /// No motion for at least the configured standstill time.
-    StandstillStart { t_s: f64 },
+    StandstillStart {
+        t_s: f64,
+    },
     /// Motion again; the gyro bias was re-estimated during the standstill.
     StandstillEnd {
         t_s: f64,
@@ -88,7 +90,10 @@ pub enum NavEvent {
         gyro_bias_rps: Vector3<f64>,
     },
     /// The time step exceeded the gap threshold; the gap was bridged.
-    Gap { t_s: f64, dt_s: f64 },
+    Gap {
+        t_s: f64,
+        dt_s: f64,
+    },
 }
 
 /// Counters of what the input stream looked like.

@@ -53,9 +53,7 @@ pub struct GaitSample {
 
 impl PlanarGait {
     pub fn duration_s(&self) -> f64 {
-        self.start_still_s
-            + self.strides as f64 * (self.swing_s + self.stance_s)
-            - self.stance_s
+        self.start_still_s + self.strides as f64 * (self.swing_s + self.stance_s) - self.stance_s
             + self.end_still_s
     }
 
@@ -128,7 +126,9 @@ impl PlanarGait {
     /// All samples of the walk at `rate_hz`.
     pub fn samples(&self) -> Vec<GaitSample> {
         let n = (self.duration_s() * self.rate_hz).floor() as usize + 1;
-        (0..n).map(|k| self.sample(k as f64 / self.rate_hz)).collect()
+        (0..n)
+            .map(|k| self.sample(k as f64 / self.rate_hz))
+            .collect()
     }
 
     pub fn imu_samples(&self) -> Vec<ImuSample> {

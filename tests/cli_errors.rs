@@ -1,0 +1,111 @@
+//! Bad input gets a clear message naming the place, and a non-zero exit.
+
+use std::path::Path;
+use std::process::Command;
+
+fn pdr(args: &[&str]) -> (bool, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_pdr"))
+        .args(args)
+        .output()
+        .expect("run pdr");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("pdr-cli-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+const MANIFEST: &str = r#"
+[[recording]]
+name = "walk"
+file = "walk.csv"
+rate_hz = 100.0
+skip_lines = 1
+time = { column = 0, unit = "s" }
+gyro = { columns = [1, 2, 3], unit = "rad/s" }
+accel = { columns = [4, 5, 6], unit = "m/s^2" }
+truth = { kind = "closed-loop" }
+"#;
+
+fn write_walk(dir: &Path, rows: &[String]) {
+    let mut text = String::from("t,gx,gy,gz,ax,ay,az\n");
+    for r in rows {
+        text.push_str(r);
+        text.push('\n');
+    }
+    std::fs::write(dir.join("walk.csv"), text).unwrap();
+    std::fs::write(dir.join("manifest.toml"), MANIFEST).unwrap();
+}
+
+#[test]
+fn unreadable_row_names_file_and_line() {
+    let d = tmp("row");
+    let mut rows: Vec<String> = (0..300)
+        .map(|k| format!("{},0,0,0,0,0,9.8", k as f64 / 100.0))
+        .collect();
+    rows[41] = "0.41,0,zero,0,0,0,9.8".into();
+    write_walk(&d, &rows);
+    let (ok, err) = pdr(&["eval", d.join("manifest.toml").to_str().unwrap()]);
+    assert!(!ok);
+    assert!(err.contains("walk.csv:43"), "{err}");
+}
+
+#[test]
+fn missing_recording_file() {
+    let d = tmp("missing");
+    std::fs::write(d.join("manifest.toml"), MANIFEST).unwrap();
+    let (ok, err) = pdr(&["eval", d.join("manifest.toml").to_str().unwrap()]);
+    assert!(!ok);
+    assert!(err.contains("walk.csv"), "{err}");
+}
+
+#[test]
+fn wrong_unit_is_reported() {
+    let d = tmp("unit");
+    // Gravity written in g while the manifest says m/s^2.
+    let rows: Vec<String> = (0..300)
+        .map(|k| format!("{},0,0,0,0,0,1.0", k as f64 / 100.0))
+        .collect();
+    write_walk(&d, &rows);
+    let (ok, err) = pdr(&["eval", d.join("manifest.toml").to_str().unwrap()]);
+    assert!(!ok);
+    assert!(err.contains("walk.csv") && err.contains("unit"), "{err}");
+}
+
+#[test]
+fn bad_config_key_names_file_and_key() {
+    let d = tmp("cfg");
+    let rows: Vec<String> = (0..300)
+        .map(|k| format!("{},0,0,0,0,0,9.8", k as f64 / 100.0))
+        .collect();
+    write_walk(&d, &rows);
+    std::fs::write(d.join("bad.toml"), "[nav]\ndetektor = \"shoe\"\n").unwrap();
+    let (ok, err) = pdr(&[
+        "eval",
+        d.join("manifest.toml").to_str().unwrap(),
+        "--config",
+        d.join("bad.toml").to_str().unwrap(),
+    ]);
+    assert!(!ok);
+    assert!(
+        err.contains("bad.toml") && err.contains("detektor"),
+        "{err}"
+    );
+}
+
+#[test]
+fn bad_manifest_key() {
+    let d = tmp("manifest");
+    std::fs::write(d.join("manifest.toml"), MANIFEST.replace("rate_hz", "rate")).unwrap();
+    let (ok, err) = pdr(&["eval", d.join("manifest.toml").to_str().unwrap()]);
+    assert!(!ok);
+    assert!(
+        err.contains("manifest.toml") && err.contains("rate"),
+        "{err}"
+    );
+}

@@ -1,0 +1,104 @@
+//! The accuracy bars of the navigation core, measured by `pdr eval` on the real walks
+//! in ../shared/datasets (read in place, never copied into the repo).
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn manifest() -> Option<PathBuf> {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/datasets/manifest.toml");
+    if p.exists() {
+        Some(p)
+    } else if std::env::var_os("CI").is_some() {
+        panic!(
+            "{} is missing: CI must have the shared datasets",
+            p.display()
+        );
+    } else {
+        eprintln!(
+            "skipping: {} not found (clone beside ../shared to run the accuracy bars)",
+            p.display()
+        );
+        None
+    }
+}
+
+fn eval_json(args: &[&str]) -> serde_json::Value {
+    let out = Command::new(env!("CARGO_BIN_EXE_pdr"))
+        .args(args)
+        .output()
+        .expect("run pdr");
+    assert!(
+        out.status.success(),
+        "pdr eval failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).expect("utf-8");
+    // Exactly one JSON object on stdout.
+    assert_eq!(text.trim().lines().count(), 1, "one line of JSON expected");
+    serde_json::from_str(&text).expect("valid JSON")
+}
+
+#[test]
+fn accuracy_bars_on_the_shared_datasets() {
+    let Some(m) = manifest() else { return };
+    let v = eval_json(&["eval", m.to_str().unwrap(), "--json"]);
+    let recs = v["recordings"].as_array().unwrap();
+    assert_eq!(recs.len(), 4);
+    let mut closed = Vec::new();
+    for r in recs {
+        for key in ["name", "samples", "duration_s", "steps", "distance_m"] {
+            assert!(r.get(key).is_some(), "missing {key} in {r}");
+        }
+        let name = r["name"].as_str().unwrap();
+        if let Some(pct) = r.get("return_error_pct") {
+            let pct = pct.as_f64().unwrap();
+            eprintln!("{name}: return error {pct:.3}%");
+            assert!(pct <= 0.5, "{name}: return error {pct}% > 0.5%");
+            assert!(r.get("return_error_m").is_some() && r.get("return_error_3d_m").is_some());
+            closed.push(pct);
+        }
+        if let Some(rmse) = r.get("waypoint_rmse_m") {
+            let rmse = rmse.as_f64().unwrap();
+            let d = r["distance_m"].as_f64().unwrap();
+            let truth = r["truth_path_m"].as_f64().unwrap();
+            let derr = 100.0 * (d - truth).abs() / truth;
+            eprintln!(
+                "{name}: waypoint RMSE {rmse:.3} m, distance {d:.2} of {truth:.2} m ({derr:.2}%)"
+            );
+            assert!(rmse <= 0.5, "{name}: waypoint RMSE {rmse} m > 0.5 m");
+            assert!(derr <= 3.0, "{name}: distance off by {derr}%");
+            for key in ["waypoint_max_m", "final_error_m", "rmse_pct"] {
+                assert!(r.get(key).is_some(), "missing {key}");
+            }
+        }
+    }
+    assert_eq!(closed.len(), 3);
+    let s = &v["summary"];
+    let median = s["closed_loop_median_pct"].as_f64().unwrap();
+    assert!(median <= 0.3, "closed-loop median {median}% > 0.3%");
+    assert!(s["closed_loop_max_pct"].as_f64().unwrap() <= 0.5);
+    assert!(s.get("waypoint_median_rmse_pct").is_some());
+    assert!(s.get("waypoint_max_rmse_pct").is_some());
+    // No distance truth in this manifest: its summary keys are absent.
+    assert!(s.get("distance_median_abs_error_pct").is_none());
+}
+
+#[test]
+fn filter_selects_recordings() {
+    let Some(m) = manifest() else { return };
+    let v = eval_json(&[
+        "eval",
+        m.to_str().unwrap(),
+        "--json",
+        "--filter",
+        "^openshoe",
+    ]);
+    let names: Vec<&str> = v["recordings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["openshoe-loop-36", "openshoe-loop-44"]);
+    assert!(v["summary"].get("waypoint_median_rmse_pct").is_none());
+}
