@@ -178,8 +178,8 @@ pub struct FilterConfig {
     pub zupt_sigma_mps: f64,
     /// 1-sigma of the zero angular-rate pseudo-measurement while standing still, deg/s.
     pub zaru_sigma_deg_s: f64,
-    /// 1-sigma of the heading-hold pseudo-measurement while standing still, deg.
-    pub heading_hold_sigma_deg: f64,
+    /// While standing still, hold the heading at its value when the standstill began.
+    pub heading_hold: bool,
     /// 1-sigma of roll and pitch right after alignment, deg.
     pub initial_tilt_deg: f64,
     /// A rescued stance (see `nav.shoe.rescue_threshold`) is used only while the
@@ -197,7 +197,7 @@ impl Default for FilterConfig {
         Self {
             zupt_sigma_mps: 0.01,
             zaru_sigma_deg_s: 0.5,
-            heading_hold_sigma_deg: 0.05,
+            heading_hold: true,
             initial_tilt_deg: 0.5,
             weak_stance_max_speed_mps: 0.6,
             bias_wander_deg_s_per_sqrt_min: 0.1,
@@ -335,10 +335,6 @@ impl NavConfig {
         )?;
         pos("nav.filter.zupt_sigma_mps", self.filter.zupt_sigma_mps)?;
         pos("nav.filter.zaru_sigma_deg_s", self.filter.zaru_sigma_deg_s)?;
-        pos(
-            "nav.filter.heading_hold_sigma_deg",
-            self.filter.heading_hold_sigma_deg,
-        )?;
         pos("nav.filter.initial_tilt_deg", self.filter.initial_tilt_deg)?;
         pos(
             "nav.filter.weak_stance_max_speed_mps",

@@ -77,7 +77,8 @@ pub struct Pipeline {
     forward_b: Vector3<f64>,
     r_zupt: Matrix3<f64>,
     r_zaru: Matrix3<f64>,
-    r_hold: f64,
+    /// Fraction of the heading drift removed per standstill sample.
+    hold_gain: f64,
     /// Per-sample gyro noise, rad/s (1-sigma per axis).
     noise_w: f64,
     /// |f| of the last standstill rejected for alignment because it was not gravity.
@@ -149,7 +150,6 @@ impl Pipeline {
             noise_w,
             noise_f,
         );
-        let hold = (cfg.filter.heading_hold_sigma_deg * DEG).powi(2);
         Self {
             comp: Compensation::new(&cfg.compensation),
             forward_b: cfg.forward_axis.unit(),
@@ -170,7 +170,7 @@ impl Pipeline {
             stance: false,
             r_zupt: Matrix3::identity() * zupt,
             r_zaru: Matrix3::identity() * zaru,
-            r_hold: hold,
+            hold_gain: if cfg.filter.heading_hold { 1.0 } else { 0.0 },
             noise_w,
             misread_gravity_mps2: None,
             cfg,
@@ -432,11 +432,14 @@ impl Pipeline {
                 if let Some(dx) = nav.kf.cov.update_block(BG, &y, &self.r_zaru) {
                     inject(nav, &dx);
                 }
+                // The foot has not turned since the standstill began: any heading change
+                // of the solution since then is drift, and is taken out. This is a
+                // relative constraint, so it moves the state but not the covariance
+                // (the absolute heading is no better known than when the standstill
+                // began).
                 let yaw = yaw_of(&nav.sd.q_nb, &self.forward_b);
-                let y = wrap_pi(nav.still_yaw_ref - yaw);
-                if let Some(dx) = nav.kf.cov.update_scalar(TH, 2, y, self.r_hold) {
-                    inject(nav, &dx);
-                }
+                let y = wrap_pi(nav.still_yaw_ref - yaw) * self.hold_gain;
+                nav.sd.q_nb = UnitQuaternion::from_scaled_axis(Vector3::z() * y) * nav.sd.q_nb;
                 nav.last_bias_update_t = s.t_s;
             }
         } else {
