@@ -327,3 +327,64 @@ proptest! {
         }
     }
 }
+
+/// Seeded Monte-Carlo consistency: with sensor noise at the configured levels, the
+/// filter's own 1-sigma bounds must cover its actual errors (catches sign errors and
+/// wrong Jacobians, which make a filter confidently wrong).
+#[test]
+fn monte_carlo_errors_inside_the_filter_sigma() {
+    let cfg = NavConfig::default();
+    let gait = PlanarGait {
+        strides: 25,
+        ..PlanarGait::default()
+    };
+    let truth = gait.samples();
+    let end = truth.last().unwrap().position_n;
+    let dt = 1.0 / gait.rate_hz;
+    let deg = std::f64::consts::PI / 180.0;
+    let sw = cfg.imu.gyro_arw_deg_per_sqrt_h * deg / 60.0 / dt.sqrt();
+    let sa = cfg.imu.accel_vrw_mps_per_sqrt_h / 60.0 / dt.sqrt();
+    let runs = 24;
+    let (mut nees_pos, mut nees_head) = (0.0, 0.0);
+    for seed in 0..runs {
+        let mut x: u64 = 0x2545F4914F6CDD1D ^ (seed as u64 + 1).wrapping_mul(0x9E3779B97F4A7C15);
+        let mut uni = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            ((x >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        let mut gauss = || {
+            let (u1, u2) = (uni(), uni());
+            (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        };
+        let bias = Vector3::new(gauss(), gauss(), gauss()) * 0.2 * deg;
+        let imu: Vec<ImuSample> = truth
+            .iter()
+            .map(|g| {
+                let mut s = g.imu;
+                s.gyro_rps += bias + Vector3::new(gauss(), gauss(), gauss()) * sw;
+                s.accel_mps2 += Vector3::new(gauss(), gauss(), gauss()) * sa;
+                s
+            })
+            .collect();
+        let (p, _) = run(&cfg, &imu, gait.rate_hz);
+        let snap = p.snapshot();
+        let e = (snap.position_n - end).xy();
+        let [xx, xy, yy] = snap.drift.position_cov_xy;
+        let det = xx * yy - xy * xy;
+        nees_pos += (yy * e.x * e.x - 2.0 * xy * e.x * e.y + xx * e.y * e.y) / det;
+        let he = snap.heading_rad; // truth heading is 0 along the walk
+        nees_head += (he / snap.drift.heading_sigma_rad).powi(2);
+    }
+    let (np, nh) = (nees_pos / runs as f64, nees_head / runs as f64);
+    eprintln!("mean NEES: position {np:.2} (2 expected), heading {nh:.2} (1 expected)");
+    assert!(
+        np < 6.0,
+        "position errors exceed the filter's covariance: NEES {np}"
+    );
+    assert!(
+        nh < 3.0,
+        "heading errors exceed the filter's sigma: NEES {nh}"
+    );
+}

@@ -400,6 +400,7 @@ impl Pipeline {
         // drift could explain is a mid-air lull, not a footfall.
         let zupt =
             s.zupt && !(s.weak && nav.sd.v_n.norm() > self.cfg.filter.weak_stance_max_speed_mps);
+        self.stance = zupt;
         if zupt {
             let y = -nav.sd.v_n;
             if let Some(dx) = nav.kf.cov.update_block(V, &y, &self.r_zupt) {
