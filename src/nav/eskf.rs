@@ -161,18 +161,7 @@ impl Cov15 {
         let m: [Matrix3<f64>; 5] = std::array::from_fn(|i| self.b[i][h]);
         let k: [Matrix3<f64>; 5] = std::array::from_fn(|i| m[i] * s_inv);
         let dx: [Vector3<f64>; 5] = std::array::from_fn(|i| k[i] * y);
-        for i in 0..5 {
-            for j in i..5 {
-                let d = k[i] * m[j].transpose();
-                self.b[i][j] -= d;
-                if i != j {
-                    self.b[j][i] = self.b[i][j].transpose();
-                }
-            }
-            // Keep the diagonal block exactly symmetric.
-            let bii = self.b[i][i];
-            self.b[i][i] = (bii + bii.transpose()) * 0.5;
-        }
+        self.subtract_gain(&k, &m);
         Some(dx)
     }
 
@@ -191,6 +180,17 @@ impl Cov15 {
         let m: [Vector3<f64>; 5] = std::array::from_fn(|i| self.b[i][h].column(c).into_owned());
         let k: [Vector3<f64>; 5] = std::array::from_fn(|i| m[i] / s);
         let dx: [Vector3<f64>; 5] = std::array::from_fn(|i| k[i] * y);
+        self.subtract_gain(&k, &m);
+        Some(dx)
+    }
+
+    /// The covariance part of an update: `P_ij -= K_i M_j^T` on the upper triangle,
+    /// mirrored, with the diagonal blocks kept exactly symmetric.
+    fn subtract_gain<const C: usize>(
+        &mut self,
+        k: &[SMatrix<f64, 3, C>; 5],
+        m: &[SMatrix<f64, 3, C>; 5],
+    ) {
         for i in 0..5 {
             for j in i..5 {
                 let d = k[i] * m[j].transpose();
@@ -199,8 +199,9 @@ impl Cov15 {
                     self.b[j][i] = self.b[i][j].transpose();
                 }
             }
+            let bii = self.b[i][i];
+            self.b[i][i] = (bii + bii.transpose()) * 0.5;
         }
-        Some(dx)
     }
 }
 
