@@ -77,8 +77,6 @@ pub struct Pipeline {
     forward_b: Vector3<f64>,
     r_zupt: Matrix3<f64>,
     r_zaru: Matrix3<f64>,
-    /// Fraction of the heading drift removed per standstill sample.
-    hold_gain: f64,
     /// Per-sample gyro noise, rad/s (1-sigma per axis).
     noise_w: f64,
     /// |f| of the last standstill rejected for alignment because it was not gravity.
@@ -170,7 +168,6 @@ impl Pipeline {
             stance: false,
             r_zupt: Matrix3::identity() * zupt,
             r_zaru: Matrix3::identity() * zaru,
-            hold_gain: if cfg.filter.heading_hold { 1.0 } else { 0.0 },
             noise_w,
             misread_gravity_mps2: None,
             cfg,
@@ -270,8 +267,6 @@ impl Pipeline {
         while let Some(p) = self.delay.pop_front() {
             self.process(&p, &mut ev);
         }
-        // A walk that ends without a standstill long enough: still report the
-        // last stance position as-is (nothing pending to emit).
         ev
     }
 
@@ -438,9 +433,11 @@ impl Pipeline {
                 // relative constraint, so it moves the state but not the covariance
                 // (the absolute heading is no better known than when the standstill
                 // began).
-                let yaw = yaw_of(&nav.sd.q_nb, &self.forward_b);
-                let y = wrap_pi(nav.still_yaw_ref - yaw) * self.hold_gain;
-                nav.sd.q_nb = UnitQuaternion::from_scaled_axis(Vector3::z() * y) * nav.sd.q_nb;
+                if self.cfg.filter.heading_hold {
+                    let yaw = yaw_of(&nav.sd.q_nb, &self.forward_b);
+                    let y = wrap_pi(nav.still_yaw_ref - yaw);
+                    nav.sd.q_nb = UnitQuaternion::from_scaled_axis(Vector3::z() * y) * nav.sd.q_nb;
+                }
                 nav.last_bias_update_t = s.t_s;
             }
         } else {
