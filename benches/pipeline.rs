@@ -4,7 +4,7 @@
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use nalgebra::Vector3;
 use pdr::nav::{ImuSample, NavConfig, Pipeline};
-use pdr::sim::PlanarGait;
+use pdr::sim::{PlanarGait, Xorshift64};
 
 fn walk() -> Vec<ImuSample> {
     // A 10-minute walk at 400 Hz with a little deterministic sensor noise, so that the
@@ -14,16 +14,10 @@ fn walk() -> Vec<ImuSample> {
         ..PlanarGait::default()
     };
     let mut s = g.imu_samples();
-    let mut x: u64 = 0x9E3779B97F4A7C15;
-    let mut noise = || {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-    };
+    let mut r = Xorshift64::new(1);
     for smp in &mut s {
-        smp.gyro_rps += Vector3::new(noise(), noise(), noise()) * 0.02;
-        smp.accel_mps2 += Vector3::new(noise(), noise(), noise()) * 0.05;
+        smp.gyro_rps += Vector3::new(r.centered(), r.centered(), r.centered()) * 0.02;
+        smp.accel_mps2 += Vector3::new(r.centered(), r.centered(), r.centered()) * 0.05;
     }
     s
 }

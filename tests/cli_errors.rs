@@ -32,6 +32,13 @@ accel = { columns = [4, 5, 6], unit = "m/s^2" }
 truth = { kind = "closed-loop" }
 "#;
 
+/// 3 s of a sensor lying level at 100 Hz, with `az` as its z reading.
+fn rest_rows(az: &str) -> Vec<String> {
+    (0..300)
+        .map(|k| format!("{},0,0,0,0,0,{az}", k as f64 / 100.0))
+        .collect()
+}
+
 fn write_walk(dir: &Path, rows: &[String]) {
     let mut text = String::from("t,gx,gy,gz,ax,ay,az\n");
     for r in rows {
@@ -45,9 +52,7 @@ fn write_walk(dir: &Path, rows: &[String]) {
 #[test]
 fn unreadable_row_names_file_and_line() {
     let d = tmp("row");
-    let mut rows: Vec<String> = (0..300)
-        .map(|k| format!("{},0,0,0,0,0,9.8", k as f64 / 100.0))
-        .collect();
+    let mut rows = rest_rows("9.8");
     rows[41] = "0.41,0,zero,0,0,0,9.8".into();
     write_walk(&d, &rows);
     let (ok, err) = pdr(&["eval", d.join("manifest.toml").to_str().unwrap()]);
@@ -68,9 +73,7 @@ fn missing_recording_file() {
 fn wrong_unit_is_reported() {
     let d = tmp("unit");
     // Gravity written in g while the manifest says m/s^2.
-    let rows: Vec<String> = (0..300)
-        .map(|k| format!("{},0,0,0,0,0,1.0", k as f64 / 100.0))
-        .collect();
+    let rows = rest_rows("1.0");
     write_walk(&d, &rows);
     let (ok, err) = pdr(&["eval", d.join("manifest.toml").to_str().unwrap()]);
     assert!(!ok);
@@ -80,9 +83,7 @@ fn wrong_unit_is_reported() {
 #[test]
 fn bad_config_key_names_file_and_key() {
     let d = tmp("cfg");
-    let rows: Vec<String> = (0..300)
-        .map(|k| format!("{},0,0,0,0,0,9.8", k as f64 / 100.0))
-        .collect();
+    let rows = rest_rows("9.8");
     write_walk(&d, &rows);
     std::fs::write(d.join("bad.toml"), "[nav]\ndetektor = \"shoe\"\n").unwrap();
     let (ok, err) = pdr(&[

@@ -3,7 +3,7 @@
 
 use nalgebra::Vector3;
 use pdr::nav::{DetectorKind, ImuSample, NavConfig, NavEvent, Pipeline};
-use pdr::sim::PlanarGait;
+use pdr::sim::{PlanarGait, Xorshift64};
 use proptest::prelude::*;
 
 fn run(cfg: &NavConfig, samples: &[ImuSample], rate: f64) -> (Pipeline, Vec<NavEvent>) {
@@ -25,18 +25,12 @@ fn footfalls(ev: &[NavEvent]) -> Vec<pdr::nav::Footfall> {
         .collect()
 }
 
-/// Deterministic small noise (xorshift), so tests need no RNG crate.
+/// Deterministic small uniform noise.
 fn noisy(samples: &mut [ImuSample], gyro: f64, accel: f64, seed: u64) {
-    let mut x = seed | 1;
-    let mut u = || {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-    };
+    let mut r = Xorshift64::new(seed);
     for s in samples {
-        s.gyro_rps += Vector3::new(u(), u(), u()) * gyro;
-        s.accel_mps2 += Vector3::new(u(), u(), u()) * accel;
+        s.gyro_rps += Vector3::new(r.centered(), r.centered(), r.centered()) * gyro;
+        s.accel_mps2 += Vector3::new(r.centered(), r.centered(), r.centered()) * accel;
     }
 }
 
@@ -347,17 +341,8 @@ fn monte_carlo_errors_inside_the_filter_sigma() {
     let runs = 24;
     let (mut nees_pos, mut nees_head) = (0.0, 0.0);
     for seed in 0..runs {
-        let mut x: u64 = 0x2545F4914F6CDD1D ^ (seed as u64 + 1).wrapping_mul(0x9E3779B97F4A7C15);
-        let mut uni = || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            ((x >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-        };
-        let mut gauss = || {
-            let (u1, u2) = (uni(), uni());
-            (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-        };
+        let mut r = Xorshift64::new(seed);
+        let mut gauss = || r.gauss();
         let bias = Vector3::new(gauss(), gauss(), gauss()) * 0.2 * deg;
         let imu: Vec<ImuSample> = truth
             .iter()
