@@ -9,7 +9,7 @@ use super::compensation::Compensation;
 use super::config::{DetectorKind, NavConfig};
 use super::detector::{Detector, Prepared, SegmentDetector, ShoeDetector, StillDetector};
 use super::eskf::{BA, BG, Cov15, ErrorStateFilter, P, TH, Transition, V};
-use super::strapdown::Strapdown;
+use super::strapdown::{IntervalFit, Strapdown};
 use super::types::{DriftStatus, Footfall, ImuSample, InputCounters, NavEvent, NavSnapshot};
 
 const DEG: f64 = std::f64::consts::PI / 180.0;
@@ -68,6 +68,8 @@ pub struct Pipeline {
     delay: VecDeque<Prepared>,
     detector: Detector,
     prev: Option<Prepared>,
+    /// The sample before `prev` (for the quadratic strapdown fit).
+    prev2: Option<Prepared>,
     align: AlignAcc,
     still: StillDetector,
     nav: Option<Nav>,
@@ -160,6 +162,7 @@ impl Pipeline {
             delay: VecDeque::with_capacity(detector.lag().max(still.lag()) + 2),
             detector,
             prev: None,
+            prev2: None,
             align: AlignAcc::default(),
             still,
             nav: None,
@@ -284,6 +287,7 @@ impl Pipeline {
         } else {
             self.navigate(s, ev);
         }
+        self.prev2 = self.prev;
         self.prev = Some(*s);
     }
 
@@ -380,7 +384,24 @@ impl Pipeline {
         if dt <= self.cfg.max_bridge_s {
             let w0 = prev.gyro_rps - nav.bg;
             let f0 = prev.accel_mps2 - nav.ba;
-            let f_n = nav.sd.step(&w0, &w1, &f0, &f1, dt);
+            // Quadratic through the sample before when the spacing is regular (a gap
+            // or a jump in dt would make the fit extrapolate), else linear.
+            let fit = match self.prev2 {
+                Some(m) if !s.gap && !prev.gap && prev.dt_s > 0.5 * dt && prev.dt_s < 2.0 * dt => {
+                    IntervalFit::quadratic(
+                        &(m.gyro_rps - nav.bg),
+                        &w0,
+                        &w1,
+                        &(m.accel_mps2 - nav.ba),
+                        &f0,
+                        &f1,
+                        prev.dt_s,
+                        dt,
+                    )
+                }
+                _ => IntervalFit::linear(&w0, &w1, &f0, &f1, dt),
+            };
+            let f_n = nav.sd.step_fit(&fit);
             let c = nav.sd.q_nb.to_rotation_matrix().into_inner();
             nav.kf.predict(&Transition::new(&c, &f_n, dt));
         } else {

@@ -1,7 +1,13 @@
-//! Synthetic walks with exactly known motion.
+//! Synthetic walks with exactly known motion: paths, the foot's motion along them, and
+//! sensor error models, driven by scenario files.
 
 pub mod gait;
+pub mod jet;
 pub mod noise;
+pub mod path;
+pub mod walk;
 
 pub use gait::{GaitSample, PlanarGait};
 pub use noise::Xorshift64;
+pub use path::{Leg, Path};
+pub use walk::{FootMotion, Gait, TruthState, WalkPlan};
