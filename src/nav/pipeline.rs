@@ -620,6 +620,12 @@ impl Pipeline {
 
 /// Feeds an error-state correction back into the nominal state.
 fn inject(nav: &mut Nav, dx: &[Vector3<f64>; 5]) {
+    // While standing still the heading is held against integration drift, not against
+    // the filter: a correction (the re-estimated bias implies a heading error gained
+    // while walking) moves the held heading too.
+    if nav.still_since.is_some() {
+        nav.still_yaw_ref += dx[TH].z;
+    }
     nav.sd.p_n += dx[P];
     nav.sd.v_n += dx[V];
     nav.sd.q_nb = UnitQuaternion::from_scaled_axis(dx[TH]) * nav.sd.q_nb;
