@@ -1,7 +1,10 @@
-//! Sample sources: recordings described by a manifest entry.
+//! Sample sources: recordings described by a manifest entry, and the project's own
+//! recording format.
 
 pub mod import;
 pub mod manifest;
+pub mod recording;
 
 pub use import::{ImportError, ImportStats, Recording, load_recording};
 pub use manifest::{Manifest, ManifestError, RecordingSpec, Truth};
+pub use recording::{RecordingHeader, RecordingWriter, read_recording, write_recording};

@@ -1,0 +1,452 @@
+//! The project's recording format: a CSV file any spreadsheet or script opens, with a
+//! commented header, in SI units. `pdr simulate` writes it, live sessions record it,
+//! and `pdr replay` and `pdr eval` read it.
+//!
+//! ```text
+//! # pdr recording v1
+//! # rate_hz: 200
+//! # sensor: nimu
+//! # source: pdr simulate config/scenarios/demo.toml (seed 1)
+//! t_s,gx_rps,gy_rps,gz_rps,ax_mps2,ay_mps2,az_mps2,mx_ut,my_ut,mz_ut,temp_c
+//! 0.00000,0.000131,-0.000262,0.000000,0.04790,-0.01915,9.80641,24.71,43.29,-43.30,22.00
+//! ```
+//! Time in seconds from the start of the recording, rates in rad/s, specific force in
+//! m/s^2, the field in uT, the temperature in degC; the magnetometer and temperature
+//! columns are present when the sensor has them. Every row ends with a newline, so a
+//! last line without one is a write cut short (a crash): it is dropped on reading.
+//! Values are written to fixed decimals (1e-6 rad/s, 1e-5 m/s^2), far below any foot
+//! IMU's noise; [`round_like_file`] gives the exact values a reader will see.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use super::import::{ImportError, Recording, parse_recording};
+use super::manifest::{AccelUnit, GyroUnit, MagUnit, RecordingSpec, TimeSpec, TimeUnit, VecSpec};
+use crate::nav::ImuSample;
+
+pub const MAGIC: &str = "# pdr recording v1";
+
+const COLUMNS: [&str; 7] = [
+    "t_s", "gx_rps", "gy_rps", "gz_rps", "ax_mps2", "ay_mps2", "az_mps2",
+];
+
+/// What the header says about a recording.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordingHeader {
+    pub rate_hz: f64,
+    pub sensor: String,
+    pub source: String,
+    pub has_mag: bool,
+    pub has_temp: bool,
+    /// Other `# key: value` lines, in order.
+    pub extra: Vec<(String, String)>,
+}
+
+impl RecordingHeader {
+    pub fn new(rate_hz: f64, sensor: &str, source: &str) -> Self {
+        Self {
+            rate_hz,
+            sensor: sensor.into(),
+            source: source.into(),
+            has_mag: false,
+            has_temp: false,
+            extra: Vec::new(),
+        }
+    }
+
+    fn column_line(&self) -> String {
+        let mut c = COLUMNS.join(",");
+        if self.has_mag {
+            c.push_str(",mx_ut,my_ut,mz_ut");
+        }
+        if self.has_temp {
+            c.push_str(",temp_c");
+        }
+        c
+    }
+
+    /// The header text, column line included.
+    pub fn to_text(&self) -> String {
+        let mut s = format!(
+            "{MAGIC}\n# rate_hz: {}\n# sensor: {}\n# source: {}\n",
+            self.rate_hz,
+            one_line(&self.sensor),
+            one_line(&self.source)
+        );
+        for (k, v) in &self.extra {
+            s.push_str(&format!("# {}: {}\n", one_line(k), one_line(v)));
+        }
+        s.push_str(&self.column_line());
+        s.push('\n');
+        s
+    }
+
+    /// Lines before the first sample row.
+    pub fn line_count(&self) -> usize {
+        5 + self.extra.len()
+    }
+
+    /// The manifest entry (shared/datasets schema) that reads this recording.
+    pub fn manifest_entry(&self, name: &str, file: &str) -> String {
+        let mut s = format!(
+            "[[recording]]\nname = {}\nfile = {}\nsource = {}\nsensor = {}\nrate_hz = {}\n\
+             delimiter = \",\"\nskip_lines = {}\ntime = {{ column = 0, unit = \"s\" }}\n\
+             gyro = {{ columns = [1, 2, 3], unit = \"rad/s\" }}\n\
+             accel = {{ columns = [4, 5, 6], unit = \"m/s^2\" }}\n",
+            toml_str(name),
+            toml_str(file),
+            toml_str(&self.source),
+            toml_str(&self.sensor),
+            self.rate_hz,
+            self.line_count()
+        );
+        if self.has_mag {
+            s.push_str("mag = { columns = [7, 8, 9], unit = \"uT\" }\n");
+        }
+        if self.has_temp {
+            s.push_str(&format!(
+                "temperature = {}\n",
+                if self.has_mag { 10 } else { 7 }
+            ));
+        }
+        s
+    }
+
+    fn spec(&self, file: &Path) -> RecordingSpec {
+        let fields = 7 + if self.has_mag { 3 } else { 0 } + usize::from(self.has_temp);
+        RecordingSpec {
+            name: file.display().to_string(),
+            file: file.to_path_buf(),
+            source: Some(self.source.clone()),
+            sensor: Some(self.sensor.clone()),
+            rate_hz: self.rate_hz,
+            delimiter: ",".into(),
+            skip_lines: self.line_count(),
+            min_fields: Some(fields),
+            time: Some(TimeSpec {
+                column: 0,
+                unit: TimeUnit::S,
+            }),
+            gyro: VecSpec {
+                columns: [1, 2, 3],
+                unit: GyroUnit::RadPerS,
+            },
+            accel: VecSpec {
+                columns: [4, 5, 6],
+                unit: AccelUnit::MPerS2,
+            },
+            mag: self.has_mag.then_some(VecSpec {
+                columns: [7, 8, 9],
+                unit: MagUnit::MicroTesla,
+            }),
+            temperature: self.has_temp.then_some(if self.has_mag { 10 } else { 7 }),
+            truth: None,
+        }
+    }
+}
+
+fn one_line(s: &str) -> String {
+    s.replace(['\n', '\r'], " ")
+}
+
+fn toml_str(s: &str) -> String {
+    toml::Value::String(s.to_string()).to_string()
+}
+
+/// One sample as a row (newline included), at the format's fixed precision.
+pub fn format_row(s: &ImuSample, header: &RecordingHeader, out: &mut String) {
+    use std::fmt::Write as _;
+    let g = &s.gyro_rps;
+    let a = &s.accel_mps2;
+    // Writing to a String cannot fail.
+    let _ = write!(
+        out,
+        "{:.5},{:.6},{:.6},{:.6},{:.5},{:.5},{:.5}",
+        s.t_s, g.x, g.y, g.z, a.x, a.y, a.z
+    );
+    if header.has_mag {
+        let m = s.mag_ut.unwrap_or_else(nalgebra::Vector3::zeros);
+        let _ = write!(out, ",{:.2},{:.2},{:.2}", m.x, m.y, m.z);
+    }
+    if header.has_temp {
+        let _ = write!(out, ",{:.2}", s.temp_c.unwrap_or(f64::NAN));
+    }
+    out.push('\n');
+}
+
+/// The sample exactly as a reader of the file will see it.
+pub fn round_like_file(s: &ImuSample, header: &RecordingHeader) -> ImuSample {
+    let r = |v: f64, d: i32| {
+        let k = 10f64.powi(d);
+        // Parse the printed value: identical to what the reader gets.
+        format!("{:.*}", d as usize, v)
+            .parse::<f64>()
+            .unwrap_or((v * k).round() / k)
+    };
+    ImuSample {
+        t_s: r(s.t_s, 5),
+        gyro_rps: s.gyro_rps.map(|v| r(v, 6)),
+        accel_mps2: s.accel_mps2.map(|v| r(v, 5)),
+        mag_ut: if header.has_mag {
+            Some(
+                s.mag_ut
+                    .unwrap_or_else(nalgebra::Vector3::zeros)
+                    .map(|v| r(v, 2)),
+            )
+        } else {
+            None
+        },
+        temp_c: if header.has_temp {
+            s.temp_c.map(|v| r(v, 2))
+        } else {
+            None
+        },
+    }
+}
+
+/// Writes a recording: the header first, then rows. Call [`RecordingWriter::flush`]
+/// to push rows to the file (live sessions do it at least once a second).
+pub struct RecordingWriter<W: Write> {
+    out: W,
+    header: RecordingHeader,
+    line: String,
+    rows: u64,
+}
+
+impl<W: Write> RecordingWriter<W> {
+    pub fn new(mut out: W, header: RecordingHeader) -> std::io::Result<Self> {
+        out.write_all(header.to_text().as_bytes())?;
+        Ok(Self {
+            out,
+            header,
+            line: String::with_capacity(128),
+            rows: 0,
+        })
+    }
+
+    pub fn header(&self) -> &RecordingHeader {
+        &self.header
+    }
+
+    pub fn write(&mut self, s: &ImuSample) -> std::io::Result<()> {
+        self.line.clear();
+        format_row(s, &self.header, &mut self.line);
+        self.rows += 1;
+        self.out.write_all(self.line.as_bytes())
+    }
+
+    pub fn rows(&self) -> u64 {
+        self.rows
+    }
+
+    pub fn flush(&mut self) -> std::io::Result<()> {
+        self.out.flush()
+    }
+
+    pub fn into_inner(self) -> W {
+        self.out
+    }
+}
+
+/// Writes a whole recording to `path` (through a temporary file and a rename, so a
+/// reader never sees half of it).
+pub fn write_recording(
+    path: &Path,
+    header: &RecordingHeader,
+    samples: &[ImuSample],
+) -> std::io::Result<()> {
+    let tmp = tmp_path(path);
+    let file = std::fs::File::create(&tmp)?;
+    let mut w = RecordingWriter::new(std::io::BufWriter::new(file), header.clone())?;
+    for s in samples {
+        w.write(s)?;
+    }
+    let file = w.into_inner().into_inner().map_err(|e| e.into_error())?;
+    file.sync_all()?;
+    std::fs::rename(&tmp, path)
+}
+
+fn tmp_path(path: &Path) -> PathBuf {
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(".tmp");
+    path.with_file_name(name)
+}
+
+/// Whether the text starts like a `pdr` recording.
+pub fn is_pdr_recording(text: &str) -> bool {
+    text.starts_with(MAGIC)
+}
+
+/// Reads a `pdr` recording: its header and samples.
+pub fn read_recording(path: &Path) -> Result<(RecordingHeader, Recording), ImportError> {
+    let bytes = std::fs::read(path).map_err(|source| ImportError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    parse_pdr_recording(&String::from_utf8_lossy(&bytes), path)
+}
+
+/// Parses the text of a `pdr` recording (named `path` in messages).
+pub fn parse_pdr_recording(
+    text: &str,
+    path: &Path,
+) -> Result<(RecordingHeader, Recording), ImportError> {
+    let file_err = |message: String| ImportError::File {
+        path: path.to_path_buf(),
+        message,
+    };
+    if !is_pdr_recording(text) {
+        return Err(file_err(format!(
+            "not a pdr recording (the first line is not {MAGIC:?}); describe other \
+             recordings in a manifest and use `pdr eval`"
+        )));
+    }
+    let mut header = RecordingHeader::new(0.0, "", "");
+    let mut rate = None;
+    let mut columns = None;
+    for (i, line) in text.lines().enumerate().skip(1) {
+        let line = line.trim_end_matches('\r');
+        if let Some(meta) = line.strip_prefix('#') {
+            let Some((k, v)) = meta.split_once(':') else {
+                continue;
+            };
+            let (k, v) = (k.trim(), v.trim());
+            match k {
+                "rate_hz" => {
+                    rate = Some(v.parse::<f64>().ok().filter(|r| *r > 0.0).ok_or_else(|| {
+                        ImportError::Row {
+                            path: path.to_path_buf(),
+                            line: i + 1,
+                            message: format!("rate_hz {v:?} is not a positive number"),
+                        }
+                    })?)
+                }
+                "sensor" => header.sensor = v.into(),
+                "source" => header.source = v.into(),
+                _ => header.extra.push((k.into(), v.into())),
+            }
+        } else {
+            columns = Some((i, line.to_string()));
+            break;
+        }
+    }
+    let (col_line, cols) =
+        columns.ok_or_else(|| file_err("the header has no column line".into()))?;
+    header.rate_hz = rate.ok_or_else(|| file_err("the header has no rate_hz line".into()))?;
+    let names: Vec<&str> = cols.split(',').map(str::trim).collect();
+    let base = COLUMNS.to_vec();
+    let with_mag = [&base[..], &["mx_ut", "my_ut", "mz_ut"]].concat();
+    header.has_mag = names.len() >= 10 && names[..10] == with_mag[..];
+    header.has_temp = names.last() == Some(&"temp_c");
+    let expected = 7 + if header.has_mag { 3 } else { 0 } + usize::from(header.has_temp);
+    if names.len() != expected || names[..7] != base[..] {
+        return Err(ImportError::Row {
+            path: path.to_path_buf(),
+            line: col_line + 1,
+            message: format!(
+                "unexpected columns {cols:?}; a pdr recording has {}[,mx_ut,my_ut,mz_ut][,temp_c]",
+                base.join(",")
+            ),
+        });
+    }
+    // A last line without its newline was cut mid-write: drop it.
+    let body = if text.ends_with('\n') {
+        text
+    } else {
+        text.rfind('\n').map_or("", |i| &text[..=i])
+    };
+    let mut rec = parse_recording(&header.spec(path), body, path)?;
+    if body.len() < text.len() {
+        rec.stats.truncated += 1;
+    }
+    Ok((header, rec))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+
+    fn sample(t: f64) -> ImuSample {
+        ImuSample {
+            t_s: t,
+            gyro_rps: Vector3::new(0.1234567, -2.0, 1e-7),
+            accel_mps2: Vector3::new(0.5, -0.25, 9.80665),
+            mag_ut: Some(Vector3::new(20.0, -3.333, 40.0)),
+            temp_c: Some(24.5),
+        }
+    }
+
+    fn header() -> RecordingHeader {
+        RecordingHeader {
+            has_mag: true,
+            has_temp: true,
+            extra: vec![("started".into(), "2026-12-14T12:00:00Z".into())],
+            ..RecordingHeader::new(200.0, "nimu", "test")
+        }
+    }
+
+    #[test]
+    fn write_then_read_gives_the_rounded_samples() {
+        let h = header();
+        let mut w = RecordingWriter::new(Vec::new(), h.clone()).unwrap();
+        for k in 0..10 {
+            w.write(&sample(k as f64 * 0.005)).unwrap();
+        }
+        let text = String::from_utf8(w.into_inner()).unwrap();
+        let (h2, rec) = parse_pdr_recording(&text, Path::new("r.csv")).unwrap();
+        assert_eq!(h2, h);
+        assert_eq!(rec.samples.len(), 10);
+        for (k, s) in rec.samples.iter().enumerate() {
+            assert_eq!(*s, round_like_file(&sample(k as f64 * 0.005), &h));
+        }
+    }
+
+    #[test]
+    fn a_cut_last_line_is_dropped_and_counted() {
+        let h = header();
+        let mut w = RecordingWriter::new(Vec::new(), h).unwrap();
+        for k in 0..5 {
+            w.write(&sample(k as f64)).unwrap();
+        }
+        let mut text = String::from_utf8(w.into_inner()).unwrap();
+        // Cut in the middle of the last row's last number: still a number, but wrong.
+        text.truncate(text.len() - 3);
+        let (_, rec) = parse_pdr_recording(&text, Path::new("r.csv")).unwrap();
+        assert_eq!(rec.samples.len(), 4);
+        assert_eq!(rec.stats.truncated, 1);
+    }
+
+    #[test]
+    fn bad_headers_name_the_problem() {
+        let e = parse_pdr_recording("t,x\n1,2\n", Path::new("a.csv")).unwrap_err();
+        assert!(e.to_string().contains("a.csv") && e.to_string().contains("not a pdr"));
+        let e = parse_pdr_recording(&format!("{MAGIC}\n# rate_hz: fast\n"), Path::new("b.csv"))
+            .unwrap_err();
+        assert!(e.to_string().contains("b.csv:2"), "{e}");
+        let e = parse_pdr_recording(
+            &format!("{MAGIC}\n# rate_hz: 100\nt_s,gx,gy\n"),
+            Path::new("c.csv"),
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("c.csv:3"), "{e}");
+    }
+
+    #[test]
+    fn manifest_entry_reads_the_same_samples() {
+        let h = header();
+        let dir = std::env::temp_dir().join(format!("pdr-rec-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let samples: Vec<_> = (0..20).map(|k| sample(k as f64 * 0.005)).collect();
+        write_recording(&dir.join("walk.csv"), &h, &samples).unwrap();
+        let m = crate::imu::Manifest::parse(
+            &h.manifest_entry("w", "walk.csv"),
+            &dir.join("manifest.toml"),
+        )
+        .unwrap();
+        let rec = crate::imu::load_recording(&m.recordings[0], &dir).unwrap();
+        let (_, direct) = read_recording(&dir.join("walk.csv")).unwrap();
+        assert_eq!(rec.samples, direct.samples);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
