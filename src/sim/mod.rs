@@ -4,10 +4,16 @@
 pub mod gait;
 pub mod jet;
 pub mod noise;
+pub mod output;
+pub mod paper;
 pub mod path;
+pub mod scenario;
+pub mod sensor;
 pub mod walk;
 
 pub use gait::{GaitSample, PlanarGait};
 pub use noise::Xorshift64;
 pub use path::{Leg, Path};
+pub use scenario::{Scenario, ScenarioError, SimWalk};
+pub use sensor::{SensorModel, SensorProfile};
 pub use walk::{FootMotion, Gait, TruthState, WalkPlan};

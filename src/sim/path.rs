@@ -20,6 +20,8 @@ pub enum Leg {
         turn_rad: f64,
         rise_m: f64,
     },
+    /// The walker stands still here for a while (a door, a crossing).
+    Stand { duration_s: f64 },
 }
 
 impl Leg {
@@ -45,12 +47,14 @@ impl Leg {
             Leg::Arc {
                 radius_m, turn_rad, ..
             } => radius_m * turn_rad.abs(),
+            Leg::Stand { .. } => 0.0,
         }
     }
 
     pub fn rise_m(&self) -> f64 {
         match *self {
             Leg::Straight { rise_m, .. } | Leg::Arc { rise_m, .. } => rise_m,
+            Leg::Stand { .. } => 0.0,
         }
     }
 
@@ -148,11 +152,15 @@ impl Path {
     /// The legs, then a left U-turn of `turn_radius_m`, the same walk back on a track
     /// 2 x `turn_radius_m` to the side, and a U-turn onto the start. Left turns of the
     /// outward walk need radii over 2 x `turn_radius_m` (they are inside on the way back).
+    /// Stands happen on the way out only.
     pub fn there_and_back(legs: &[Leg], turn_radius_m: f64) -> Result<Self, String> {
         let d = 2.0 * turn_radius_m;
         let mut all = legs.to_vec();
         all.push(Leg::arc(turn_radius_m, 180.0));
         for leg in legs.iter().rev() {
+            if let Leg::Stand { .. } = leg {
+                continue;
+            }
             all.push(match *leg {
                 Leg::Straight {
                     length_m,
@@ -181,6 +189,7 @@ impl Path {
                         rise_m: -rise_m,
                     }
                 }
+                Leg::Stand { .. } => continue,
             });
         }
         all.push(Leg::arc(turn_radius_m, 180.0));
@@ -231,6 +240,7 @@ fn point_on(leg: &Leg, at: &PathPoint, s: f64) -> PathPoint {
     };
     let psi = at.heading_rad;
     match *leg {
+        Leg::Stand { .. } => *at,
         Leg::Straight { .. } => PathPoint {
             position: at.position + Vector3::new(s * psi.cos(), s * psi.sin(), dz),
             heading_rad: psi,

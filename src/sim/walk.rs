@@ -153,8 +153,17 @@ impl FootMotion {
         };
         // Footprints of one loop (the start excluded), each leg in equal strides.
         let path = &plan.path;
-        let mut loop_points = Vec::new();
+        let mut start_stand = 0.0;
+        // (footprint, standing time after it).
+        let mut loop_points: Vec<(PathPoint, f64)> = Vec::new();
         for (i, leg) in path.legs().iter().enumerate() {
+            if let Leg::Stand { duration_s } = leg {
+                match loop_points.last_mut() {
+                    Some(last) => last.1 += duration_s,
+                    None => start_stand += duration_s,
+                }
+                continue;
+            }
             let len = leg.length_m();
             if len < 1e-9 {
                 continue;
@@ -167,12 +176,12 @@ impl FootMotion {
             };
             let n = ((len / per).round() as usize).max(1);
             for k in 1..=n {
-                loop_points.push(path.point(i, len * k as f64 / n as f64));
+                loop_points.push((path.point(i, len * k as f64 / n as f64), 0.0));
             }
         }
         let start = foot(&path.start(), false, rng);
         let mut strides = Vec::new();
-        let mut t = plan.start_still_s;
+        let mut t = plan.start_still_s + start_stand;
         let mut at = start;
         let period = gait.stride_period_s();
         let closed = path.is_closed();
@@ -185,7 +194,7 @@ impl FootMotion {
             };
             let last = loop_points.len().saturating_sub(1);
             let mut prev_pt = path.start();
-            for (k, pt) in loop_points.iter().enumerate() {
+            for (k, (pt, stand_s)) in loop_points.iter().enumerate() {
                 let shifted = PathPoint {
                     position: pt.position + offset,
                     heading_rad: pt.heading_rad + turn,
@@ -208,7 +217,7 @@ impl FootMotion {
                     roll_rad: gait.swing_roll_deg.to_radians() * amp,
                     clearance_m: gait.clearance_m + (to.position.z - at.position.z).abs(),
                 });
-                t += tp;
+                t += tp + stand_s;
                 at = to;
             }
             // The last stance merges into the standstill after the loop.

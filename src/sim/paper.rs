@@ -1,0 +1,271 @@
+//! The seed paper's experiments, regenerated: closed-loop rectangle walks at two
+//! speeds in both directions (Tables 2-5) and the long walk (Table 6), each a scenario
+//! file run with several seeds through the real pipeline.
+
+use std::path::Path as FsPath;
+
+use serde::Serialize;
+
+use super::scenario::{Scenario, ScenarioError, SimWalk};
+use super::sensor::SensorProfile;
+use crate::eval::run_walk;
+use crate::nav::NavConfig;
+
+/// One table of the paper: a scenario run with seeds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TableDef {
+    pub name: &'static str,
+    pub title: &'static str,
+    /// The scenario file, as committed (path for messages, and its text).
+    pub file: &'static str,
+    pub text: &'static str,
+    pub seeds: &'static [u64],
+    /// The paper's average E_r for this table, %.
+    pub paper_average_e_r_pct: f64,
+}
+
+const SEEDS: &[u64] = &[1, 2, 3, 4, 5];
+
+/// The paper's tables, with the scenario files in `config/scenarios/`.
+pub const TABLES: [TableDef; 5] = [
+    TableDef {
+        name: "table-2",
+        title: "Table 2: clockwise rectangle walks at 1.0 m/s",
+        file: "config/scenarios/paper-rect-cw-1.0.toml",
+        text: include_str!("../../config/scenarios/paper-rect-cw-1.0.toml"),
+        seeds: SEEDS,
+        paper_average_e_r_pct: 0.74,
+    },
+    TableDef {
+        name: "table-3",
+        title: "Table 3: counter-clockwise rectangle walks at 1.0 m/s",
+        file: "config/scenarios/paper-rect-ccw-1.0.toml",
+        text: include_str!("../../config/scenarios/paper-rect-ccw-1.0.toml"),
+        seeds: SEEDS,
+        paper_average_e_r_pct: 0.35,
+    },
+    TableDef {
+        name: "table-4",
+        title: "Table 4: clockwise rectangle walks at 1.8 m/s",
+        file: "config/scenarios/paper-rect-cw-1.8.toml",
+        text: include_str!("../../config/scenarios/paper-rect-cw-1.8.toml"),
+        seeds: SEEDS,
+        paper_average_e_r_pct: 0.56,
+    },
+    TableDef {
+        name: "table-5",
+        title: "Table 5: counter-clockwise rectangle walks at 1.8 m/s",
+        file: "config/scenarios/paper-rect-ccw-1.8.toml",
+        text: include_str!("../../config/scenarios/paper-rect-ccw-1.8.toml"),
+        seeds: SEEDS,
+        paper_average_e_r_pct: 1.22,
+    },
+    TableDef {
+        name: "table-6",
+        title: "Table 6: long walks, building to street and back with a 2 m slope",
+        file: "config/scenarios/paper-long-walk.toml",
+        text: include_str!("../../config/scenarios/paper-long-walk.toml"),
+        seeds: SEEDS,
+        paper_average_e_r_pct: 4.9,
+    },
+];
+
+/// One walk's row in the paper's layout.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct WalkRow {
+    pub seed: u64,
+    /// Return error along x and y (the walk's start frame), m.
+    pub x_e_m: f64,
+    pub y_e_m: f64,
+    /// Distance walked (odometer), m.
+    pub d_m: f64,
+    /// Absolute return error, m.
+    pub e_a_m: f64,
+    /// Relative return error, % of d.
+    pub e_r_pct: f64,
+    /// Steps counted and true strides.
+    pub steps: u64,
+    pub true_steps: usize,
+    pub true_path_m: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TableResult {
+    pub name: String,
+    pub title: String,
+    pub scenario: String,
+    pub sensor: String,
+    pub walks: Vec<WalkRow>,
+    pub average_e_r_pct: f64,
+    pub average_e_a_m: f64,
+    pub paper_average_e_r_pct: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PaperReport {
+    pub tables: Vec<TableResult>,
+}
+
+/// Tells the filter the simulated unit's datasheet noise (what a user does for their
+/// IMU, see `[nav.imu]`).
+pub fn nav_config_for(profile: &SensorProfile, base: &NavConfig) -> NavConfig {
+    let mut cfg = base.clone();
+    let g = &profile.gyro;
+    let a = &profile.accel;
+    // An ideal sensor still gets a small floor: the filter needs some process noise.
+    cfg.imu.gyro_arw_deg_per_sqrt_h = g.arw_deg_per_sqrt_h.max(0.05);
+    cfg.imu.accel_vrw_mps_per_sqrt_h = a.vrw_mps_per_sqrt_h.max(0.01);
+    cfg.imu.gyro_bias_instability_deg_per_h = g.bias_instability_deg_per_h.max(0.1);
+    cfg.imu.accel_bias_instability_mg = a.bias_instability_mg.max(0.01);
+    cfg.imu.initial_accel_bias_mg = a.turn_on_bias_mg.max(0.1);
+    cfg
+}
+
+/// Scores one simulated closed-loop walk.
+pub fn score_walk(walk: &SimWalk, cfg: &NavConfig) -> WalkRow {
+    let nav = nav_config_for(&walk.scenario.sensor, cfg);
+    let r = run_walk(&walk.samples, &nav, walk.scenario.rate_hz);
+    let start = r
+        .track
+        .first()
+        .map_or(nalgebra::Vector3::zeros(), |(_, p)| *p);
+    let e = r.final_state.position_n - start;
+    let d = r.final_state.distance_m;
+    let e_a = e.xy().norm();
+    WalkRow {
+        seed: walk.seed,
+        x_e_m: e.x,
+        y_e_m: e.y,
+        d_m: d,
+        e_a_m: e_a,
+        e_r_pct: if d > 0.0 { 100.0 * e_a / d } else { f64::NAN },
+        steps: r.final_state.steps,
+        true_steps: walk.motion.strides().len(),
+        true_path_m: walk.motion.path_length_m(),
+    }
+}
+
+/// Runs jobs on all cores, results in job order.
+fn parallel_map<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(items.len().max(1));
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut out: Vec<(usize, R)> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..threads)
+            .map(|_| {
+                s.spawn(|| {
+                    let mut mine = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        let Some(item) = items.get(i) else { break };
+                        mine.push((i, f(item)));
+                    }
+                    mine
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().unwrap_or_default())
+            .collect()
+    });
+    out.sort_by_key(|(i, _)| *i);
+    out.into_iter().map(|(_, r)| r).collect()
+}
+
+/// Runs the tables. `sensor` replaces every scenario's sensor profile (the seed paper
+/// also ran the SiIMU01).
+pub fn run_paper(
+    tables: &[TableDef],
+    cfg: &NavConfig,
+    sensor: Option<&SensorProfile>,
+) -> Result<PaperReport, ScenarioError> {
+    let mut scenarios = Vec::with_capacity(tables.len());
+    for t in tables {
+        let mut s = Scenario::parse(t.text, FsPath::new(t.file))?;
+        if let Some(p) = sensor {
+            s.sensor = p.clone();
+        }
+        scenarios.push(s);
+    }
+    let jobs: Vec<(usize, u64)> = tables
+        .iter()
+        .enumerate()
+        .flat_map(|(i, t)| t.seeds.iter().map(move |&seed| (i, seed)))
+        .collect();
+    let rows = parallel_map(&jobs, |&(i, seed)| {
+        score_walk(&scenarios[i].simulate(Some(seed)), cfg)
+    });
+    let mut out = Vec::with_capacity(tables.len());
+    for (i, t) in tables.iter().enumerate() {
+        let walks: Vec<WalkRow> = jobs
+            .iter()
+            .zip(&rows)
+            .filter(|((ti, _), _)| *ti == i)
+            .map(|(_, r)| *r)
+            .collect();
+        let n = walks.len().max(1) as f64;
+        out.push(TableResult {
+            name: t.name.into(),
+            title: t.title.into(),
+            scenario: t.file.into(),
+            sensor: scenarios[i].sensor.name.clone(),
+            average_e_r_pct: walks.iter().map(|w| w.e_r_pct).sum::<f64>() / n,
+            average_e_a_m: walks.iter().map(|w| w.e_a_m).sum::<f64>() / n,
+            walks,
+            paper_average_e_r_pct: t.paper_average_e_r_pct,
+        });
+    }
+    Ok(PaperReport { tables: out })
+}
+
+/// The tables in the seed's layout.
+pub fn format_paper(rep: &PaperReport) -> String {
+    let mut s = String::new();
+    for t in &rep.tables {
+        s.push_str(&format!("{} ({}, {})\n", t.title, t.sensor, t.scenario));
+        s.push_str("  walk    X_e [m]   Y_e [m]     D [m]   E_a [m]   E_r [%]   steps (true)\n");
+        for (k, w) in t.walks.iter().enumerate() {
+            s.push_str(&format!(
+                "  {:>4}  {:>9.2} {:>9.2} {:>9.1} {:>9.2} {:>9.2}   {} ({})\n",
+                k + 1,
+                w.x_e_m,
+                w.y_e_m,
+                w.d_m,
+                w.e_a_m,
+                w.e_r_pct,
+                w.steps,
+                w.true_steps
+            ));
+        }
+        s.push_str(&format!(
+            "  average                                {:>9.2} {:>9.2}   (paper: {:.2} %)\n\n",
+            t.average_e_a_m, t.average_e_r_pct, t.paper_average_e_r_pct
+        ));
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_table_scenario_parses() {
+        for t in &TABLES {
+            let s = Scenario::parse(t.text, FsPath::new(t.file)).unwrap();
+            assert!(s.path.is_closed(), "{}", t.file);
+            assert_eq!(s.sensor.name, "nimu");
+        }
+    }
+
+    #[test]
+    fn parallel_map_keeps_order() {
+        let v: Vec<u64> = (0..50).collect();
+        assert_eq!(
+            parallel_map(&v, |x| x * 2),
+            v.iter().map(|x| x * 2).collect::<Vec<_>>()
+        );
+    }
+}

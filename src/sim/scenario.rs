@@ -1,0 +1,663 @@
+//! Scenario files (TOML): what a simulated walk is. Every key is checked; an unknown
+//! or bad key is an error naming the file and the key. See `config/scenarios/`.
+
+use std::path::{Path as FsPath, PathBuf};
+
+use nalgebra::{Rotation3, Vector3};
+use serde::Deserialize;
+use thiserror::Error;
+
+use super::noise::Xorshift64;
+use super::path::{Leg, Path};
+use super::sensor::{PROFILE_NAMES, SensorModel, SensorProfile};
+use super::walk::{FootMotion, Gait, WalkPlan};
+use crate::nav::ImuSample;
+
+#[derive(Debug, Error)]
+pub enum ScenarioError {
+    #[error("{path}: cannot read the scenario: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("{path}: key `{key}` {message}")]
+    Invalid {
+        path: PathBuf,
+        key: String,
+        message: String,
+    },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Direction {
+    Ccw,
+    Cw,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Shape {
+    Rectangle,
+    Line,
+    OutAndBack,
+    FigureEight,
+    Legs,
+}
+
+/// One leg of a custom path: `{ straight_m = 40 }`, `{ straight_m = 12, rise_m = 2 }`,
+/// `{ straight_m = 4, rise_m = 2.5, stairs = true }`, `{ turn_deg = 90, radius_m = 2 }`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LegSpec {
+    pub straight_m: Option<f64>,
+    pub turn_deg: Option<f64>,
+    pub radius_m: Option<f64>,
+    pub rise_m: Option<f64>,
+    pub stairs: Option<bool>,
+    pub tread_m: Option<f64>,
+    /// `{ stand_s = 30 }`: stand still here (on the way out only, for there-and-back).
+    pub stand_s: Option<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PathSpec {
+    pub shape: Shape,
+    pub width_m: Option<f64>,
+    pub height_m: Option<f64>,
+    pub corner_radius_m: Option<f64>,
+    pub length_m: Option<f64>,
+    pub rise_m: Option<f64>,
+    pub stairs: Option<bool>,
+    pub tread_m: Option<f64>,
+    pub turn_radius_m: Option<f64>,
+    pub radius_m: Option<f64>,
+    pub legs: Option<Vec<LegSpec>>,
+    /// For `legs`: walk them, turn round, and walk them back to the start.
+    pub there_and_back: Option<bool>,
+}
+
+/// Optional changes to the gait a speed implies (see [`Gait::for_speed`]).
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GaitSpec {
+    pub stance_fraction: Option<f64>,
+    pub clearance_m: Option<f64>,
+    pub toe_off_pitch_deg: Option<f64>,
+    pub heel_strike_pitch_deg: Option<f64>,
+    pub swing_roll_deg: Option<f64>,
+    pub toe_out_deg: Option<f64>,
+    pub foot_offset_m: Option<f64>,
+    pub timing_jitter: Option<f64>,
+    pub placement_jitter_m: Option<f64>,
+    pub heading_jitter_deg: Option<f64>,
+}
+
+/// How the sensor sits on the boot (sensor to boot, Z-Y-X Euler angles, deg).
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MountingSpec {
+    pub roll_deg: f64,
+    pub pitch_deg: f64,
+    pub yaw_deg: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScenarioFile {
+    name: Option<String>,
+    description: Option<String>,
+    seed: Option<u64>,
+    rate_hz: Option<f64>,
+    direction: Option<Direction>,
+    loops: Option<usize>,
+    speed_mps: Option<f64>,
+    cadence_spm: Option<f64>,
+    start_still_s: Option<f64>,
+    loop_still_s: Option<f64>,
+    path: PathSpec,
+    #[serde(default)]
+    gait: GaitSpec,
+    #[serde(default)]
+    mounting: MountingSpec,
+    sensor: Option<toml::Table>,
+}
+
+/// A validated scenario.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    pub name: String,
+    pub description: String,
+    pub source: PathBuf,
+    pub seed: u64,
+    pub rate_hz: f64,
+    pub direction: Direction,
+    pub loops: usize,
+    pub start_still_s: f64,
+    pub loop_still_s: f64,
+    pub path: Path,
+    pub gait: Gait,
+    pub mounting: MountingSpec,
+    pub sensor: SensorProfile,
+}
+
+/// A simulated walk: the sensor's samples and the truth they came from.
+#[derive(Debug, Clone)]
+pub struct SimWalk {
+    pub scenario: Scenario,
+    pub seed: u64,
+    pub motion: FootMotion,
+    pub samples: Vec<ImuSample>,
+    pub saturated_samples: u64,
+    /// The path ends where it starts.
+    pub closed: bool,
+}
+
+impl SimWalk {
+    /// Footprints (time, x, y, z) in the walk's frame, the start included.
+    pub fn footprints(&self) -> Vec<(f64, Vector3<f64>)> {
+        self.motion.footprints()
+    }
+}
+
+fn invalid(path: &FsPath, key: &str, message: impl Into<String>) -> ScenarioError {
+    ScenarioError::Invalid {
+        path: path.to_path_buf(),
+        key: key.into(),
+        message: message.into(),
+    }
+}
+
+fn positive(path: &FsPath, key: &str, v: f64) -> Result<f64, ScenarioError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(invalid(
+            path,
+            key,
+            format!("must be a positive number, got {v}"),
+        ))
+    }
+}
+
+fn nonneg(path: &FsPath, key: &str, v: f64) -> Result<f64, ScenarioError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(invalid(
+            path,
+            key,
+            format!("must be a number >= 0, got {v}"),
+        ))
+    }
+}
+
+/// Merges `over` into `base` (tables recursively, other values replaced).
+fn merge(base: &mut toml::Table, over: &toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            _ => {
+                base.insert(k.clone(), v.clone());
+            }
+        }
+    }
+}
+
+fn build_sensor(
+    path: &FsPath,
+    table: Option<&toml::Table>,
+) -> Result<SensorProfile, ScenarioError> {
+    let Some(t) = table else {
+        return Ok(SensorProfile::ideal());
+    };
+    let name = match t.get("profile") {
+        None => "ideal".to_string(),
+        Some(toml::Value::String(s)) => s.clone(),
+        Some(_) => return Err(invalid(path, "sensor.profile", "must be a string")),
+    };
+    let base = SensorProfile::by_name(&name).ok_or_else(|| {
+        invalid(
+            path,
+            "sensor.profile",
+            format!("{name:?} is not one of {}", PROFILE_NAMES.join(", ")),
+        )
+    })?;
+    let mut over = t.clone();
+    over.remove("profile");
+    if over.contains_key("name") {
+        return Err(invalid(
+            path,
+            "sensor.name",
+            "is not a key (use sensor.profile)",
+        ));
+    }
+    let mut merged = toml::Table::try_from(&base).map_err(|e| ScenarioError::Parse {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    merge(&mut merged, &over);
+    let profile: SensorProfile =
+        toml::Value::Table(merged)
+            .try_into()
+            .map_err(|e: toml::de::Error| ScenarioError::Parse {
+                path: path.to_path_buf(),
+                message: format!("in [sensor]: {}", e.message()),
+            })?;
+    profile
+        .validate()
+        .map_err(|(k, m)| invalid(path, &format!("sensor.{k}"), m))?;
+    Ok(profile)
+}
+
+fn build_path(file: &FsPath, p: &PathSpec, dir: Direction) -> Result<Path, ScenarioError> {
+    let allowed: &[&str] = match p.shape {
+        Shape::Rectangle => &["width_m", "height_m", "corner_radius_m"],
+        Shape::Line => &["length_m", "rise_m", "stairs", "tread_m"],
+        Shape::OutAndBack => &["length_m", "rise_m", "turn_radius_m"],
+        Shape::FigureEight => &["radius_m"],
+        Shape::Legs => &["legs", "there_and_back", "turn_radius_m"],
+    };
+    let present = [
+        ("width_m", p.width_m.is_some()),
+        ("height_m", p.height_m.is_some()),
+        ("corner_radius_m", p.corner_radius_m.is_some()),
+        ("length_m", p.length_m.is_some()),
+        ("rise_m", p.rise_m.is_some()),
+        ("stairs", p.stairs.is_some()),
+        ("tread_m", p.tread_m.is_some()),
+        ("turn_radius_m", p.turn_radius_m.is_some()),
+        ("radius_m", p.radius_m.is_some()),
+        ("legs", p.legs.is_some()),
+        ("there_and_back", p.there_and_back.is_some()),
+    ];
+    for (k, here) in present {
+        if here && !allowed.contains(&k) {
+            return Err(invalid(
+                file,
+                &format!("path.{k}"),
+                format!(
+                    "is not used by shape {:?} (it takes {})",
+                    p.shape,
+                    allowed.join(", ")
+                ),
+            ));
+        }
+    }
+    let need = |k: &str, v: Option<f64>| {
+        v.ok_or_else(|| invalid(file, &format!("path.{k}"), "is required for this shape"))
+            .and_then(|v| positive(file, &format!("path.{k}"), v))
+    };
+    let path = match p.shape {
+        Shape::Rectangle => {
+            let (w, h) = (need("width_m", p.width_m)?, need("height_m", p.height_m)?);
+            let r = nonneg(
+                file,
+                "path.corner_radius_m",
+                p.corner_radius_m.unwrap_or(1.0),
+            )?;
+            if 2.0 * r > w.min(h) {
+                return Err(invalid(
+                    file,
+                    "path.corner_radius_m",
+                    "must be at most half the shorter side",
+                ));
+            }
+            Path::rectangle(w, h, r)
+        }
+        Shape::Line => {
+            let len = need("length_m", p.length_m)?;
+            let rise = p.rise_m.unwrap_or(0.0);
+            let tread_m = if p.stairs.unwrap_or(false) {
+                Some(positive(file, "path.tread_m", p.tread_m.unwrap_or(0.28))?)
+            } else {
+                None
+            };
+            Path::from_legs(vec![Leg::Straight {
+                length_m: len,
+                rise_m: rise,
+                tread_m,
+            }])
+        }
+        Shape::OutAndBack => Path::out_and_back(
+            need("length_m", p.length_m)?,
+            p.rise_m.unwrap_or(0.0),
+            positive(file, "path.turn_radius_m", p.turn_radius_m.unwrap_or(0.5))?,
+        ),
+        Shape::FigureEight => Path::figure_eight(need("radius_m", p.radius_m)?),
+        Shape::Legs => {
+            let specs = p
+                .legs
+                .as_ref()
+                .filter(|l| !l.is_empty())
+                .ok_or_else(|| invalid(file, "path.legs", "needs at least one leg"))?;
+            let mut legs = Vec::with_capacity(specs.len());
+            for (i, l) in specs.iter().enumerate() {
+                let key = |k: &str| format!("path.legs[{i}].{k}");
+                let leg = match (l.straight_m, l.turn_deg) {
+                    (None, None) if l.stand_s.is_some() => {
+                        if l.radius_m.is_some() || l.rise_m.is_some() || l.stairs.is_some() {
+                            return Err(invalid(
+                                file,
+                                &format!("path.legs[{i}]"),
+                                "a stand takes only stand_s",
+                            ));
+                        }
+                        Leg::Stand {
+                            duration_s: positive(file, &key("stand_s"), l.stand_s.unwrap_or(0.0))?,
+                        }
+                    }
+                    _ if l.stand_s.is_some() => {
+                        return Err(invalid(file, &key("stand_s"), "is a leg of its own"));
+                    }
+                    (Some(len), None) => {
+                        if l.radius_m.is_some() {
+                            return Err(invalid(file, &key("radius_m"), "is for turns only"));
+                        }
+                        Leg::Straight {
+                            length_m: positive(file, &key("straight_m"), len)?,
+                            rise_m: l.rise_m.unwrap_or(0.0),
+                            tread_m: if l.stairs.unwrap_or(false) {
+                                Some(positive(file, &key("tread_m"), l.tread_m.unwrap_or(0.28))?)
+                            } else {
+                                None
+                            },
+                        }
+                    }
+                    (None, Some(turn)) => {
+                        if l.stairs.is_some() || l.tread_m.is_some() {
+                            return Err(invalid(file, &key("stairs"), "is for straights only"));
+                        }
+                        if !(turn.is_finite() && turn != 0.0) {
+                            return Err(invalid(file, &key("turn_deg"), "must be non-zero"));
+                        }
+                        Leg::Arc {
+                            radius_m: positive(file, &key("radius_m"), l.radius_m.unwrap_or(1.0))?,
+                            turn_rad: turn.to_radians(),
+                            rise_m: l.rise_m.unwrap_or(0.0),
+                        }
+                    }
+                    _ => {
+                        return Err(invalid(
+                            file,
+                            &format!("path.legs[{i}]"),
+                            "needs exactly one of straight_m, turn_deg and stand_s",
+                        ));
+                    }
+                };
+                legs.push(leg);
+            }
+            if p.there_and_back.unwrap_or(false) {
+                let r = positive(file, "path.turn_radius_m", p.turn_radius_m.unwrap_or(0.5))?;
+                Path::there_and_back(&legs, r).map_err(|m| invalid(file, "path.legs", m))?
+            } else {
+                Path::from_legs(legs)
+            }
+        }
+    };
+    Ok(match dir {
+        Direction::Ccw => path,
+        Direction::Cw => path.mirrored(),
+    })
+}
+
+impl Scenario {
+    pub fn load(path: &FsPath) -> Result<Self, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse(&text, path)
+    }
+
+    pub fn parse(text: &str, file: &FsPath) -> Result<Self, ScenarioError> {
+        let f: ScenarioFile = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+            path: file.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        let rate_hz = positive(file, "rate_hz", f.rate_hz.unwrap_or(200.0))?;
+        if !(50.0..=2000.0).contains(&rate_hz) {
+            return Err(invalid(file, "rate_hz", "must be within 50..2000 Hz"));
+        }
+        let speed = positive(file, "speed_mps", f.speed_mps.unwrap_or(1.2))?;
+        if speed > 3.0 {
+            return Err(invalid(
+                file,
+                "speed_mps",
+                "over 3 m/s is running, not walking",
+            ));
+        }
+        let direction = f.direction.unwrap_or(Direction::Ccw);
+        let loops = f.loops.unwrap_or(1);
+        if loops == 0 || loops > 1000 {
+            return Err(invalid(file, "loops", "must be within 1..1000"));
+        }
+        let mut gait = Gait::for_speed(speed);
+        if let Some(c) = f.cadence_spm {
+            gait.cadence_spm = positive(file, "cadence_spm", c)?;
+            if !(40.0..=200.0).contains(&c) {
+                return Err(invalid(
+                    file,
+                    "cadence_spm",
+                    "must be within 40..200 steps/min",
+                ));
+            }
+        }
+        let g = &f.gait;
+        let set = |key: &str, v: Option<f64>, to: &mut f64| -> Result<(), ScenarioError> {
+            if let Some(v) = v {
+                *to = nonneg(file, &format!("gait.{key}"), v)?;
+            }
+            Ok(())
+        };
+        set(
+            "stance_fraction",
+            g.stance_fraction,
+            &mut gait.stance_fraction,
+        )?;
+        if !(0.05..=0.7).contains(&gait.stance_fraction) {
+            return Err(invalid(
+                file,
+                "gait.stance_fraction",
+                "must be within 0.05..0.7",
+            ));
+        }
+        set("clearance_m", g.clearance_m, &mut gait.clearance_m)?;
+        set(
+            "toe_off_pitch_deg",
+            g.toe_off_pitch_deg,
+            &mut gait.toe_off_pitch_deg,
+        )?;
+        set(
+            "heel_strike_pitch_deg",
+            g.heel_strike_pitch_deg,
+            &mut gait.heel_strike_pitch_deg,
+        )?;
+        set("swing_roll_deg", g.swing_roll_deg, &mut gait.swing_roll_deg)?;
+        if let Some(v) = g.toe_out_deg {
+            gait.toe_out_deg = v;
+        }
+        if let Some(v) = g.foot_offset_m {
+            gait.foot_offset_m = v;
+        }
+        set("timing_jitter", g.timing_jitter, &mut gait.timing_jitter)?;
+        set(
+            "placement_jitter_m",
+            g.placement_jitter_m,
+            &mut gait.placement_jitter_m,
+        )?;
+        set(
+            "heading_jitter_deg",
+            g.heading_jitter_deg,
+            &mut gait.heading_jitter_deg,
+        )?;
+        let start_still_s = nonneg(file, "start_still_s", f.start_still_s.unwrap_or(5.0))?;
+        if start_still_s < 1.0 {
+            return Err(invalid(
+                file,
+                "start_still_s",
+                "must be at least 1 s (navigation aligns in the first standstill)",
+            ));
+        }
+        let loop_still_s = nonneg(file, "loop_still_s", f.loop_still_s.unwrap_or(3.0))?;
+        let path = build_path(file, &f.path, direction)?;
+        let sensor = build_sensor(file, f.sensor.as_ref())?;
+        let name = f.name.unwrap_or_else(|| {
+            file.file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "scenario".into())
+        });
+        Ok(Self {
+            name,
+            description: f.description.unwrap_or_default(),
+            source: file.to_path_buf(),
+            seed: f.seed.unwrap_or(1),
+            rate_hz,
+            direction,
+            loops,
+            start_still_s,
+            loop_still_s,
+            path,
+            gait,
+            mounting: f.mounting,
+            sensor,
+        })
+    }
+
+    pub fn mount_bs(&self) -> Rotation3<f64> {
+        let m = &self.mounting;
+        Rotation3::from_euler_angles(
+            m.roll_deg.to_radians(),
+            m.pitch_deg.to_radians(),
+            m.yaw_deg.to_radians(),
+        )
+    }
+
+    /// The foot's motion for a seed (the walker's variation; the sensor uses the same
+    /// seed for its own draws).
+    pub fn motion(&self, seed: u64) -> FootMotion {
+        let plan = WalkPlan {
+            path: self.path.clone(),
+            loops: self.loops,
+            start_still_s: self.start_still_s,
+            loop_still_s: self.loop_still_s,
+        };
+        FootMotion::plan(
+            &plan,
+            &self.gait,
+            self.mount_bs(),
+            &mut Xorshift64::new(seed),
+        )
+    }
+
+    /// Simulates the walk with the scenario's seed, or `seed` when given.
+    pub fn simulate(&self, seed: Option<u64>) -> SimWalk {
+        let seed = seed.unwrap_or(self.seed);
+        let motion = self.motion(seed);
+        let mut sensor = SensorModel::new(&self.sensor, self.rate_hz, seed);
+        let n = (motion.duration_s() * self.rate_hz).floor() as usize + 1;
+        let samples = (0..n)
+            .map(|k| sensor.measure(&motion.state_at(k as f64 / self.rate_hz)))
+            .collect();
+        SimWalk {
+            closed: self.path.is_closed(),
+            scenario: self.clone(),
+            seed,
+            motion,
+            samples,
+            saturated_samples: sensor.saturated_samples(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const RECT: &str = r#"
+seed = 3
+rate_hz = 100
+loops = 2
+speed_mps = 1.2
+direction = "cw"
+[path]
+shape = "rectangle"
+width_m = 12
+height_m = 8
+[sensor]
+profile = "nimu"
+[sensor.gyro]
+arw_deg_per_sqrt_h = 1.0
+"#;
+
+    #[test]
+    fn parses_with_profile_overrides() {
+        let s = Scenario::parse(RECT, FsPath::new("r.toml")).unwrap();
+        assert_eq!(s.name, "r");
+        assert_eq!(s.sensor.name, "nimu");
+        assert_eq!(s.sensor.gyro.arw_deg_per_sqrt_h, 1.0);
+        assert_eq!(s.sensor.gyro.range_deg_s, 1200.0);
+        assert!(s.path.end().heading_rad < 0.0, "clockwise turns right");
+    }
+
+    #[test]
+    fn bad_keys_name_the_file_and_key() {
+        let cases = [
+            (RECT.replace("loops = 2", "laps = 2"), "laps"),
+            (
+                RECT.replace("width_m = 12", "width_m = 12\nradius_m = 3"),
+                "path.radius_m",
+            ),
+            (RECT.replace("arw_deg_per_sqrt_h", "arw"), "arw"),
+            (RECT.replace("\"nimu\"", "\"mpu6050\""), "sensor.profile"),
+            (RECT.replace("rate_hz = 100", "rate_hz = -5"), "rate_hz"),
+            (
+                RECT.replace("arw_deg_per_sqrt_h = 1.0", "arw_deg_per_sqrt_h = -1.0"),
+                "sensor.gyro.arw_deg_per_sqrt_h",
+            ),
+            (RECT.replace("height_m = 8", ""), "path.height_m"),
+        ];
+        for (text, key) in cases {
+            let e = Scenario::parse(&text, FsPath::new("bad.toml"))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("bad.toml") && e.contains(key), "{key}: {e}");
+        }
+    }
+
+    #[test]
+    fn custom_legs_and_stairs() {
+        let text = r#"
+[path]
+shape = "legs"
+there_and_back = true
+legs = [
+  { straight_m = 10 },
+  { turn_deg = 90, radius_m = 2 },
+  { straight_m = 3.36, rise_m = 2.04, stairs = true },
+  { straight_m = 5 },
+]
+"#;
+        let s = Scenario::parse(text, FsPath::new("legs.toml")).unwrap();
+        assert!(s.path.is_closed());
+        let m = s.motion(1);
+        // Six strides of two treads each up the stairs, the foot rising 0.34 m per stride.
+        let climbs = m
+            .strides()
+            .iter()
+            .filter(|st| (st.to.position.z - st.from.position.z - 0.34).abs() < 1e-9)
+            .count();
+        assert_eq!(climbs, 6);
+    }
+
+    #[test]
+    fn same_seed_bit_identical() {
+        let s = Scenario::parse(RECT, FsPath::new("r.toml")).unwrap();
+        let (a, b, c) = (s.simulate(None), s.simulate(None), s.simulate(Some(4)));
+        assert_eq!(a.samples, b.samples);
+        assert_ne!(a.samples, c.samples);
+    }
+}

@@ -1,0 +1,723 @@
+//! IMU error models from datasheet numbers, and the profiles of the seed paper's
+//! Table 1 (MemSense nIMU, Silicon Sensing SiIMU01) plus an ideal sensor.
+//!
+//! Per axis a measurement is
+//!   y = (1 + s0 + s1 dT + s2 dT^2 + s3 dT^3) (M x) + G f + b_on + b_drift + n,
+//! then low-passed to the bandwidth, clipped to the range and quantised, where M is
+//! a misalignment (small off-diagonal terms), G the gyro's g-sensitivity (the seed's
+//! eq. 1 effect, generalised to a 3x3 matrix), b_on the turn-on bias, n white noise
+//! of the random-walk density, and b_drift the bias instability: a sum of first-order
+//! Gauss-Markov processes with correlation times half a decade apart (1 s to 3000 s),
+//! whose Allan deviation is flat at 0.664 x the bias instability (a flicker floor)
+//! within about +-6 % from 3 s to 3000 s.
+//!
+//! The profile numbers are those of a unit after its factory (or `pdr`) calibration:
+//! the scale-factor, misalignment and g-sensitivity values are the residuals left.
+
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use super::noise::Xorshift64;
+use super::walk::TruthState;
+use crate::nav::{ImuSample, STANDARD_GRAVITY};
+
+/// One triad's error model. Angular quantities of the gyro triad are in deg and
+/// deg/s; the accelerometer triad's in m/s and mg (see the field docs).
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GyroModel {
+    pub arw_deg_per_sqrt_h: f64,
+    pub bias_instability_deg_per_h: f64,
+    /// 1-sigma turn-on bias per axis, deg/s.
+    pub turn_on_bias_deg_s: f64,
+    /// 1-sigma constant scale-factor error per axis, ppm.
+    pub scale_factor_ppm: f64,
+    /// Scale-factor temperature polynomial, ppm per degC, degC^2, degC^3 about 25 degC.
+    pub scale_temp_ppm: [f64; 3],
+    /// 1-sigma misalignment per off-diagonal element, deg.
+    pub misalignment_deg: f64,
+    /// 1-sigma g-sensitivity per element, deg/s per g.
+    pub g_sensitivity_deg_s_per_g: f64,
+    pub range_deg_s: f64,
+    /// Output word length (quantisation step = 2 x range / 2^bits); 0 = none.
+    pub bits: u32,
+    /// Low-pass bandwidth, Hz; 0 = none.
+    pub bandwidth_hz: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AccelModel {
+    pub vrw_mps_per_sqrt_h: f64,
+    pub bias_instability_mg: f64,
+    pub turn_on_bias_mg: f64,
+    pub scale_factor_ppm: f64,
+    pub scale_temp_ppm: [f64; 3],
+    pub misalignment_deg: f64,
+    pub range_g: f64,
+    pub bits: u32,
+    pub bandwidth_hz: f64,
+}
+
+/// A magnetometer (where the IMU has one): the earth's field plus hard iron and noise.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MagModel {
+    pub enabled: bool,
+    pub field_ut: f64,
+    pub dip_deg: f64,
+    /// Heading of magnetic north in the walk's frame, deg counter-clockwise from x.
+    pub north_deg: f64,
+    pub noise_ut: f64,
+    /// 1-sigma hard-iron offset per axis, uT.
+    pub hard_iron_ut: f64,
+}
+
+/// Sensor temperature over the walk: from `start_c` towards `end_c` (self-heating).
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ThermalModel {
+    pub start_c: f64,
+    pub end_c: f64,
+    pub time_constant_s: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SensorProfile {
+    pub name: String,
+    pub gyro: GyroModel,
+    pub accel: AccelModel,
+    pub mag: MagModel,
+    pub temperature: ThermalModel,
+}
+
+impl Default for GyroModel {
+    fn default() -> Self {
+        Self {
+            arw_deg_per_sqrt_h: 0.0,
+            bias_instability_deg_per_h: 0.0,
+            turn_on_bias_deg_s: 0.0,
+            scale_factor_ppm: 0.0,
+            scale_temp_ppm: [0.0; 3],
+            misalignment_deg: 0.0,
+            g_sensitivity_deg_s_per_g: 0.0,
+            range_deg_s: 0.0,
+            bits: 0,
+            bandwidth_hz: 0.0,
+        }
+    }
+}
+
+impl Default for AccelModel {
+    fn default() -> Self {
+        Self {
+            vrw_mps_per_sqrt_h: 0.0,
+            bias_instability_mg: 0.0,
+            turn_on_bias_mg: 0.0,
+            scale_factor_ppm: 0.0,
+            scale_temp_ppm: [0.0; 3],
+            misalignment_deg: 0.0,
+            range_g: 0.0,
+            bits: 0,
+            bandwidth_hz: 0.0,
+        }
+    }
+}
+
+impl Default for MagModel {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            field_ut: 50.0,
+            dip_deg: 60.0,
+            north_deg: 90.0,
+            noise_ut: 0.0,
+            hard_iron_ut: 0.0,
+        }
+    }
+}
+
+impl Default for ThermalModel {
+    fn default() -> Self {
+        Self {
+            start_c: 25.0,
+            end_c: 25.0,
+            time_constant_s: 600.0,
+        }
+    }
+}
+
+impl Default for SensorProfile {
+    fn default() -> Self {
+        Self::ideal()
+    }
+}
+
+/// The profile names `profile = "..."` accepts.
+pub const PROFILE_NAMES: [&str; 3] = ["ideal", "nimu", "siimu01"];
+
+impl SensorProfile {
+    /// No errors at all (unlimited range, no quantisation, no filtering).
+    pub fn ideal() -> Self {
+        Self {
+            name: "ideal".into(),
+            gyro: GyroModel::default(),
+            accel: AccelModel::default(),
+            mag: MagModel::default(),
+            temperature: ThermalModel::default(),
+        }
+    }
+
+    /// MemSense nIMU (the seed's Table 1: ARW 4.4 deg/sqrt(h), bias drift 80 deg/h,
+    /// +-1200 deg/s, +-10 g, 50 Hz). The other numbers are typical of its class.
+    pub fn nimu() -> Self {
+        Self {
+            name: "nimu".into(),
+            gyro: GyroModel {
+                arw_deg_per_sqrt_h: 4.4,
+                bias_instability_deg_per_h: 80.0,
+                turn_on_bias_deg_s: 0.5,
+                scale_factor_ppm: 300.0,
+                scale_temp_ppm: [5.0, 0.3, 0.01],
+                misalignment_deg: 0.1,
+                g_sensitivity_deg_s_per_g: 0.005,
+                range_deg_s: 1200.0,
+                bits: 16,
+                bandwidth_hz: 50.0,
+            },
+            accel: AccelModel {
+                vrw_mps_per_sqrt_h: 0.3,
+                bias_instability_mg: 0.5,
+                turn_on_bias_mg: 5.0,
+                scale_factor_ppm: 500.0,
+                scale_temp_ppm: [10.0, 0.5, 0.01],
+                misalignment_deg: 0.1,
+                range_g: 10.0,
+                bits: 16,
+                bandwidth_hz: 50.0,
+            },
+            mag: MagModel {
+                enabled: true,
+                noise_ut: 0.1,
+                hard_iron_ut: 0.5,
+                ..MagModel::default()
+            },
+            temperature: ThermalModel {
+                start_c: 22.0,
+                end_c: 30.0,
+                time_constant_s: 600.0,
+            },
+        }
+    }
+
+    /// Silicon Sensing SiIMU01 (the seed's Table 1: ARW 1.0 deg/sqrt(h), bias drift
+    /// 5 deg/h, +-1000 deg/s, +-50 g, 75 Hz).
+    pub fn siimu01() -> Self {
+        Self {
+            name: "siimu01".into(),
+            gyro: GyroModel {
+                arw_deg_per_sqrt_h: 1.0,
+                bias_instability_deg_per_h: 5.0,
+                turn_on_bias_deg_s: 0.05,
+                scale_factor_ppm: 100.0,
+                scale_temp_ppm: [1.0, 0.05, 0.002],
+                misalignment_deg: 0.05,
+                g_sensitivity_deg_s_per_g: 0.001,
+                range_deg_s: 1000.0,
+                bits: 16,
+                bandwidth_hz: 75.0,
+            },
+            accel: AccelModel {
+                vrw_mps_per_sqrt_h: 0.1,
+                bias_instability_mg: 0.1,
+                turn_on_bias_mg: 2.0,
+                scale_factor_ppm: 200.0,
+                scale_temp_ppm: [5.0, 0.2, 0.005],
+                misalignment_deg: 0.05,
+                range_g: 50.0,
+                bits: 16,
+                bandwidth_hz: 75.0,
+            },
+            mag: MagModel::default(),
+            temperature: ThermalModel {
+                start_c: 22.0,
+                end_c: 30.0,
+                time_constant_s: 600.0,
+            },
+        }
+    }
+
+    pub fn by_name(name: &str) -> Option<Self> {
+        match name {
+            "ideal" => Some(Self::ideal()),
+            "nimu" => Some(Self::nimu()),
+            "siimu01" => Some(Self::siimu01()),
+            _ => None,
+        }
+    }
+
+    /// Checks that every number is usable; `Err((key, message))`.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        let g = &self.gyro;
+        let a = &self.accel;
+        let nonneg = [
+            ("gyro.arw_deg_per_sqrt_h", g.arw_deg_per_sqrt_h),
+            (
+                "gyro.bias_instability_deg_per_h",
+                g.bias_instability_deg_per_h,
+            ),
+            ("gyro.turn_on_bias_deg_s", g.turn_on_bias_deg_s),
+            ("gyro.scale_factor_ppm", g.scale_factor_ppm),
+            ("gyro.misalignment_deg", g.misalignment_deg),
+            (
+                "gyro.g_sensitivity_deg_s_per_g",
+                g.g_sensitivity_deg_s_per_g,
+            ),
+            ("gyro.range_deg_s", g.range_deg_s),
+            ("gyro.bandwidth_hz", g.bandwidth_hz),
+            ("accel.vrw_mps_per_sqrt_h", a.vrw_mps_per_sqrt_h),
+            ("accel.bias_instability_mg", a.bias_instability_mg),
+            ("accel.turn_on_bias_mg", a.turn_on_bias_mg),
+            ("accel.scale_factor_ppm", a.scale_factor_ppm),
+            ("accel.misalignment_deg", a.misalignment_deg),
+            ("accel.range_g", a.range_g),
+            ("accel.bandwidth_hz", a.bandwidth_hz),
+            ("mag.field_ut", self.mag.field_ut),
+            ("mag.noise_ut", self.mag.noise_ut),
+            ("mag.hard_iron_ut", self.mag.hard_iron_ut),
+            (
+                "temperature.time_constant_s",
+                self.temperature.time_constant_s,
+            ),
+        ];
+        for (k, v) in nonneg {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err((k.into(), format!("must be a number >= 0, got {v}")));
+            }
+        }
+        for (k, bits, range) in [
+            ("gyro.bits", g.bits, g.range_deg_s),
+            ("accel.bits", a.bits, a.range_g),
+        ] {
+            if bits > 0 && (!(4..=32).contains(&bits) || range == 0.0) {
+                return Err((
+                    k.into(),
+                    format!("must be 0 (none) or 4..32 with a range set, got {bits}"),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Second-order Butterworth low-pass (bilinear transform), per axis.
+#[derive(Debug, Clone)]
+struct LowPass {
+    b: [f64; 3],
+    a: [f64; 2],
+    z: [Vector3<f64>; 2],
+    primed: bool,
+}
+
+impl LowPass {
+    fn new(cutoff_hz: f64, rate_hz: f64) -> Option<Self> {
+        if cutoff_hz <= 0.0 || cutoff_hz >= 0.45 * rate_hz {
+            return None;
+        }
+        let k = (std::f64::consts::PI * cutoff_hz / rate_hz).tan();
+        let r2 = std::f64::consts::SQRT_2;
+        let norm = 1.0 / (1.0 + r2 * k + k * k);
+        let b0 = k * k * norm;
+        Some(Self {
+            b: [b0, 2.0 * b0, b0],
+            a: [2.0 * (k * k - 1.0) * norm, (1.0 - r2 * k + k * k) * norm],
+            z: [Vector3::zeros(); 2],
+            primed: false,
+        })
+    }
+
+    fn apply(&mut self, x: Vector3<f64>) -> Vector3<f64> {
+        if !self.primed {
+            // Start in the steady state of the first input (no start-up transient).
+            self.z[1] = x * (self.b[2] - self.a[1]);
+            self.z[0] = x * (self.b[1] - self.a[0]) + self.z[1];
+            self.primed = true;
+        }
+        let y = x * self.b[0] + self.z[0];
+        self.z[0] = x * self.b[1] - y * self.a[0] + self.z[1];
+        self.z[1] = x * self.b[2] - y * self.a[1];
+        y
+    }
+}
+
+/// Gauss-Markov processes with correlation times half a decade apart.
+const DRIFT_TAUS_S: [f64; 8] = [1.0, 3.162, 10.0, 31.62, 100.0, 316.2, 1000.0, 3162.0];
+/// Allan deviation floor of that sum, per unit process sigma (computed from the
+/// closed-form Allan variance of a Gauss-Markov process; +-6 % ripple).
+const DRIFT_FLOOR_PER_SIGMA: f64 = 1.03;
+
+#[derive(Debug, Clone)]
+struct Drift {
+    phi: [f64; 8],
+    q: [f64; 8],
+    /// Update every `every[i]` samples (slow processes need not move every sample).
+    every: [u64; 8],
+    x: [Vector3<f64>; 8],
+}
+
+impl Drift {
+    fn new(bias_instability: f64, rate_hz: f64, rng: &mut Xorshift64) -> Self {
+        let sigma = 0.664 * bias_instability / DRIFT_FLOOR_PER_SIGMA;
+        let mut d = Self {
+            phi: [0.0; 8],
+            q: [0.0; 8],
+            every: [1; 8],
+            x: [Vector3::zeros(); 8],
+        };
+        for (i, tau) in DRIFT_TAUS_S.iter().enumerate() {
+            let every = ((tau * rate_hz / 50.0).floor() as u64).max(1);
+            let dt = every as f64 / rate_hz;
+            let phi = (-dt / tau).exp();
+            d.phi[i] = phi;
+            d.q[i] = sigma * (1.0 - phi * phi).sqrt();
+            d.every[i] = every;
+            d.x[i] = gauss3(rng) * sigma;
+        }
+        d
+    }
+
+    fn step(&mut self, k: u64, rng: &mut Xorshift64) -> Vector3<f64> {
+        let mut sum = Vector3::zeros();
+        for i in 0..self.x.len() {
+            if self.q[i] > 0.0 && k.is_multiple_of(self.every[i]) {
+                self.x[i] = self.x[i] * self.phi[i] + gauss3(rng) * self.q[i];
+            }
+            sum += self.x[i];
+        }
+        sum
+    }
+}
+
+fn gauss3(rng: &mut Xorshift64) -> Vector3<f64> {
+    Vector3::new(rng.gauss(), rng.gauss(), rng.gauss())
+}
+
+/// Per-unit errors of one triad (drawn once, at "turn-on") and its running state.
+#[derive(Debug, Clone)]
+struct Triad {
+    gain: Matrix3<f64>,
+    scale0: Vector3<f64>,
+    scale_temp: [f64; 3],
+    g_sens: Matrix3<f64>,
+    bias: Vector3<f64>,
+    drift: Drift,
+    white: f64,
+    lowpass: Option<LowPass>,
+    range: f64,
+    lsb: f64,
+}
+
+impl Triad {
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        rng: &mut Xorshift64,
+        rate_hz: f64,
+        density_si: f64,
+        instability_si: f64,
+        turn_on_si: f64,
+        scale_ppm: f64,
+        scale_temp_ppm: [f64; 3],
+        misalignment_deg: f64,
+        g_sens_si: f64,
+        range_si: f64,
+        bits: u32,
+        bandwidth_hz: f64,
+    ) -> Self {
+        let mis = misalignment_deg.to_radians();
+        let mut gain = Matrix3::identity();
+        let mut g_sens = Matrix3::zeros();
+        for r in 0..3 {
+            for c in 0..3 {
+                if r != c {
+                    gain[(r, c)] = mis * rng.gauss();
+                }
+                g_sens[(r, c)] = g_sens_si * rng.gauss();
+            }
+        }
+        let scale0 = gauss3(rng) * (scale_ppm * 1e-6);
+        let bias = gauss3(rng) * turn_on_si;
+        let drift = Drift::new(instability_si, rate_hz, rng);
+        let lsb = if bits > 0 && range_si > 0.0 {
+            2.0 * range_si / 2f64.powi(bits as i32)
+        } else {
+            0.0
+        };
+        Self {
+            gain,
+            scale0,
+            scale_temp: scale_temp_ppm.map(|c| c * 1e-6),
+            g_sens,
+            bias,
+            drift,
+            // White noise of density N (unit/sqrt(s)) sampled at rate_hz.
+            white: density_si * rate_hz.sqrt(),
+            lowpass: LowPass::new(bandwidth_hz, rate_hz),
+            range: range_si,
+            lsb,
+        }
+    }
+
+    fn measure(
+        &mut self,
+        x: &Vector3<f64>,
+        f: &Vector3<f64>,
+        temp_c: f64,
+        k: u64,
+        rng: &mut Xorshift64,
+    ) -> (Vector3<f64>, bool) {
+        let dt = temp_c - 25.0;
+        let st = self.scale_temp;
+        let s_temp = st[0] * dt + st[1] * dt * dt + st[2] * dt * dt * dt;
+        let mx = self.gain * x;
+        let scaled = mx.component_mul(&(self.scale0.add_scalar(1.0 + s_temp)));
+        let mut y = scaled
+            + self.g_sens * f
+            + self.bias
+            + self.drift.step(k, rng)
+            + gauss3(rng) * self.white;
+        if let Some(lp) = self.lowpass.as_mut() {
+            y = lp.apply(y);
+        }
+        let mut saturated = false;
+        if self.range > 0.0 {
+            for v in y.iter_mut() {
+                if v.abs() > self.range {
+                    *v = v.signum() * self.range;
+                    saturated = true;
+                }
+            }
+        }
+        if self.lsb > 0.0 {
+            y = y.map(|v| (v / self.lsb).round() * self.lsb);
+        }
+        (y, saturated)
+    }
+}
+
+/// A sensor unit: a profile with its per-unit errors drawn from a seed.
+#[derive(Debug, Clone)]
+pub struct SensorModel {
+    profile: SensorProfile,
+    gyro: Triad,
+    accel: Triad,
+    mag_bias: Vector3<f64>,
+    rng: Xorshift64,
+    k: u64,
+    saturated: u64,
+}
+
+const DEG: f64 = std::f64::consts::PI / 180.0;
+const MG: f64 = STANDARD_GRAVITY * 1e-3;
+
+impl SensorModel {
+    pub fn new(profile: &SensorProfile, rate_hz: f64, seed: u64) -> Self {
+        let mut rng = Xorshift64::new(seed ^ 0x5E45_0A11);
+        let g = &profile.gyro;
+        let a = &profile.accel;
+        let gyro = Triad::new(
+            &mut rng,
+            rate_hz,
+            g.arw_deg_per_sqrt_h * DEG / 60.0,
+            g.bias_instability_deg_per_h * DEG / 3600.0,
+            g.turn_on_bias_deg_s * DEG,
+            g.scale_factor_ppm,
+            g.scale_temp_ppm,
+            g.misalignment_deg,
+            g.g_sensitivity_deg_s_per_g * DEG / STANDARD_GRAVITY,
+            g.range_deg_s * DEG,
+            g.bits,
+            g.bandwidth_hz,
+        );
+        let accel = Triad::new(
+            &mut rng,
+            rate_hz,
+            a.vrw_mps_per_sqrt_h / 60.0,
+            a.bias_instability_mg * MG,
+            a.turn_on_bias_mg * MG,
+            a.scale_factor_ppm,
+            a.scale_temp_ppm,
+            a.misalignment_deg,
+            0.0,
+            a.range_g * STANDARD_GRAVITY,
+            a.bits,
+            a.bandwidth_hz,
+        );
+        let mag_bias = gauss3(&mut rng) * profile.mag.hard_iron_ut;
+        Self {
+            profile: profile.clone(),
+            gyro,
+            accel,
+            mag_bias,
+            rng,
+            k: 0,
+            saturated: 0,
+        }
+    }
+
+    pub fn profile(&self) -> &SensorProfile {
+        &self.profile
+    }
+
+    /// Samples that hit the range of either triad so far.
+    pub fn saturated_samples(&self) -> u64 {
+        self.saturated
+    }
+
+    /// Sensor temperature at time t.
+    pub fn temperature_c(&self, t_s: f64) -> f64 {
+        let th = &self.profile.temperature;
+        let tau = th.time_constant_s.max(1e-9);
+        th.end_c + (th.start_c - th.end_c) * (-t_s / tau).exp()
+    }
+
+    /// The unit's reading of a true state (call once per sample, in time order).
+    pub fn measure(&mut self, truth: &TruthState) -> ImuSample {
+        let temp = self.temperature_c(truth.t_s);
+        let (w, sat_w) = self.gyro.measure(
+            &truth.gyro_rps,
+            &truth.accel_mps2,
+            temp,
+            self.k,
+            &mut self.rng,
+        );
+        let (f, sat_f) = self.accel.measure(
+            &truth.accel_mps2,
+            &Vector3::zeros(),
+            temp,
+            self.k,
+            &mut self.rng,
+        );
+        self.k += 1;
+        if sat_w || sat_f {
+            self.saturated += 1;
+        }
+        let m = &self.profile.mag;
+        let mag_ut = m.enabled.then(|| {
+            let (dip, north) = (m.dip_deg.to_radians(), m.north_deg.to_radians());
+            let b_n = Vector3::new(dip.cos() * north.cos(), dip.cos() * north.sin(), -dip.sin())
+                * m.field_ut;
+            truth.attitude_ns.inverse() * b_n + self.mag_bias + gauss3(&mut self.rng) * m.noise_ut
+        });
+        let has_temp = self.profile.name != "ideal";
+        ImuSample {
+            t_s: truth.t_s,
+            gyro_rps: w,
+            accel_mps2: f,
+            mag_ut,
+            temp_c: has_temp.then_some(temp),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::UnitQuaternion;
+
+    fn still(t: f64) -> TruthState {
+        TruthState {
+            t_s: t,
+            position_n: Vector3::zeros(),
+            velocity_n: Vector3::zeros(),
+            attitude_ns: UnitQuaternion::identity(),
+            gyro_rps: Vector3::zeros(),
+            accel_mps2: Vector3::new(0.0, 0.0, STANDARD_GRAVITY),
+            stance: true,
+        }
+    }
+
+    #[test]
+    fn ideal_is_exact() {
+        let mut m = SensorModel::new(&SensorProfile::ideal(), 100.0, 1);
+        let s = m.measure(&still(0.5));
+        assert_eq!(s.gyro_rps, Vector3::zeros());
+        assert_eq!(s.accel_mps2, Vector3::new(0.0, 0.0, STANDARD_GRAVITY));
+        assert!(s.mag_ut.is_none() && s.temp_c.is_none());
+    }
+
+    #[test]
+    fn white_noise_has_the_datasheet_density() {
+        // Angle random walk: the 1 s mean of the rate has sigma N (rad/s per sqrt(s)).
+        let mut p = SensorProfile::ideal();
+        p.gyro.arw_deg_per_sqrt_h = 4.4;
+        let rate = 200.0;
+        let mut m = SensorModel::new(&p, rate, 7);
+        let means: Vec<f64> = (0..400)
+            .map(|j| {
+                (0..200)
+                    .map(|i| m.measure(&still((j * 200 + i) as f64 / rate)).gyro_rps.x)
+                    .sum::<f64>()
+                    / 200.0
+            })
+            .collect();
+        let var = means.iter().map(|x| x * x).sum::<f64>() / means.len() as f64;
+        let want = 4.4 * DEG / 60.0;
+        assert!(
+            (var.sqrt() / want - 1.0).abs() < 0.1,
+            "{} {want}",
+            var.sqrt()
+        );
+    }
+
+    #[test]
+    fn saturation_and_quantisation() {
+        let mut p = SensorProfile::ideal();
+        p.gyro.range_deg_s = 100.0;
+        p.gyro.bits = 8;
+        let mut m = SensorModel::new(&p, 100.0, 1);
+        let mut s = still(0.0);
+        s.gyro_rps = Vector3::new(10.0, 0.3, 0.0);
+        let y = m.measure(&s);
+        let lsb = 200.0 * DEG / 256.0;
+        assert!((y.gyro_rps.x - 100.0 * DEG).abs() < 1e-12);
+        assert!(((y.gyro_rps.y / lsb).round() * lsb - y.gyro_rps.y).abs() < 1e-12);
+        assert_eq!(m.saturated_samples(), 1);
+    }
+
+    #[test]
+    fn same_seed_same_unit() {
+        let p = SensorProfile::nimu();
+        let mut a = SensorModel::new(&p, 200.0, 42);
+        let mut b = SensorModel::new(&p, 200.0, 42);
+        let mut c = SensorModel::new(&p, 200.0, 43);
+        let (sa, sb, sc) = (
+            a.measure(&still(0.0)),
+            b.measure(&still(0.0)),
+            c.measure(&still(0.0)),
+        );
+        assert_eq!(sa, sb);
+        assert_ne!(sa, sc);
+    }
+
+    #[test]
+    fn lowpass_passes_dc_and_cuts_high_frequencies() {
+        let mut lp = LowPass::new(50.0, 400.0).unwrap();
+        let mut y = Vector3::zeros();
+        for _ in 0..100 {
+            y = lp.apply(Vector3::new(1.0, 1.0, 1.0));
+        }
+        assert!((y.x - 1.0).abs() < 1e-9);
+        let mut peak: f64 = 0.0;
+        for k in 0..400 {
+            let x = if k % 2 == 0 { 1.0 } else { -1.0 };
+            peak = if k > 50 {
+                peak.max(lp.apply(Vector3::new(x, 0.0, 0.0)).x.abs())
+            } else {
+                lp.apply(Vector3::new(x, 0.0, 0.0));
+                peak
+            };
+        }
+        assert!(peak < 0.05, "{peak}");
+    }
+}
