@@ -80,6 +80,8 @@ pub struct ThermalModel {
     pub start_c: f64,
     pub end_c: f64,
     pub time_constant_s: f64,
+    /// The unit reports its temperature (a `temp_c` column in the recording).
+    pub reported: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
@@ -144,6 +146,7 @@ impl Default for ThermalModel {
             start_c: 25.0,
             end_c: 25.0,
             time_constant_s: 600.0,
+            reported: true,
         }
     }
 }
@@ -165,7 +168,10 @@ impl SensorProfile {
             gyro: GyroModel::default(),
             accel: AccelModel::default(),
             mag: MagModel::default(),
-            temperature: ThermalModel::default(),
+            temperature: ThermalModel {
+                reported: false,
+                ..ThermalModel::default()
+            },
         }
     }
 
@@ -207,6 +213,7 @@ impl SensorProfile {
                 start_c: 22.0,
                 end_c: 30.0,
                 time_constant_s: 600.0,
+                reported: true,
             },
         }
     }
@@ -244,6 +251,7 @@ impl SensorProfile {
                 start_c: 22.0,
                 end_c: 30.0,
                 time_constant_s: 600.0,
+                reported: true,
             },
         }
     }
@@ -609,7 +617,7 @@ impl SensorModel {
                 * m.field_ut;
             truth.attitude_ns.inverse() * b_n + self.mag_bias + gauss3(&mut self.rng) * m.noise_ut
         });
-        let has_temp = self.profile.name != "ideal";
+        let has_temp = self.profile.temperature.reported;
         ImuSample {
             t_s: truth.t_s,
             gyro_rps: w,
@@ -719,5 +727,80 @@ mod tests {
             };
         }
         assert!(peak < 0.05, "{peak}");
+    }
+
+    /// Overlapping Allan deviation at cluster size m.
+    fn allan(x: &[f64], m: usize) -> f64 {
+        let mut c = vec![0.0; x.len() + 1];
+        for (i, v) in x.iter().enumerate() {
+            c[i + 1] = c[i] + v;
+        }
+        let n = x.len() - 2 * m;
+        let mut acc = 0.0;
+        for k in 0..n {
+            let a = (c[k + m] - c[k]) / m as f64;
+            let b = (c[k + 2 * m] - c[k + m]) / m as f64;
+            acc += (b - a) * (b - a);
+        }
+        (acc / (2.0 * n as f64)).sqrt()
+    }
+
+    #[test]
+    fn bias_instability_is_a_flat_allan_floor() {
+        let mut p = SensorProfile::ideal();
+        p.gyro.bias_instability_deg_per_h = 80.0;
+        let rate = 20.0;
+        let mut m = SensorModel::new(&p, rate, 3);
+        let x: Vec<f64> = (0..(4.0 * 3600.0 * rate) as usize)
+            .map(|k| m.measure(&still(k as f64 / rate)).gyro_rps.z)
+            .collect();
+        let want = 0.664 * 80.0 * DEG / 3600.0;
+        for tau_s in [10.0, 30.0, 100.0, 300.0] {
+            let got = allan(&x, (tau_s * rate) as usize);
+            assert!(
+                (got / want - 1.0).abs() < 0.2,
+                "tau {tau_s}: {got} vs {want}"
+            );
+        }
+    }
+
+    #[test]
+    fn scale_factor_follows_its_temperature_polynomial() {
+        let mut p = SensorProfile::ideal();
+        p.gyro.scale_temp_ppm = [100.0, 5.0, 0.5];
+        p.accel.scale_temp_ppm = [-50.0, 0.0, 0.0];
+        p.temperature = ThermalModel {
+            start_c: 15.0,
+            end_c: 45.0,
+            time_constant_s: 100.0,
+            reported: true,
+        };
+        let mut m = SensorModel::new(&p, 100.0, 1);
+        let mut s = still(0.0);
+        s.gyro_rps = Vector3::new(0.0, 0.0, 5.0);
+        for t in [0.0, 50.0, 200.0, 1000.0] {
+            s.t_s = t;
+            let y = m.measure(&s);
+            let dt = m.temperature_c(t) - 25.0;
+            let k = 1.0 + (100.0 * dt + 5.0 * dt * dt + 0.5 * dt * dt * dt) * 1e-6;
+            assert!((y.gyro_rps.z / 5.0 - k).abs() < 1e-12, "{t}");
+            let ka = 1.0 - 50.0 * dt * 1e-6;
+            assert!((y.accel_mps2.z / STANDARD_GRAVITY - ka).abs() < 1e-12);
+            assert_eq!(y.temp_c, Some(m.temperature_c(t)));
+        }
+    }
+
+    #[test]
+    fn gyro_g_sensitivity_couples_specific_force_into_rate() {
+        let mut p = SensorProfile::ideal();
+        p.gyro.g_sensitivity_deg_s_per_g = 0.05;
+        let mut m = SensorModel::new(&p, 100.0, 9);
+        let rest = m.measure(&still(0.0)).gyro_rps;
+        let mut s = still(0.01);
+        s.accel_mps2 = Vector3::new(3.0 * STANDARD_GRAVITY, 0.0, STANDARD_GRAVITY);
+        let moved = m.measure(&s).gyro_rps;
+        // 3 g more along x: a few 0.05 deg/s of rate, zero without the effect.
+        let d = (moved - rest).norm().to_degrees();
+        assert!(d > 0.01 && d < 1.0, "{d}");
     }
 }
