@@ -22,7 +22,7 @@ pub enum ManifestError {
     },
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
 pub enum TimeUnit {
     #[serde(rename = "s")]
     S,
@@ -42,7 +42,7 @@ impl TimeUnit {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
 pub enum GyroUnit {
     #[serde(rename = "rad/s")]
     RadPerS,
@@ -50,7 +50,7 @@ pub enum GyroUnit {
     DegPerS,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
 pub enum AccelUnit {
     #[serde(rename = "m/s^2")]
     MPerS2,
@@ -58,7 +58,7 @@ pub enum AccelUnit {
     G,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
 pub enum MagUnit {
     #[serde(rename = "gauss")]
     Gauss,
