@@ -1,8 +1,12 @@
 //! Sample sources: recordings described by a manifest entry, and the project's own
 //! recording format.
 
+pub mod axes;
+pub mod csvline;
 pub mod import;
 pub mod manifest;
+pub mod memsense;
+pub mod recorder;
 pub mod recording;
 
 pub use import::{ImportError, ImportStats, Recording, load_recording};

@@ -1,0 +1,138 @@
+//! Crash-safe session recording: every sample that arrives goes to a recording in the
+//! project's format, flushed to the file at least twice a second, so a crash or a
+//! kill -9 loses at most the last half second.
+
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use super::recording::{RecordingHeader, RecordingWriter};
+use crate::nav::ImuSample;
+
+pub const FLUSH_EVERY: Duration = Duration::from_millis(500);
+
+pub struct SessionRecorder {
+    path: PathBuf,
+    w: RecordingWriter<BufWriter<File>>,
+    last_flush: Instant,
+}
+
+/// The user's data directory for recordings: `$XDG_DATA_HOME/pdr`, else
+/// `~/.local/share/pdr`, else `./pdr-data`.
+pub fn default_data_dir() -> PathBuf {
+    if let Some(x) = std::env::var_os("XDG_DATA_HOME").filter(|v| !v.is_empty()) {
+        return PathBuf::from(x).join("pdr");
+    }
+    if let Some(h) = std::env::var_os("HOME").filter(|v| !v.is_empty()) {
+        return PathBuf::from(h).join(".local/share/pdr");
+    }
+    PathBuf::from("pdr-data")
+}
+
+impl SessionRecorder {
+    /// Creates `dir/name` (never overwriting: a suffix is added if it exists).
+    pub fn create(dir: &Path, name: &str, header: RecordingHeader) -> std::io::Result<Self> {
+        std::fs::create_dir_all(dir)?;
+        let mut path = dir.join(name);
+        let mut k = 1;
+        while path.exists() {
+            let stem = Path::new(name).file_stem().map_or_else(
+                || "session".to_string(),
+                |s| s.to_string_lossy().into_owned(),
+            );
+            path = dir.join(format!("{stem}-{k}.csv"));
+            k += 1;
+        }
+        let file = File::options().write(true).create_new(true).open(&path)?;
+        let mut w = RecordingWriter::new(BufWriter::with_capacity(64 * 1024, file), header)?;
+        w.flush()?;
+        Ok(Self {
+            path,
+            w,
+            last_flush: Instant::now(),
+        })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    pub fn rows(&self) -> u64 {
+        self.w.rows()
+    }
+
+    pub fn header(&self) -> &RecordingHeader {
+        self.w.header()
+    }
+
+    pub fn write(&mut self, s: &ImuSample) -> std::io::Result<()> {
+        self.w.write(s)
+    }
+
+    /// Flushes when the last flush is `FLUSH_EVERY` old.
+    pub fn maybe_flush(&mut self, now: Instant) -> std::io::Result<()> {
+        if now.duration_since(self.last_flush) >= FLUSH_EVERY {
+            self.flush()?;
+            self.last_flush = now;
+        }
+        Ok(())
+    }
+
+    pub fn flush(&mut self) -> std::io::Result<()> {
+        self.w.flush()
+    }
+}
+
+impl Drop for SessionRecorder {
+    fn drop(&mut self) {
+        let _ = self.w.flush();
+    }
+}
+
+/// A UTC timestamp `YYYYMMDD-HHMMSS` and ISO 8601 `YYYY-MM-DDTHH:MM:SSZ` for file names
+/// and headers (days from the civil calendar algorithm, no time crate needed).
+pub fn utc_stamps(t: std::time::SystemTime) -> (String, String) {
+    let secs = t
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs()) as i64;
+    let days = secs.div_euclid(86_400);
+    let sod = secs.rem_euclid(86_400);
+    let (h, mi, s) = (sod / 3600, (sod / 60) % 60, sod % 60);
+    // Howard Hinnant's days_from_civil inverse.
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    (
+        format!("{y:04}{m:02}{d:02}-{h:02}{mi:02}{s:02}"),
+        format!("{y:04}-{m:02}-{d:02}T{h:02}:{mi:02}:{s:02}Z"),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn utc_stamp_known_date() {
+        let t = std::time::UNIX_EPOCH + Duration::from_secs(1_797_249_600); // 2026-12-14 12:00:00
+        assert_eq!(utc_stamps(t).1, "2026-12-14T12:00:00Z");
+        assert_eq!(utc_stamps(t).0, "20261214-120000");
+    }
+
+    #[test]
+    fn never_overwrites() {
+        let d = std::env::temp_dir().join(format!("pdr-recorder-{}", std::process::id()));
+        let h = RecordingHeader::new(100.0, "test", "test");
+        let a = SessionRecorder::create(&d, "s.csv", h.clone()).unwrap();
+        let b = SessionRecorder::create(&d, "s.csv", h).unwrap();
+        assert_ne!(a.path(), b.path());
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+}
