@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use crate::live::LiveConfig;
 use crate::nav::NavConfig;
 
 #[derive(Debug, Error)]
@@ -29,6 +30,7 @@ pub enum ConfigError {
 #[serde(default, deny_unknown_fields)]
 pub struct AppConfig {
     pub nav: NavConfig,
+    pub live: LiveConfig,
 }
 
 impl AppConfig {
@@ -50,13 +52,13 @@ impl AppConfig {
     }
 
     pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
-        self.nav
-            .validate()
-            .map_err(|(key, message)| ConfigError::Invalid {
-                path: path.to_path_buf(),
-                key,
-                message,
-            })
+        let invalid = |(key, message): (String, String)| ConfigError::Invalid {
+            path: path.to_path_buf(),
+            key,
+            message,
+        };
+        self.nav.validate().map_err(invalid)?;
+        self.live.validate().map_err(invalid)
     }
 }
 

@@ -1,0 +1,560 @@
+//! A live session: one named thread owns the serial port, decodes the byte stream,
+//! records every sample, and runs the navigation pipeline inline; the latest state is
+//! published for the UI or the status lines.
+//!
+//! The link: blocking reads with a short timeout. A read of 0 bytes, a broken pipe, an
+//! I/O error or a vanished device is a disconnect: the link goes to "lost" and the
+//! same path is reopened with back-off (a USB adapter coming back). Navigation then
+//! resumes with the time since the last sample as a gap, so the pipeline marks it.
+//! No sample for `stale_after_s` while connected is "no data".
+
+use std::io::Read;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use serde::{Deserialize, Serialize};
+
+use crate::imu::axes::AxisMap;
+use crate::imu::csvline::{CsvCounters, CsvDecoder, CsvFormat};
+use crate::imu::memsense::{DecoderCounters, MemsenseConfig, MemsenseDecoder};
+use crate::imu::recorder::{SessionRecorder, default_data_dir, utc_stamps};
+use crate::imu::recording::{RecordingHeader, round_like_file};
+use crate::nav::{Footfall, ImuSample, NavConfig, NavEvent, NavSnapshot, Pipeline};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Protocol {
+    Memsense,
+    Csv,
+}
+
+/// `[live]` in the config file.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LiveConfig {
+    pub port: String,
+    pub baud: u32,
+    pub protocol: Protocol,
+    /// Nominal sample rate of the IMU, Hz (detector windows; the header of recordings).
+    pub rate_hz: f64,
+    /// Boot axes in sensor axes (see [`AxisMap`]).
+    pub axes: AxisMap,
+    /// Record every session.
+    pub record: bool,
+    /// Where recordings go; empty: `$XDG_DATA_HOME/pdr` or `~/.local/share/pdr`.
+    pub data_dir: String,
+    pub read_timeout_ms: u64,
+    /// No sample this long while connected: "no data".
+    pub stale_after_s: f64,
+    /// Reconnection back-off: first and longest wait, s.
+    pub reconnect_min_s: f64,
+    pub reconnect_max_s: f64,
+    pub memsense: MemsenseConfig,
+    pub csv: CsvFormat,
+}
+
+impl Default for LiveConfig {
+    fn default() -> Self {
+        Self {
+            port: "/dev/ttyUSB0".into(),
+            baud: 115_200,
+            protocol: Protocol::Memsense,
+            rate_hz: 200.0,
+            axes: AxisMap::default(),
+            record: true,
+            data_dir: String::new(),
+            read_timeout_ms: 50,
+            stale_after_s: 0.5,
+            reconnect_min_s: 0.1,
+            reconnect_max_s: 2.0,
+            memsense: MemsenseConfig::default(),
+            csv: CsvFormat::default(),
+        }
+    }
+}
+
+impl LiveConfig {
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        let pos = |k: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err((
+                    format!("live.{k}"),
+                    format!("must be a positive number, got {v}"),
+                ))
+            }
+        };
+        pos("rate_hz", self.rate_hz)?;
+        pos("stale_after_s", self.stale_after_s)?;
+        pos("reconnect_min_s", self.reconnect_min_s)?;
+        pos("reconnect_max_s", self.reconnect_max_s)?;
+        if self.baud == 0 {
+            return Err(("live.baud".into(), "must be positive".into()));
+        }
+        if self.read_timeout_ms == 0 || self.read_timeout_ms > 1000 {
+            return Err((
+                "live.read_timeout_ms".into(),
+                "must be within 1..1000".into(),
+            ));
+        }
+        self.axes.matrix().map_err(|m| ("live.axes".into(), m))?;
+        self.memsense
+            .validate()
+            .map_err(|(k, m)| (format!("live.memsense.{k}"), m))?;
+        self.csv
+            .validate()
+            .map_err(|(k, m)| (format!("live.csv.{k}"), m))?;
+        Ok(())
+    }
+
+    pub fn data_dir(&self) -> PathBuf {
+        if self.data_dir.is_empty() {
+            default_data_dir()
+        } else {
+            PathBuf::from(&self.data_dir)
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LinkState {
+    /// Opening the port (the first time).
+    Connecting,
+    Connected,
+    /// Connected, but no sample for a while.
+    NoData,
+    /// The port went away; reopening it.
+    Lost,
+    Stopped,
+}
+
+impl LinkState {
+    pub fn label(self) -> &'static str {
+        match self {
+            LinkState::Connecting => "connecting",
+            LinkState::Connected => "ok",
+            LinkState::NoData => "NO DATA",
+            LinkState::Lost => "LOST",
+            LinkState::Stopped => "stopped",
+        }
+    }
+}
+
+/// What the link looks like, for the screen.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LinkStatus {
+    pub state: LinkState,
+    pub port: String,
+    pub protocol: Protocol,
+    pub samples: u64,
+    /// Measured sample rate over the last second, Hz.
+    pub rate_hz: f64,
+    pub bytes: u64,
+    pub bad_checksums: u64,
+    pub resyncs: u64,
+    pub dropped_packets: u64,
+    pub saturated: u64,
+    pub garbled_lines: u64,
+    pub reconnects: u64,
+    /// Seconds since the last sample arrived (wall clock).
+    pub last_sample_age_s: f64,
+    pub last_error: Option<String>,
+    pub recording: Option<PathBuf>,
+    pub recorded_rows: u64,
+    pub recording_error: Option<String>,
+}
+
+/// The latest state of a session.
+#[derive(Debug, Clone)]
+pub struct LiveState {
+    pub snapshot: NavSnapshot,
+    pub link: LinkStatus,
+    /// Footfalls so far (the track at stride resolution).
+    pub footfalls: Vec<Footfall>,
+    /// Gaps marked by the pipeline (reconnections, dropped packets).
+    pub gaps: u64,
+}
+
+/// Something that gives bytes: the serial port, or anything else in tests.
+pub trait ByteSource: Send {
+    fn read_bytes(&mut self, buf: &mut [u8]) -> std::io::Result<usize>;
+}
+
+impl<T: Read + Send + ?Sized> ByteSource for Box<T> {
+    fn read_bytes(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        self.read(buf)
+    }
+}
+
+/// Opens the byte source; called again after a disconnect.
+pub type Opener = Box<dyn FnMut() -> std::io::Result<Box<dyn ByteSource>> + Send>;
+
+/// The serial port at `cfg.port`.
+pub fn serial_opener(cfg: &LiveConfig) -> Opener {
+    let (port, baud, timeout) = (
+        cfg.port.clone(),
+        cfg.baud,
+        Duration::from_millis(cfg.read_timeout_ms),
+    );
+    Box::new(move || {
+        let p = serialport::new(&port, baud)
+            .timeout(timeout)
+            .open()
+            .map_err(std::io::Error::from)?;
+        Ok(Box::new(SerialSource(p)) as Box<dyn ByteSource>)
+    })
+}
+
+struct SerialSource(Box<dyn serialport::SerialPort>);
+
+impl ByteSource for SerialSource {
+    fn read_bytes(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        self.0.read(buf)
+    }
+}
+
+enum Decoder {
+    Memsense(MemsenseDecoder),
+    Csv(CsvDecoder),
+}
+
+impl Decoder {
+    fn push(&mut self, bytes: &[u8], out: &mut Vec<(ImuSample, bool)>) {
+        match self {
+            Decoder::Memsense(d) => {
+                let mut v = Vec::new();
+                d.push(bytes, &mut v);
+                out.extend(v.into_iter().map(|p| (p.sample, p.saturated)));
+            }
+            Decoder::Csv(d) => {
+                let mut v = Vec::new();
+                d.push(bytes, &mut v);
+                out.extend(v.into_iter().map(|s| (s, false)));
+            }
+        }
+    }
+
+    fn restart(&mut self) {
+        match self {
+            Decoder::Memsense(d) => d.restart_timer(),
+            Decoder::Csv(d) => d.restart(0.0),
+        }
+    }
+
+    fn counters(&self) -> (DecoderCounters, CsvCounters) {
+        match self {
+            Decoder::Memsense(d) => (d.counters(), CsvCounters::default()),
+            Decoder::Csv(d) => (DecoderCounters::default(), d.counters()),
+        }
+    }
+}
+
+/// A running session; dropping it stops the thread.
+pub struct LiveSession {
+    shared: Arc<Mutex<LiveState>>,
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+/// Everything the session thread needs.
+pub struct SessionSetup {
+    pub live: LiveConfig,
+    pub nav: NavConfig,
+    pub opener: Opener,
+    /// Where to record (None: no recording).
+    pub record_dir: Option<PathBuf>,
+}
+
+fn is_timeout(e: &std::io::Error) -> bool {
+    use std::io::ErrorKind::*;
+    matches!(e.kind(), TimedOut | WouldBlock | Interrupted)
+}
+
+impl LiveSession {
+    pub fn start(setup: SessionSetup) -> std::io::Result<Self> {
+        let SessionSetup {
+            live,
+            nav,
+            mut opener,
+            record_dir,
+        } = setup;
+        let axes = live
+            .axes
+            .matrix()
+            .map_err(|m| std::io::Error::new(std::io::ErrorKind::InvalidInput, m))?;
+        let mut header = RecordingHeader::new(
+            live.rate_hz,
+            match live.protocol {
+                Protocol::Memsense => "MemSense nIMU",
+                Protocol::Csv => "CSV serial IMU",
+            },
+            &format!("pdr live --port {}", live.port),
+        );
+        header.has_mag = live.protocol == Protocol::Memsense
+            || live.csv.columns.contains(&crate::imu::csvline::Field::Mx);
+        header.has_temp = live.protocol == Protocol::Memsense
+            || live.csv.columns.contains(&crate::imu::csvline::Field::Temp);
+        let (stamp, iso) = utc_stamps(std::time::SystemTime::now());
+        header.extra.push(("started".into(), iso));
+        header.extra.push(("axes".into(), live.axes.0.join(",")));
+        let mut recorder = match &record_dir {
+            Some(d) => Some(SessionRecorder::create(
+                d,
+                &format!("pdr-{stamp}.csv"),
+                header.clone(),
+            )?),
+            None => None,
+        };
+        let link = LinkStatus {
+            state: LinkState::Connecting,
+            port: live.port.clone(),
+            protocol: live.protocol,
+            samples: 0,
+            rate_hz: 0.0,
+            bytes: 0,
+            bad_checksums: 0,
+            resyncs: 0,
+            dropped_packets: 0,
+            saturated: 0,
+            garbled_lines: 0,
+            reconnects: 0,
+            last_sample_age_s: f64::INFINITY,
+            last_error: None,
+            recording: recorder.as_ref().map(|r| r.path().to_path_buf()),
+            recorded_rows: 0,
+            recording_error: None,
+        };
+        let shared = Arc::new(Mutex::new(LiveState {
+            snapshot: NavSnapshot::default(),
+            link: link.clone(),
+            footfalls: Vec::new(),
+            gaps: 0,
+        }));
+        let stop = Arc::new(AtomicBool::new(false));
+        let (sh, st) = (Arc::clone(&shared), Arc::clone(&stop));
+        let thread = std::thread::Builder::new()
+            .name("pdr-link".into())
+            .spawn(move || {
+                let mut decoder = match live.protocol {
+                    Protocol::Memsense => {
+                        Decoder::Memsense(MemsenseDecoder::new(live.memsense.clone()))
+                    }
+                    Protocol::Csv => {
+                        let mut f = live.csv.clone();
+                        f.rate_hz = live.rate_hz;
+                        Decoder::Csv(CsvDecoder::new(f))
+                    }
+                };
+                let mut pipeline = Pipeline::new(nav, live.rate_hz);
+                let mut link = link;
+                let mut footfalls_new: Vec<Footfall> = Vec::new();
+                let mut gaps_new = 0u64;
+                let mut events = Vec::new();
+                let mut decoded = Vec::new();
+                let mut buf = vec![0u8; 4096];
+                let mut backoff = live.reconnect_min_s;
+                let mut last_sample_host: Option<Instant> = None;
+                let mut last_t_out: Option<f64> = None;
+                // After a reconnection: the first sample's time continues from here.
+                let mut rebase_to: Option<f64> = None;
+                let mut offset = 0.0;
+                let mut rate_window: (Instant, u64) = (Instant::now(), 0);
+                let mut last_publish = Instant::now();
+                let mut connected_before = false;
+                let stale = Duration::from_secs_f64(live.stale_after_s);
+                'session: while !st.load(Ordering::Relaxed) {
+                    let mut src = match opener() {
+                        Ok(s) => s,
+                        Err(e) => {
+                            link.state = if connected_before {
+                                LinkState::Lost
+                            } else {
+                                LinkState::Connecting
+                            };
+                            link.last_error = Some(format!("{}: {e}", live.port));
+                            publish(&sh, &pipeline, &link, &mut footfalls_new, &mut gaps_new);
+                            let until = Instant::now() + Duration::from_secs_f64(backoff);
+                            while Instant::now() < until {
+                                if st.load(Ordering::Relaxed) {
+                                    break 'session;
+                                }
+                                std::thread::sleep(Duration::from_millis(20));
+                            }
+                            backoff = (backoff * 2.0).min(live.reconnect_max_s);
+                            continue;
+                        }
+                    };
+                    if connected_before {
+                        link.reconnects += 1;
+                        decoder.restart();
+                        // Continue the clock from the last sample plus the time away.
+                        rebase_to = last_t_out.map(|t| {
+                            t + last_sample_host.map_or(0.0, |h| h.elapsed().as_secs_f64())
+                        });
+                    }
+                    connected_before = true;
+                    let connected_at = Instant::now();
+                    backoff = live.reconnect_min_s;
+                    link.state = LinkState::Connected;
+                    link.last_error = None;
+                    loop {
+                        if st.load(Ordering::Relaxed) {
+                            break 'session;
+                        }
+                        let now = Instant::now();
+                        match src.read_bytes(&mut buf) {
+                            Ok(0) => {
+                                link.state = LinkState::Lost;
+                                link.last_error = Some(format!("{}: end of stream", live.port));
+                                break;
+                            }
+                            Ok(n) => {
+                                link.bytes += n as u64;
+                                decoded.clear();
+                                decoder.push(&buf[..n], &mut decoded);
+                                for (raw, saturated) in decoded.drain(..) {
+                                    if let Some(target) = rebase_to.take() {
+                                        offset = target - raw.t_s;
+                                    }
+                                    let mut s = raw;
+                                    s.t_s += offset;
+                                    s.gyro_rps = axes * s.gyro_rps;
+                                    s.accel_mps2 = axes * s.accel_mps2;
+                                    s.mag_ut = s.mag_ut.map(|m| axes * m);
+                                    // Navigate on exactly what the recording holds, so
+                                    // replaying it reproduces this track.
+                                    let s = round_like_file(&s, &header);
+                                    if let Some(r) = recorder.as_mut() {
+                                        match r.write(&s) {
+                                            Ok(()) => link.recorded_rows = r.rows(),
+                                            Err(e) => link.recording_error = Some(e.to_string()),
+                                        }
+                                    }
+                                    events.clear();
+                                    pipeline.push_into(&s, &mut events);
+                                    for e in events.drain(..) {
+                                        match e {
+                                            NavEvent::Footfall(f) => footfalls_new.push(f),
+                                            NavEvent::Gap { .. } => gaps_new += 1,
+                                            _ => {}
+                                        }
+                                    }
+                                    link.samples += 1;
+                                    if saturated {
+                                        link.saturated += 1;
+                                    }
+                                    last_t_out = Some(s.t_s);
+                                    last_sample_host = Some(now);
+                                }
+                                if last_sample_host == Some(now) && link.state == LinkState::NoData
+                                {
+                                    link.state = LinkState::Connected;
+                                }
+                            }
+                            Err(e) if is_timeout(&e) => {}
+                            Err(e) => {
+                                link.state = LinkState::Lost;
+                                link.last_error = Some(format!("{}: {e}", live.port));
+                                break;
+                            }
+                        }
+                        let (m, c) = decoder.counters();
+                        link.bad_checksums = m.bad_checksums;
+                        link.resyncs = m.resyncs;
+                        link.dropped_packets = m.dropped_packets;
+                        link.garbled_lines = c.garbled + c.too_long;
+                        link.last_sample_age_s =
+                            last_sample_host.map_or(f64::INFINITY, |h| h.elapsed().as_secs_f64());
+                        // Stale: nothing since the later of the last sample and the
+                        // (re)connection.
+                        let heard = last_sample_host.map_or(connected_at, |h| h.max(connected_at));
+                        if link.state == LinkState::Connected && heard.elapsed() > stale {
+                            link.state = LinkState::NoData;
+                        }
+                        if rate_window.0.elapsed() >= Duration::from_secs(1) {
+                            let dt = rate_window.0.elapsed().as_secs_f64();
+                            link.rate_hz = (link.samples - rate_window.1) as f64 / dt;
+                            rate_window = (Instant::now(), link.samples);
+                        }
+                        if let Some(r) = recorder.as_mut()
+                            && let Err(e) = r.maybe_flush(Instant::now())
+                        {
+                            link.recording_error = Some(e.to_string());
+                        }
+                        if last_publish.elapsed() >= Duration::from_millis(50) {
+                            publish(&sh, &pipeline, &link, &mut footfalls_new, &mut gaps_new);
+                            last_publish = Instant::now();
+                        }
+                    }
+                    publish(&sh, &pipeline, &link, &mut footfalls_new, &mut gaps_new);
+                }
+                if let Some(r) = recorder.as_mut()
+                    && let Err(e) = r.flush()
+                {
+                    link.recording_error = Some(e.to_string());
+                }
+                events.clear();
+                events.extend(pipeline.finish());
+                for e in events.drain(..) {
+                    if let NavEvent::Footfall(f) = e {
+                        footfalls_new.push(f);
+                    }
+                }
+                link.state = LinkState::Stopped;
+                publish(&sh, &pipeline, &link, &mut footfalls_new, &mut gaps_new);
+            })?;
+        Ok(Self {
+            shared,
+            stop,
+            thread: Some(thread),
+        })
+    }
+
+    /// The latest state (a copy).
+    pub fn state(&self) -> LiveState {
+        match self.shared.lock() {
+            Ok(g) => g.clone(),
+            Err(p) => p.into_inner().clone(),
+        }
+    }
+
+    /// Stops the thread (the recording is flushed) and returns the final state.
+    pub fn stop(mut self) -> LiveState {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+        self.state()
+    }
+}
+
+impl Drop for LiveSession {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+fn publish(
+    shared: &Arc<Mutex<LiveState>>,
+    p: &Pipeline,
+    link: &LinkStatus,
+    new_falls: &mut Vec<Footfall>,
+    new_gaps: &mut u64,
+) {
+    let mut g = match shared.lock() {
+        Ok(g) => g,
+        Err(p) => p.into_inner(),
+    };
+    g.snapshot = p.snapshot();
+    g.link = link.clone();
+    g.footfalls.append(new_falls);
+    g.gaps += *new_gaps;
+    *new_gaps = 0;
+}
