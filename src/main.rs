@@ -51,6 +51,56 @@ enum Command {
         /// Playback speed relative to real time (0 = as fast as possible).
         #[arg(long, default_value_t = 0.0)]
         speed: f64,
+        /// Status lines instead of the screen.
+        #[arg(long)]
+        no_tui: bool,
+        /// Config file (TOML) with the navigation settings.
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+    /// Navigate live from the IMU on a serial port, recording the session.
+    Live {
+        /// Serial port (overrides `live.port`).
+        #[arg(long)]
+        port: Option<String>,
+        #[arg(long)]
+        baud: Option<u32>,
+        /// memsense (nIMU binary packets) or csv (text lines).
+        #[arg(long)]
+        protocol: Option<String>,
+        /// Record into this folder (overrides `live.data_dir`).
+        #[arg(long)]
+        record: Option<PathBuf>,
+        /// Do not record this session.
+        #[arg(long)]
+        no_record: bool,
+        /// Status lines (one per second) instead of the screen.
+        #[arg(long)]
+        no_tui: bool,
+        /// Stop after this many seconds (default: until Ctrl-C).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Config file (TOML).
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+    /// Stream a recording out of a serial port at its real rate (demos and training
+    /// without hardware).
+    Feed {
+        #[arg(long)]
+        port: String,
+        /// memsense or csv.
+        #[arg(long)]
+        protocol: String,
+        #[arg(long, default_value_t = 115_200)]
+        baud: u32,
+        /// Playback speed relative to real time.
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+        file: PathBuf,
+        /// Config file (TOML): the memsense scale factors and the csv format.
+        #[arg(long)]
+        config: Option<PathBuf>,
     },
     /// Simulate a walk from a scenario file: writes DIR/walk.csv (a pdr recording),
     /// DIR/manifest.toml with its truth, DIR/footprints.csv and DIR/truth.csv.
@@ -181,7 +231,60 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Some(Command::Demo { speed }) => demo(speed),
-        Some(Command::Replay { file, speed }) => replay(&file, speed),
+        Some(Command::Replay {
+            file,
+            speed,
+            no_tui: _,
+            config,
+        }) => {
+            let cfg = load_config(config.as_ref())?;
+            replay(&file, speed, &cfg.nav)
+        }
+        Some(Command::Live {
+            port,
+            baud,
+            protocol,
+            record,
+            no_record,
+            no_tui: _,
+            duration,
+            config,
+        }) => {
+            let mut cfg = load_config(config.as_ref())?;
+            if let Some(p) = port {
+                cfg.live.port = p;
+            }
+            if let Some(b) = baud {
+                cfg.live.baud = b;
+            }
+            if let Some(p) = protocol {
+                cfg.live.protocol = parse_protocol(&p)?;
+            }
+            let record_dir = if no_record || (!cfg.live.record && record.is_none()) {
+                None
+            } else {
+                Some(record.unwrap_or_else(|| cfg.live.data_dir()))
+            };
+            live(cfg, record_dir, duration)
+        }
+        Some(Command::Feed {
+            port,
+            protocol,
+            baud,
+            speed,
+            file,
+            config,
+        }) => {
+            let cfg = load_config(config.as_ref())?;
+            feed(
+                &port,
+                parse_protocol(&protocol)?,
+                baud,
+                speed,
+                &file,
+                &cfg.live,
+            )
+        }
         None => demo(0.0),
     }
 }
@@ -206,11 +309,161 @@ fn demo(speed: f64) -> Result<()> {
         header.rate_hz,
         header.sensor
     )?;
-    play(&mut out, &rec.samples, header.rate_hz, speed, 5.0)
+    play(
+        &mut out,
+        &rec.samples,
+        header.rate_hz,
+        speed,
+        5.0,
+        &pdr::nav::NavConfig::default(),
+    )
+}
+
+fn parse_protocol(p: &str) -> Result<pdr::live::Protocol> {
+    match p {
+        "memsense" => Ok(pdr::live::Protocol::Memsense),
+        "csv" => Ok(pdr::live::Protocol::Csv),
+        other => anyhow::bail!("--protocol {other:?} is not one of memsense, csv"),
+    }
+}
+
+/// `pdr live`: the session thread owns the port; this thread prints a status line a
+/// second until Ctrl-C (or `--duration`).
+fn live(cfg: AppConfig, record_dir: Option<PathBuf>, duration: Option<f64>) -> Result<()> {
+    use pdr::live::{LiveSession, SessionSetup, serial_opener};
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let s2 = std::sync::Arc::clone(&stop);
+    ctrlc::set_handler(move || s2.store(true, std::sync::atomic::Ordering::Relaxed))
+        .context("cannot install the Ctrl-C handler")?;
+    let session = LiveSession::start(SessionSetup {
+        opener: serial_opener(&cfg.live),
+        live: cfg.live.clone(),
+        nav: cfg.nav.clone(),
+        record_dir: record_dir.clone(),
+    })
+    .with_context(|| match &record_dir {
+        Some(d) => format!("cannot start the session (recording into {})", d.display()),
+        None => "cannot start the session".to_string(),
+    })?;
+    let mut out = std::io::stdout().lock();
+    let st = session.state();
+    writeln!(
+        out,
+        "pdr live: {} ({:?}, {} baud){}",
+        cfg.live.port,
+        cfg.live.protocol,
+        cfg.live.baud,
+        st.link
+            .recording
+            .as_ref()
+            .map_or(String::new(), |p| format!(", recording to {}", p.display()))
+    )?;
+    let start = std::time::Instant::now();
+    while !stop.load(std::sync::atomic::Ordering::Relaxed)
+        && duration.is_none_or(|d| start.elapsed().as_secs_f64() < d)
+    {
+        std::thread::sleep(std::time::Duration::from_millis(1000));
+        let st = session.state();
+        let sn = &st.snapshot;
+        let l = &st.link;
+        writeln!(
+            out,
+            "{:6.1} s  steps {:4}  distance {:7.1} m  position ({:7.1}, {:7.1}) m  +-{:.1} m  link {} {:.0} Hz{}{}",
+            sn.t_s,
+            sn.steps,
+            sn.distance_m,
+            sn.position_n.x,
+            sn.position_n.y,
+            sn.drift.position_sigma_m,
+            l.state.label(),
+            l.rate_hz,
+            if l.bad_checksums + l.dropped_packets + l.garbled_lines > 0 {
+                format!(
+                    "  errors: {} checksum, {} dropped, {} garbled",
+                    l.bad_checksums, l.dropped_packets, l.garbled_lines
+                )
+            } else {
+                String::new()
+            },
+            l.last_error
+                .as_ref()
+                .filter(|_| l.state != pdr::live::LinkState::Connected)
+                .map_or(String::new(), |e| format!("  ({e})"))
+        )?;
+    }
+    let st = session.stop();
+    let sn = &st.snapshot;
+    writeln!(
+        out,
+        "stopped: {} steps, {:.1} m, position ({:.2}, {:.2}, {:.2}) m, {} samples, {} reconnects{}",
+        sn.steps,
+        sn.distance_m,
+        sn.position_n.x,
+        sn.position_n.y,
+        sn.position_n.z,
+        st.link.samples,
+        st.link.reconnects,
+        st.link
+            .recording
+            .as_ref()
+            .map_or(String::new(), |p| format!(
+                "; recorded {} rows to {}",
+                st.link.recorded_rows,
+                p.display()
+            ))
+    )?;
+    if let Some(e) = &st.link.recording_error {
+        anyhow::bail!("the recording failed: {e}");
+    }
+    Ok(())
+}
+
+/// `pdr feed`: a recording out of a serial port, at its own pace.
+fn feed(
+    port: &str,
+    protocol: pdr::live::Protocol,
+    baud: u32,
+    speed: f64,
+    file: &std::path::Path,
+    live: &pdr::live::LiveConfig,
+) -> Result<()> {
+    use std::io::Write as _;
+    if !(speed.is_finite() && speed > 0.0) {
+        anyhow::bail!("--speed must be a positive number");
+    }
+    let (_h, rec) = pdr::imu::read_recording(file)?;
+    let mut p = serialport::new(port, baud)
+        .timeout(std::time::Duration::from_secs(2))
+        .open()
+        .with_context(|| format!("cannot open {port}"))?;
+    let start = std::time::Instant::now();
+    let t0 = rec.samples.first().map_or(0.0, |s| s.t_s);
+    let mut csv = live.csv.clone();
+    csv.rate_hz = live.rate_hz;
+    for s in &rec.samples {
+        let due = std::time::Duration::from_secs_f64(((s.t_s - t0) / speed).max(0.0));
+        if let Some(wait) = due.checked_sub(start.elapsed()) {
+            std::thread::sleep(wait);
+        }
+        let bytes: Vec<u8> = match protocol {
+            pdr::live::Protocol::Memsense => {
+                pdr::imu::memsense::encode(s, &live.memsense, 0xFF).to_vec()
+            }
+            pdr::live::Protocol::Csv => pdr::imu::csvline::encode_line(s, &csv).into_bytes(),
+        };
+        p.write_all(&bytes)
+            .with_context(|| format!("writing to {port}"))?;
+    }
+    println!(
+        "fed {} samples from {} to {port}",
+        rec.samples.len(),
+        file.display()
+    );
+    Ok(())
 }
 
 /// `pdr replay`: a recording in the project's format, headless.
-fn replay(file: &std::path::Path, speed: f64) -> Result<()> {
+fn replay(file: &std::path::Path, speed: f64, nav: &pdr::nav::NavConfig) -> Result<()> {
     let mut out = std::io::stdout().lock();
     let (header, rec) = pdr::imu::read_recording(file)?;
     writeln!(
@@ -227,7 +480,7 @@ fn replay(file: &std::path::Path, speed: f64) -> Result<()> {
             String::new()
         }
     )?;
-    play(&mut out, &rec.samples, header.rate_hz, speed, 10.0)
+    play(&mut out, &rec.samples, header.rate_hz, speed, 10.0, nav)
 }
 
 /// Runs samples through the pipeline (in real time x `speed`, or as fast as possible
@@ -238,9 +491,10 @@ fn play(
     rate_hz: f64,
     speed: f64,
     every_s: f64,
+    nav: &pdr::nav::NavConfig,
 ) -> Result<()> {
-    use pdr::nav::{NavConfig, NavEvent, Pipeline};
-    let mut p = Pipeline::new(NavConfig::default(), rate_hz);
+    use pdr::nav::{NavEvent, Pipeline};
+    let mut p = Pipeline::new(nav.clone(), rate_hz);
     let mut next_status = 0.0;
     let start = std::time::Instant::now();
     let t0 = samples.first().map_or(0.0, |s| s.t_s);

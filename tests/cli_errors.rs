@@ -110,3 +110,58 @@ fn bad_manifest_key() {
         "{err}"
     );
 }
+
+#[test]
+fn live_on_a_missing_port_says_so_and_keeps_trying() {
+    let out = Command::new(env!("CARGO_BIN_EXE_pdr"))
+        .args([
+            "live",
+            "--port",
+            "/nonexistent/ttyIMU",
+            "--no-record",
+            "--no-tui",
+            "--duration",
+            "1.5",
+        ])
+        .output()
+        .expect("run pdr");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        text.contains("/nonexistent/ttyIMU") && text.contains("connecting"),
+        "{text}"
+    );
+    assert!(
+        text.lines().last().unwrap_or("").starts_with("stopped:"),
+        "{text}"
+    );
+}
+
+#[test]
+fn live_settings_are_checked() {
+    let (ok, err) = pdr(&[
+        "live",
+        "--protocol",
+        "nmea",
+        "--no-record",
+        "--duration",
+        "0",
+    ]);
+    assert!(!ok && err.contains("nmea"), "{err}");
+    let d = tmp("live-config");
+    let cfg = d.join("pdr.toml");
+    std::fs::write(&cfg, "[live]\naxes = [\"x\", \"x\", \"z\"]\n").unwrap();
+    let (ok, err) = pdr(&["live", "--config", cfg.to_str().unwrap(), "--duration", "0"]);
+    assert!(
+        !ok && err.contains("live.axes") && err.contains("pdr.toml"),
+        "{err}"
+    );
+    std::fs::write(&cfg, "[live.csv]\ncolumns = [\"t\", \"gx\"]\n").unwrap();
+    let (ok, err) = pdr(&["live", "--config", cfg.to_str().unwrap(), "--duration", "0"]);
+    assert!(!ok && err.contains("live.csv.columns"), "{err}");
+    std::fs::remove_dir_all(&d).unwrap();
+}

@@ -1,0 +1,410 @@
+//! The live link on real pseudo-terminals: frames written to one end, `pdr`'s reader on
+//! the other, exactly as with a USB serial adapter.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use pdr::eval::run_walk;
+use pdr::imu::memsense::{self, MemsenseConfig, MemsenseDecoder};
+use pdr::imu::recording::{RecordingHeader, round_like_file};
+use pdr::live::{
+    LinkState, LiveConfig, LiveSession, LiveState, Protocol, SessionSetup, serial_opener,
+};
+use pdr::nav::{ImuSample, NavConfig};
+use pdr::sim::{Scenario, Xorshift64};
+use serialport::{SerialPort, TTYPort};
+
+const WALK: &str = r#"
+seed = 2
+rate_hz = 200
+loops = 2
+speed_mps = 1.3
+start_still_s = 3
+loop_still_s = 6
+[path]
+shape = "rectangle"
+width_m = 8
+height_m = 5
+[sensor]
+profile = "nimu"
+"#;
+
+fn walk() -> Vec<ImuSample> {
+    Scenario::parse(WALK, Path::new("walk.toml"))
+        .unwrap()
+        .simulate(None)
+        .samples
+}
+
+/// The paper's unit: +-1200 deg/s and +-10 g in 16 bits (the spec's default scale
+/// factors are a +-450 deg/s model, which a brisk walk saturates).
+fn unit() -> MemsenseConfig {
+    MemsenseConfig {
+        gyro_deg_s_per_count: 1200.0 / 32768.0,
+        accel_g_per_count: 10.0 / 32768.0,
+        ..MemsenseConfig::default()
+    }
+}
+
+fn frames(samples: &[ImuSample]) -> Vec<[u8; memsense::PACKET_LEN]> {
+    samples
+        .iter()
+        .map(|s| memsense::encode(s, &unit(), 0xFF))
+        .collect()
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pdr-pty-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A pty pair: the far end (master) to write to, and the path `pdr` opens.
+fn pty() -> (TTYPort, String) {
+    let (mut master, slave) = TTYPort::pair().expect("pty pair");
+    master.set_timeout(Duration::from_secs(10)).unwrap();
+    let name = slave.name().expect("slave name");
+    drop(slave);
+    (master, name)
+}
+
+/// A session on `port`, once it has the port open (a pty's far end cannot be written
+/// before its near end is open).
+fn session(port: &str, record: Option<PathBuf>) -> LiveSession {
+    let live = LiveConfig {
+        port: port.into(),
+        protocol: Protocol::Memsense,
+        memsense: unit(),
+        ..LiveConfig::default()
+    };
+    let s = LiveSession::start(SessionSetup {
+        opener: serial_opener(&live),
+        live,
+        nav: NavConfig::default(),
+        record_dir: record,
+    })
+    .unwrap();
+    let st = wait_for(&s, |st| st.link.state != LinkState::Connecting, 5.0);
+    assert_ne!(st.link.state, LinkState::Connecting, "{:?}", st.link);
+    s
+}
+
+fn wait_for(s: &LiveSession, what: impl Fn(&LiveState) -> bool, secs: f64) -> LiveState {
+    let until = Instant::now() + Duration::from_secs_f64(secs);
+    loop {
+        let st = s.state();
+        if what(&st) || Instant::now() > until {
+            return st;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// What the session navigates on: the decoded stream, rounded like the recording.
+fn offline(bytes: &[u8]) -> (Vec<ImuSample>, pdr::imu::memsense::DecoderCounters) {
+    let mut d = MemsenseDecoder::new(unit());
+    let mut out = Vec::new();
+    d.push(bytes, &mut out);
+    let mut h = RecordingHeader::new(200.0, "", "");
+    h.has_mag = true;
+    h.has_temp = true;
+    (
+        out.iter().map(|p| round_like_file(&p.sample, &h)).collect(),
+        d.counters(),
+    )
+}
+
+fn write_chunked(master: &mut TTYPort, bytes: &[u8], rng: &mut Xorshift64) {
+    let mut i = 0;
+    while i < bytes.len() {
+        let n = (1 + (rng.next_u64() % 300) as usize).min(bytes.len() - i);
+        master.write_all(&bytes[i..i + n]).unwrap();
+        i += n;
+    }
+}
+
+#[test]
+fn live_track_equals_offline_and_the_recording_replays_it() {
+    let samples = walk();
+    let bytes: Vec<u8> = frames(&samples).concat();
+    let (expect, _) = offline(&bytes);
+    let dir = tmp("same");
+    let (mut master, port) = pty();
+    let s = session(&port, Some(dir.clone()));
+    write_chunked(&mut master, &bytes, &mut Xorshift64::new(1));
+    let st = wait_for(&s, |st| st.link.samples as usize >= expect.len(), 30.0);
+    assert_eq!(st.link.samples as usize, expect.len());
+    let st = s.stop();
+    let reference = run_walk(&expect, &NavConfig::default(), 200.0);
+    assert_eq!(st.snapshot.position_n, reference.final_state.position_n);
+    assert_eq!(st.snapshot.steps, reference.final_state.steps);
+    assert_eq!(st.footfalls, reference.footfalls);
+    assert!(st.snapshot.steps > 20, "{}", st.snapshot.steps);
+    // The recording holds exactly what was navigated.
+    let rec_path = st.link.recording.clone().unwrap();
+    let (_, rec) = pdr::imu::read_recording(&rec_path).unwrap();
+    assert_eq!(rec.samples, expect);
+    let replayed = run_walk(&rec.samples, &NavConfig::default(), 200.0);
+    assert_eq!(replayed.final_state.position_n, st.snapshot.position_n);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn corruption_gives_correct_counters_and_no_panic() {
+    let samples = walk();
+    let fr = frames(&samples);
+    let mut rng = Xorshift64::new(9);
+    let mut bytes = Vec::new();
+    let mut flipped = 0;
+    for (k, f) in fr.iter().enumerate() {
+        let mut f = *f;
+        match k % 97 {
+            13 => {
+                // A bit flip in the payload: a bad checksum.
+                f[10 + (rng.next_u64() % 27) as usize] ^= 1 << (rng.next_u64() % 8);
+                flipped += 1;
+            }
+            29 => {
+                // A truncated frame.
+                bytes.extend_from_slice(&f[..(rng.next_u64() % 37) as usize]);
+                continue;
+            }
+            41 => bytes.extend(std::iter::repeat_n(0xFF, 60)),
+            53 => bytes.extend((0..(rng.next_u64() % 100)).map(|_| rng.next_u64() as u8)),
+            _ => {}
+        }
+        bytes.extend_from_slice(&f);
+    }
+    let (expect, counters) = offline(&bytes);
+    assert!(counters.bad_checksums >= flipped as u64, "{counters:?}");
+    assert!(expect.len() < fr.len() && expect.len() > fr.len() * 9 / 10);
+    let (mut master, port) = pty();
+    let s = session(&port, None);
+    write_chunked(&mut master, &bytes, &mut rng);
+    let st = wait_for(&s, |st| st.link.samples as usize >= expect.len(), 30.0);
+    assert_eq!(st.link.samples as usize, expect.len());
+    assert_eq!(st.link.bad_checksums, counters.bad_checksums);
+    assert_eq!(st.link.resyncs, counters.resyncs);
+    assert_eq!(st.link.dropped_packets, counters.dropped_packets);
+    assert_eq!(st.link.saturated, counters.saturated);
+    assert!(st.link.dropped_packets > 0);
+    assert_ne!(st.link.state, LinkState::Stopped);
+    let reference = run_walk(&expect, &NavConfig::default(), 200.0);
+    let st = s.stop();
+    assert_eq!(st.snapshot.position_n, reference.final_state.position_n);
+}
+
+#[test]
+fn the_far_end_going_away_and_coming_back_reconnects() {
+    let samples = walk();
+    let fr = frames(&samples);
+    // Split in the standstill after the first loop.
+    let split = fr.len() / 2;
+    let dir = tmp("reconnect");
+    let link = dir.join("imu");
+    let (mut a, pa) = pty();
+    std::os::unix::fs::symlink(&pa, &link).unwrap();
+    let s = session(link.to_str().unwrap(), None);
+    a.write_all(&fr[..split].concat()).unwrap();
+    let st = wait_for(&s, |st| st.link.samples as usize >= split, 30.0);
+    assert_eq!(st.link.samples as usize, split);
+    assert_eq!(st.link.state, LinkState::Connected);
+    drop(a); // the adapter is pulled, and its device node goes
+    std::fs::remove_file(&link).unwrap();
+    let st = wait_for(&s, |st| st.link.state == LinkState::Lost, 10.0);
+    assert_eq!(st.link.state, LinkState::Lost, "{:?}", st.link);
+    std::thread::sleep(Duration::from_millis(300));
+    // It comes back (udev points the same path at the new device).
+    let (mut b, pb) = pty();
+    std::os::unix::fs::symlink(&pb, &link).unwrap();
+    let st = wait_for(&s, |st| st.link.reconnects == 1, 10.0);
+    assert_eq!(st.link.reconnects, 1, "{:?}", st.link);
+    b.write_all(&fr[split..].concat()).unwrap();
+    let st = wait_for(&s, |st| st.link.samples as usize >= fr.len(), 30.0);
+    let st2 = s.stop();
+    assert_eq!(st.link.samples as usize, fr.len());
+    assert_eq!(st2.link.reconnects, 1);
+    assert!(st2.gaps >= 1, "the time away is marked as a gap");
+    // The walk continued: all its steps, and the loop still closes.
+    let reference = run_walk(&offline(&fr.concat()).0, &NavConfig::default(), 200.0);
+    assert_eq!(st2.snapshot.steps, reference.final_state.steps);
+    let back = st2.snapshot.position_n.xy().norm();
+    assert!(back < 0.5, "ended {back} m from the start");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn no_data_is_flagged_while_connected() {
+    let (mut master, port) = pty();
+    let s = session(&port, None);
+    let st = wait_for(&s, |st| st.link.state == LinkState::NoData, 5.0);
+    assert_eq!(st.link.state, LinkState::NoData);
+    master.write_all(&frames(&walk()[..50]).concat()).unwrap();
+    let st = wait_for(
+        &s,
+        |st| st.link.state == LinkState::Connected && st.link.samples == 50,
+        5.0,
+    );
+    assert_eq!(st.link.state, LinkState::Connected);
+    assert!(st.link.last_sample_age_s < 0.5);
+}
+
+#[test]
+fn kill_9_while_recording_loses_at_most_a_second() {
+    let samples = walk();
+    let fr = frames(&samples);
+    let dir = tmp("kill");
+    let (mut master, port) = pty();
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_pdr"))
+        .args([
+            "live",
+            "--port",
+            &port,
+            "--protocol",
+            "memsense",
+            "--no-tui",
+        ])
+        .arg("--record")
+        .arg(&dir)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Wait for it to open the port, then stream in real time (4 frames per 20 ms).
+    std::thread::sleep(Duration::from_millis(500));
+    let start = Instant::now();
+    let mut written = 0;
+    while start.elapsed() < Duration::from_secs(3) && written + 4 <= fr.len() {
+        master
+            .write_all(&fr[written..written + 4].concat())
+            .unwrap();
+        written += 4;
+        let due = Duration::from_millis(5 * written as u64);
+        if let Some(w) = due.checked_sub(start.elapsed()) {
+            std::thread::sleep(w);
+        }
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let rec = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .find(|p| p.extension().is_some_and(|x| x == "csv"))
+        .expect("a recording");
+    let (_, r) = pdr::imu::read_recording(&rec).unwrap();
+    let lost = written - r.samples.len();
+    eprintln!(
+        "written {written}, recorded {}, lost {lost}",
+        r.samples.len()
+    );
+    assert!(lost <= 200, "lost {lost} samples (> 1 s at 200 Hz)");
+    assert!(r.samples.len() > 300);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn feed_streams_a_recording_at_its_rate() {
+    let dir = tmp("feed");
+    let samples: Vec<ImuSample> = walk().into_iter().take(400).collect();
+    let mut h = RecordingHeader::new(200.0, "test", "test");
+    h.has_mag = true;
+    h.has_temp = true;
+    let file = dir.join("walk.csv");
+    pdr::imu::write_recording(&file, &h, &samples).unwrap();
+    let (mut master, slave) = TTYPort::pair().unwrap();
+    master.set_timeout(Duration::from_millis(200)).unwrap();
+    let port = slave.name().unwrap();
+    let start = Instant::now();
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_pdr"))
+        .args([
+            "feed",
+            "--port",
+            &port,
+            "--protocol",
+            "memsense",
+            "--speed",
+            "2",
+        ])
+        .arg(&file)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut got = Vec::new();
+    let mut buf = [0u8; 4096];
+    let mut d = MemsenseDecoder::new(MemsenseConfig::default());
+    let mut decoded = Vec::new();
+    while decoded.len() < samples.len() && start.elapsed() < Duration::from_secs(10) {
+        match std::io::Read::read(&mut master, &mut buf) {
+            Ok(n) => {
+                got.extend_from_slice(&buf[..n]);
+                d.push(&buf[..n], &mut decoded);
+            }
+            Err(_) => std::thread::sleep(Duration::from_millis(5)),
+        }
+    }
+    let took = start.elapsed().as_secs_f64();
+    assert!(child.wait().unwrap().success());
+    drop(slave);
+    assert_eq!(decoded.len(), samples.len());
+    assert_eq!(d.counters().bad_checksums, 0);
+    // 400 samples at 200 Hz, twice as fast: about 1 s.
+    assert!(took > 0.9 && took < 5.0, "{took} s");
+    for (a, b) in decoded.iter().zip(&samples) {
+        assert!((a.sample.accel_mps2 - b.accel_mps2).norm() < 0.01);
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn csv_board_lines_with_garbage_navigate_like_offline() {
+    use pdr::imu::csvline::{CsvDecoder, CsvFormat, encode_line};
+    let samples = walk();
+    let fmt = CsvFormat {
+        rate_hz: 200.0,
+        ..CsvFormat::default()
+    };
+    let mut text = String::new();
+    for (k, s) in samples.iter().enumerate() {
+        let line = encode_line(s, &fmt);
+        match k % 251 {
+            7 => text.push_str(&line[..line.len() / 2]), // cut mid-line
+            19 => text.push_str("MPU6050 reset\r\n"),
+            _ => {}
+        }
+        text.push_str(&line);
+    }
+    let mut d = CsvDecoder::new(fmt.clone());
+    let mut raw = Vec::new();
+    d.push(text.as_bytes(), &mut raw);
+    let h = RecordingHeader::new(200.0, "", "");
+    let expect: Vec<ImuSample> = raw.iter().map(|s| round_like_file(s, &h)).collect();
+    let (mut master, port) = pty();
+    let live = LiveConfig {
+        port,
+        protocol: Protocol::Csv,
+        csv: fmt,
+        ..LiveConfig::default()
+    };
+    let s = LiveSession::start(SessionSetup {
+        opener: serial_opener(&live),
+        live,
+        nav: NavConfig::default(),
+        record_dir: None,
+    })
+    .unwrap();
+    wait_for(&s, |st| st.link.state != LinkState::Connecting, 5.0);
+    write_chunked(&mut master, text.as_bytes(), &mut Xorshift64::new(4));
+    let st = wait_for(&s, |st| st.link.samples as usize >= expect.len(), 30.0);
+    assert_eq!(st.link.samples as usize, expect.len());
+    assert_eq!(
+        st.link.garbled_lines,
+        d.counters().garbled + d.counters().too_long
+    );
+    assert!(st.link.garbled_lines > 0);
+    let st = s.stop();
+    let reference = run_walk(&expect, &NavConfig::default(), 200.0);
+    assert_eq!(st.snapshot.position_n, reference.final_state.position_n);
+    assert!(st.snapshot.steps > 20);
+}
