@@ -148,6 +148,9 @@ impl LinkState {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct LinkStatus {
     pub state: LinkState,
+    /// "serial", or "replay" for a recording played back.
+    pub source: String,
+    /// The serial port, or the recording's path.
     pub port: String,
     pub protocol: Protocol,
     pub samples: u64,
@@ -311,6 +314,7 @@ impl LiveSession {
         };
         let link = LinkStatus {
             state: LinkState::Connecting,
+            source: "serial".into(),
             port: live.port.clone(),
             protocol: live.protocol,
             samples: 0,
@@ -557,4 +561,178 @@ fn publish(
     g.footfalls.append(new_falls);
     g.gaps += *new_gaps;
     *new_gaps = 0;
+}
+
+/// What a screen or a status printer reads: the latest state, and a few controls.
+pub trait StateSource {
+    fn state(&self) -> LiveState;
+    /// Pause or resume (a replay; a live link cannot be paused).
+    fn set_paused(&self, _paused: bool) {}
+    fn can_pause(&self) -> bool {
+        false
+    }
+    /// A session is being recorded (quitting asks first).
+    fn recording(&self) -> bool {
+        false
+    }
+}
+
+impl StateSource for LiveSession {
+    fn state(&self) -> LiveState {
+        LiveSession::state(self)
+    }
+    fn recording(&self) -> bool {
+        self.state().link.recording.is_some()
+    }
+}
+
+/// A recording played back through the pipeline at its own pace (times `speed`; 0 is
+/// as fast as possible), in a thread, with pause.
+pub struct ReplaySession {
+    shared: Arc<Mutex<LiveState>>,
+    stop: Arc<AtomicBool>,
+    paused: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl ReplaySession {
+    pub fn start(
+        samples: Vec<ImuSample>,
+        rate_hz: f64,
+        nav: NavConfig,
+        speed: f64,
+        label: &str,
+    ) -> std::io::Result<Self> {
+        let link = LinkStatus {
+            state: LinkState::Connected,
+            source: "replay".into(),
+            port: label.into(),
+            protocol: Protocol::Csv,
+            samples: 0,
+            rate_hz: 0.0,
+            bytes: 0,
+            bad_checksums: 0,
+            resyncs: 0,
+            dropped_packets: 0,
+            saturated: 0,
+            garbled_lines: 0,
+            reconnects: 0,
+            last_sample_age_s: 0.0,
+            last_error: None,
+            recording: None,
+            recorded_rows: 0,
+            recording_error: None,
+        };
+        let shared = Arc::new(Mutex::new(LiveState {
+            snapshot: NavSnapshot::default(),
+            link: link.clone(),
+            footfalls: Vec::new(),
+            gaps: 0,
+        }));
+        let stop = Arc::new(AtomicBool::new(false));
+        let paused = Arc::new(AtomicBool::new(false));
+        let (sh, st, pa) = (Arc::clone(&shared), Arc::clone(&stop), Arc::clone(&paused));
+        let thread = std::thread::Builder::new()
+            .name("pdr-replay".into())
+            .spawn(move || {
+                let mut p = Pipeline::new(nav, rate_hz);
+                let mut link = link;
+                let mut falls = Vec::new();
+                let mut gaps = 0u64;
+                let mut events = Vec::new();
+                let t0 = samples.first().map_or(0.0, |s| s.t_s);
+                // Wall-clock time corresponding to t0 (moved on while paused).
+                let mut epoch = Instant::now();
+                let mut last_publish = Instant::now();
+                let mut rate_window: (Instant, u64) = (Instant::now(), 0);
+                for s in &samples {
+                    if st.load(Ordering::Relaxed) {
+                        break;
+                    }
+                    while pa.load(Ordering::Relaxed) && !st.load(Ordering::Relaxed) {
+                        let before = Instant::now();
+                        std::thread::sleep(Duration::from_millis(20));
+                        epoch += before.elapsed();
+                        if last_publish.elapsed() >= Duration::from_millis(50) {
+                            publish(&sh, &p, &link, &mut falls, &mut gaps);
+                            last_publish = Instant::now();
+                        }
+                    }
+                    if speed > 0.0 {
+                        let due = Duration::from_secs_f64(((s.t_s - t0) / speed).max(0.0));
+                        if let Some(w) = due.checked_sub(epoch.elapsed()) {
+                            std::thread::sleep(w);
+                        }
+                    }
+                    events.clear();
+                    p.push_into(s, &mut events);
+                    for e in events.drain(..) {
+                        match e {
+                            NavEvent::Footfall(f) => falls.push(f),
+                            NavEvent::Gap { .. } => gaps += 1,
+                            _ => {}
+                        }
+                    }
+                    link.samples += 1;
+                    if rate_window.0.elapsed() >= Duration::from_secs(1) {
+                        let dt = rate_window.0.elapsed().as_secs_f64();
+                        link.rate_hz = (link.samples - rate_window.1) as f64 / dt;
+                        rate_window = (Instant::now(), link.samples);
+                    }
+                    if last_publish.elapsed() >= Duration::from_millis(50) {
+                        publish(&sh, &p, &link, &mut falls, &mut gaps);
+                        last_publish = Instant::now();
+                    }
+                }
+                events.clear();
+                events.extend(p.finish());
+                for e in events.drain(..) {
+                    if let NavEvent::Footfall(f) = e {
+                        falls.push(f);
+                    }
+                }
+                link.state = LinkState::Stopped;
+                link.rate_hz = 0.0;
+                publish(&sh, &p, &link, &mut falls, &mut gaps);
+            })?;
+        Ok(Self {
+            shared,
+            stop,
+            paused,
+            thread: Some(thread),
+        })
+    }
+
+    /// Waits for the end of the recording and returns the final state.
+    pub fn join(mut self) -> LiveState {
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+        StateSource::state(&self)
+    }
+}
+
+impl StateSource for ReplaySession {
+    fn state(&self) -> LiveState {
+        match self.shared.lock() {
+            Ok(g) => g.clone(),
+            Err(p) => p.into_inner().clone(),
+        }
+    }
+    fn set_paused(&self, paused: bool) {
+        self.paused.store(paused, Ordering::Relaxed);
+    }
+    fn can_pause(&self) -> bool {
+        true
+    }
+}
+
+impl Drop for ReplaySession {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        self.paused.store(false, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
 }
