@@ -8,6 +8,7 @@ use thiserror::Error;
 
 use crate::live::LiveConfig;
 use crate::nav::NavConfig;
+use crate::tui::TuiConfig;
 
 #[derive(Debug, Error)]
 pub enum ConfigError {
@@ -31,6 +32,7 @@ pub enum ConfigError {
 pub struct AppConfig {
     pub nav: NavConfig,
     pub live: LiveConfig,
+    pub tui: TuiConfig,
 }
 
 impl AppConfig {
@@ -58,7 +60,8 @@ impl AppConfig {
             message,
         };
         self.nav.validate().map_err(invalid)?;
-        self.live.validate().map_err(invalid)
+        self.live.validate().map_err(invalid)?;
+        self.tui.validate().map_err(invalid)
     }
 }
 

@@ -15,3 +15,4 @@ pub mod imu;
 pub mod live;
 pub mod nav;
 pub mod sim;
+pub mod tui;

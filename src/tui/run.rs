@@ -1,0 +1,159 @@
+//! The screen's loop: draw the latest state at a fixed rate, handle keys in between.
+//! Side effects (terminal backend, input events, the state source) come in as
+//! arguments, so whole sessions run in tests with scripted keys.
+
+use std::io::Write;
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use ratatui::Terminal;
+use ratatui::backend::Backend;
+use ratatui::crossterm::event::{self, Event, KeyEventKind};
+
+use super::{App, render};
+use crate::live::{LinkState, StateSource};
+
+/// Input events: `Ok(None)` when `timeout` passed without one.
+pub trait EventSource {
+    fn next(&mut self, timeout: Duration) -> std::io::Result<Option<Event>>;
+}
+
+/// The terminal's own events.
+pub struct TerminalEvents;
+
+impl EventSource for TerminalEvents {
+    fn next(&mut self, timeout: Duration) -> std::io::Result<Option<Event>> {
+        if event::poll(timeout)? {
+            Ok(Some(event::read()?))
+        } else {
+            Ok(None)
+        }
+    }
+}
+
+/// Scripted events for tests: `None` entries end a frame.
+pub struct ScriptedEvents(pub std::collections::VecDeque<Option<Event>>);
+
+impl EventSource for ScriptedEvents {
+    fn next(&mut self, _timeout: Duration) -> std::io::Result<Option<Event>> {
+        Ok(self.0.pop_front().flatten())
+    }
+}
+
+/// A log file for what happens while the screen owns the terminal.
+pub struct Log(Option<std::fs::File>);
+
+impl Log {
+    pub fn open(path: &Path) -> Self {
+        if let Some(d) = path.parent() {
+            let _ = std::fs::create_dir_all(d);
+        }
+        Self(
+            std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(path)
+                .ok(),
+        )
+    }
+
+    pub fn none() -> Self {
+        Self(None)
+    }
+
+    pub fn line(&mut self, msg: &str) {
+        if let Some(f) = self.0.as_mut() {
+            let (_, iso) = crate::imu::recorder::utc_stamps(std::time::SystemTime::now());
+            let _ = writeln!(f, "{iso} {msg}");
+        }
+    }
+}
+
+/// Runs the screen until the user quits, `stop` is set (SIGTERM), or `max_frames`.
+pub fn run<B: Backend>(
+    terminal: &mut Terminal<B>,
+    app: &mut App,
+    source: &dyn StateSource,
+    events: &mut dyn EventSource,
+    stop: &AtomicBool,
+    log: &mut Log,
+    max_frames: Option<u64>,
+) -> std::io::Result<()>
+where
+    B::Error: std::fmt::Display,
+{
+    let period = Duration::from_secs_f64(1.0 / app.cfg.fps.clamp(1.0, 60.0));
+    let mut next = Instant::now();
+    let mut frames = 0u64;
+    let mut last_state: Option<LinkState> = None;
+    loop {
+        let st = source.state();
+        if last_state != Some(st.link.state) {
+            log.line(&format!(
+                "link {} ({}){}",
+                st.link.state.label(),
+                st.link.port,
+                st.link
+                    .last_error
+                    .as_ref()
+                    .map_or(String::new(), |e| format!(": {e}"))
+            ));
+            last_state = Some(st.link.state);
+        }
+        terminal
+            .draw(|f| render::draw(f, app, &st))
+            .map_err(|e| std::io::Error::other(e.to_string()))?;
+        frames += 1;
+        if app.quit || stop.load(Ordering::Relaxed) || max_frames.is_some_and(|m| frames >= m) {
+            break;
+        }
+        next += period;
+        let now = Instant::now();
+        if next < now {
+            next = now;
+        }
+        loop {
+            let now = Instant::now();
+            if now >= next {
+                break;
+            }
+            match events.next(next - now)? {
+                Some(Event::Key(k)) if k.kind == KeyEventKind::Press => {
+                    app.on_key(k, &st, source);
+                    if app.quit {
+                        break;
+                    }
+                }
+                // A resize: draw right away.
+                Some(Event::Resize(..)) => break,
+                Some(_) => {}
+                None => break,
+            }
+        }
+    }
+    log.line("screen closed");
+    Ok(())
+}
+
+/// Opens the screen on the real terminal, runs it, and restores the terminal (also on
+/// panic: ratatui's hook; SIGTERM and SIGINT set `stop`).
+pub fn run_terminal(
+    app: &mut App,
+    source: &dyn StateSource,
+    stop: &AtomicBool,
+    log: &mut Log,
+) -> std::io::Result<()> {
+    let mut terminal = ratatui::try_init()?;
+    let r = run(
+        &mut terminal,
+        app,
+        source,
+        &mut TerminalEvents,
+        stop,
+        log,
+        None,
+    );
+    ratatui::try_restore()?;
+    r
+}
