@@ -27,9 +27,13 @@ enum Command {
     /// Play the bundled demo walk through the navigation pipeline and print its status
     /// (what `pdr` with no arguments does).
     Demo {
-        /// Playback speed relative to real time (0 = as fast as possible).
-        #[arg(long, default_value_t = 0.0)]
-        speed: f64,
+        /// Playback speed relative to real time (0 = as fast as possible; default 1 on
+        /// the screen, 0 with status lines).
+        #[arg(long)]
+        speed: Option<f64>,
+        /// Status lines instead of the screen.
+        #[arg(long)]
+        no_tui: bool,
     },
     /// Score recordings with ground truth (the accuracy yardstick).
     Eval {
@@ -48,9 +52,10 @@ enum Command {
     /// Replay a recording in the project's format (headless: status lines and a summary).
     Replay {
         file: PathBuf,
-        /// Playback speed relative to real time (0 = as fast as possible).
-        #[arg(long, default_value_t = 0.0)]
-        speed: f64,
+        /// Playback speed relative to real time (0 = as fast as possible; default 1 on
+        /// the screen, 0 with status lines).
+        #[arg(long)]
+        speed: Option<f64>,
         /// Status lines instead of the screen.
         #[arg(long)]
         no_tui: bool,
@@ -230,15 +235,27 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Some(Command::Demo { speed }) => demo(speed),
+        Some(Command::Demo { speed, no_tui }) => demo(speed, screen(no_tui)),
         Some(Command::Replay {
             file,
             speed,
-            no_tui: _,
+            no_tui,
             config,
         }) => {
             let cfg = load_config(config.as_ref())?;
-            replay(&file, speed, &cfg.nav)
+            if screen(no_tui) {
+                let (_h, rec) = pdr::imu::read_recording(&file)?;
+                let src = pdr::live::ReplaySession::start(
+                    rec.samples,
+                    _h.rate_hz,
+                    cfg.nav.clone(),
+                    speed.unwrap_or(1.0),
+                    &file.display().to_string(),
+                )?;
+                show(&cfg, &src)
+            } else {
+                replay(&file, speed.unwrap_or(0.0), &cfg.nav)
+            }
         }
         Some(Command::Live {
             port,
@@ -246,7 +263,7 @@ fn run(cli: Cli) -> Result<()> {
             protocol,
             record,
             no_record,
-            no_tui: _,
+            no_tui,
             duration,
             config,
         }) => {
@@ -265,7 +282,7 @@ fn run(cli: Cli) -> Result<()> {
             } else {
                 Some(record.unwrap_or_else(|| cfg.live.data_dir()))
             };
-            live(cfg, record_dir, duration)
+            live(cfg, record_dir, duration, screen(no_tui))
         }
         Some(Command::Feed {
             port,
@@ -285,18 +302,54 @@ fn run(cli: Cli) -> Result<()> {
                 &cfg.live,
             )
         }
-        None => demo(0.0),
+        None => demo(None, screen(false)),
     }
 }
 
 /// The bundled demo walk (assets/demo), compiled in so `pdr` runs from anywhere.
 const DEMO_WALK: &str = include_str!("../assets/demo/walk.csv");
 
+/// SIGINT and SIGTERM set this: every mode stops cleanly (the recording flushed, the
+/// terminal restored).
+static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// The screen, unless `--no-tui` or stdout is not a terminal.
+fn screen(no_tui: bool) -> bool {
+    use std::io::IsTerminal;
+    !no_tui && std::io::stdout().is_terminal()
+}
+
+/// Runs the screen on a source until the user quits.
+fn show(cfg: &AppConfig, source: &dyn pdr::live::StateSource) -> Result<()> {
+    use pdr::tui::{App, run::Log};
+    let log_path = if cfg.tui.log_file.is_empty() {
+        cfg.live.data_dir().join("pdr.log")
+    } else {
+        PathBuf::from(&cfg.tui.log_file)
+    };
+    let mut log = Log::open(&log_path);
+    let mut app = App::new(cfg.tui.clone(), App::color_from_env());
+    pdr::tui::run::run_terminal(&mut app, source, &STOP, &mut log).context("the screen failed")?;
+    Ok(())
+}
+
 /// Plays the bundled demo walk through the live pipeline.
-fn demo(speed: f64) -> Result<()> {
-    let mut out = std::io::stdout().lock();
+fn demo(speed: Option<f64>, on_screen: bool) -> Result<()> {
     let path = std::path::Path::new("assets/demo/walk.csv");
     let (header, rec) = pdr::imu::recording::parse_pdr_recording(DEMO_WALK, path)?;
+    if on_screen {
+        let cfg = AppConfig::default();
+        let src = pdr::live::ReplaySession::start(
+            rec.samples,
+            header.rate_hz,
+            cfg.nav.clone(),
+            speed.unwrap_or(1.0),
+            "assets/demo/walk.csv",
+        )?;
+        return show(&cfg, &src);
+    }
+    let speed = speed.unwrap_or(0.0);
+    let mut out = std::io::stdout().lock();
     writeln!(
         out,
         "pdr demo: the bundled walk ({}, {:.0} s at {} Hz, {}), no hardware needed",
@@ -329,12 +382,14 @@ fn parse_protocol(p: &str) -> Result<pdr::live::Protocol> {
 
 /// `pdr live`: the session thread owns the port; this thread prints a status line a
 /// second until Ctrl-C (or `--duration`).
-fn live(cfg: AppConfig, record_dir: Option<PathBuf>, duration: Option<f64>) -> Result<()> {
+fn live(
+    cfg: AppConfig,
+    record_dir: Option<PathBuf>,
+    duration: Option<f64>,
+    on_screen: bool,
+) -> Result<()> {
     use pdr::live::{LiveSession, SessionSetup, serial_opener};
-    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let s2 = std::sync::Arc::clone(&stop);
-    ctrlc::set_handler(move || s2.store(true, std::sync::atomic::Ordering::Relaxed))
-        .context("cannot install the Ctrl-C handler")?;
+    let stop = &STOP;
     let session = LiveSession::start(SessionSetup {
         opener: serial_opener(&cfg.live),
         live: cfg.live.clone(),
@@ -345,6 +400,14 @@ fn live(cfg: AppConfig, record_dir: Option<PathBuf>, duration: Option<f64>) -> R
         Some(d) => format!("cannot start the session (recording into {})", d.display()),
         None => "cannot start the session".to_string(),
     })?;
+    if on_screen {
+        show(&cfg, &session)?;
+        let st = session.stop();
+        if let Some(p) = &st.link.recording {
+            println!("recorded {} rows to {}", st.link.recorded_rows, p.display());
+        }
+        return Ok(());
+    }
     let mut out = std::io::stdout().lock();
     let st = session.state();
     writeln!(
@@ -561,7 +624,11 @@ fn play(
 }
 
 fn main() -> ExitCode {
-    match run(Cli::parse()) {
+    let cli = Cli::parse();
+    if let Err(e) = ctrlc::set_handler(|| STOP.store(true, std::sync::atomic::Ordering::Relaxed)) {
+        eprintln!("pdr: cannot install the signal handler: {e}");
+    }
+    match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         // A closed pipe (`pdr | head`) is the reader's choice, not a failure.
         Err(e)

@@ -1,0 +1,265 @@
+//! The screen: snapshots of the dashboard in fixed states at 80x24 and 120x40, colours
+//! by threshold, and a scripted session (keys in, frames out).
+
+use std::collections::VecDeque;
+use std::sync::atomic::AtomicBool;
+
+use pdr::imu::recording::parse_pdr_recording;
+use pdr::live::{LinkState, LinkStatus, LiveState, Protocol, ReplaySession, StateSource};
+use pdr::nav::{NavConfig, NavEvent, NavSnapshot, Pipeline};
+use pdr::tui::run::{Log, ScriptedEvents, run};
+use pdr::tui::{App, TuiConfig};
+use ratatui::Terminal;
+use ratatui::backend::TestBackend;
+use ratatui::crossterm::event::{Event, KeyCode, KeyEvent, KeyModifiers};
+use ratatui::style::Color;
+
+const DEMO: &str = include_str!("../assets/demo/walk.csv");
+
+fn link(source: &str, state: LinkState) -> LinkStatus {
+    LinkStatus {
+        state,
+        source: source.into(),
+        port: if source == "replay" {
+            "assets/demo/walk.csv".into()
+        } else {
+            "/dev/ttyUSB0".into()
+        },
+        protocol: Protocol::Memsense,
+        samples: 12000,
+        rate_hz: 200.0,
+        bytes: 456000,
+        bad_checksums: 0,
+        resyncs: 0,
+        dropped_packets: 0,
+        saturated: 0,
+        garbled_lines: 0,
+        reconnects: 0,
+        last_sample_age_s: 0.01,
+        last_error: None,
+        recording: None,
+        recorded_rows: 12000,
+        recording_error: None,
+    }
+}
+
+/// The demo walk navigated up to `t_s`.
+fn walked(t_s: f64) -> LiveState {
+    let (h, rec) = parse_pdr_recording(DEMO, std::path::Path::new("demo.csv")).unwrap();
+    let mut p = Pipeline::new(NavConfig::default(), h.rate_hz);
+    let mut footfalls = Vec::new();
+    for s in rec.samples.iter().filter(|s| s.t_s <= t_s) {
+        for e in p.push(s) {
+            if let NavEvent::Footfall(f) = e {
+                footfalls.push(f);
+            }
+        }
+    }
+    LiveState {
+        snapshot: p.snapshot(),
+        link: link("replay", LinkState::Connected),
+        footfalls,
+        gaps: 0,
+    }
+}
+
+fn start() -> LiveState {
+    LiveState {
+        snapshot: NavSnapshot::default(),
+        link: LinkStatus {
+            samples: 0,
+            rate_hz: 0.0,
+            last_sample_age_s: f64::INFINITY,
+            ..link("serial", LinkState::Connecting)
+        },
+        footfalls: Vec::new(),
+        gaps: 0,
+    }
+}
+
+fn lost() -> LiveState {
+    let mut st = walked(70.0);
+    st.link = LinkStatus {
+        last_error: Some("/dev/ttyUSB0: Broken pipe".into()),
+        last_sample_age_s: 4.2,
+        reconnects: 1,
+        bad_checksums: 3,
+        recording: Some("/data/pdr-20261214-120000.csv".into()),
+        ..link("serial", LinkState::Lost)
+    };
+    st
+}
+
+fn drifting() -> LiveState {
+    let mut st = walked(100.0);
+    st.snapshot.drift.heading_sigma_rad = 12f64.to_radians();
+    st.snapshot.drift.position_sigma_m = 2.5;
+    st.snapshot.drift.since_bias_update_s = 420.0;
+    st
+}
+
+fn render(st: &LiveState, w: u16, h: u16, color: bool) -> Terminal<TestBackend> {
+    let mut t = Terminal::new(TestBackend::new(w, h)).unwrap();
+    let app = App::new(TuiConfig::default(), color);
+    t.draw(|f| pdr::tui::render::draw(f, &app, st)).unwrap();
+    t
+}
+
+#[test]
+fn dashboard_snapshots() {
+    for (name, st) in [
+        ("start", start()),
+        ("mid_walk", walked(60.0)),
+        ("link_lost", lost()),
+        ("drift_warning", drifting()),
+    ] {
+        for (w, h) in [(80, 24), (120, 40)] {
+            let t = render(&st, w, h, true);
+            insta::assert_snapshot!(format!("{name}_{w}x{h}"), t.backend());
+        }
+    }
+}
+
+fn text(t: &Terminal<TestBackend>) -> String {
+    t.backend().to_string()
+}
+
+fn cell_colors(t: &Terminal<TestBackend>, needle: &str) -> Vec<Color> {
+    let buf = t.backend().buffer();
+    let area = buf.area;
+    let mut out = Vec::new();
+    for y in 0..area.height {
+        let row: String = (0..area.width)
+            .map(|x| buf[(x, y)].symbol().to_string())
+            .collect();
+        if let Some(i) = row.find(needle) {
+            let col = row[..i].chars().count() as u16;
+            out.push(buf[(col, y)].fg);
+        }
+    }
+    out
+}
+
+#[test]
+fn drift_colours_follow_the_thresholds_and_no_color() {
+    let t = render(&drifting(), 80, 24, true);
+    let s = text(&t);
+    assert!(s.contains("DRIFT: POOR"), "{s}");
+    assert_eq!(cell_colors(&t, "±12.0°"), vec![Color::Red]);
+    assert_eq!(cell_colors(&t, "±2.5 m"), vec![Color::Yellow]);
+    let ok = render(&walked(60.0), 80, 24, true);
+    assert!(text(&ok).contains("DRIFT OK"));
+    assert_eq!(cell_colors(&ok, "DRIFT OK"), vec![Color::Green]);
+    let plain = render(&drifting(), 80, 24, false);
+    assert_eq!(cell_colors(&plain, "±12.0°"), vec![Color::Reset]);
+    assert!(text(&render(&lost(), 80, 24, true)).contains("LINK LOST"));
+}
+
+fn key(c: char) -> Option<Event> {
+    Some(Event::Key(KeyEvent::new(
+        KeyCode::Char(c),
+        KeyModifiers::NONE,
+    )))
+}
+
+/// Runs one key (or none), then draws: returns the frame.
+fn step(
+    term: &mut Terminal<TestBackend>,
+    app: &mut App,
+    src: &dyn StateSource,
+    k: Option<Event>,
+) -> String {
+    let stop = AtomicBool::new(false);
+    let mut ev = ScriptedEvents(VecDeque::from(vec![k, None]));
+    run(term, app, src, &mut ev, &stop, &mut Log::none(), Some(2)).unwrap();
+    text(term)
+}
+
+#[test]
+fn scripted_session_keys_in_frames_out() {
+    let (h, rec) = parse_pdr_recording(DEMO, std::path::Path::new("demo.csv")).unwrap();
+    let src =
+        ReplaySession::start(rec.samples, h.rate_hz, NavConfig::default(), 0.0, "demo").unwrap();
+    // Let the replay finish (as fast as possible) so the frames are deterministic.
+    let end = loop {
+        let st = src.state();
+        if st.link.state == LinkState::Stopped {
+            break st;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    };
+    assert_eq!(end.snapshot.steps, 88);
+    let mut term = Terminal::new(TestBackend::new(100, 30)).unwrap();
+    let mut app = App::new(TuiConfig::default(), true);
+    let f = step(&mut term, &mut app, &src, None);
+    assert!(
+        f.contains("STEPS") && f.contains("END") && f.contains("zoom 1.0x"),
+        "{f}"
+    );
+    let f = step(&mut term, &mut app, &src, key('?'));
+    assert!(
+        f.contains("keys") && f.contains("reset the origin here"),
+        "{f}"
+    );
+    let f = step(&mut term, &mut app, &src, key('x'));
+    assert!(
+        !f.contains("reset the origin here"),
+        "any key closes the help"
+    );
+    let f = step(&mut term, &mut app, &src, key('+'));
+    assert!(f.contains("zoom 1.5x"), "{f}");
+    let f = step(&mut term, &mut app, &src, key('c'));
+    assert!(f.contains("following"), "{f}");
+    let f = step(&mut term, &mut app, &src, key('f'));
+    assert!(f.contains("zoom 1.0x") && !f.contains("following"), "{f}");
+    let f = step(&mut term, &mut app, &src, key('m'));
+    assert!(f.contains("mark 1 at") && app.marks.len() == 1, "{f}");
+    let f = step(&mut term, &mut app, &src, key('r'));
+    assert!(f.contains("Reset the origin"), "{f}");
+    let f = step(&mut term, &mut app, &src, key('y'));
+    assert!(
+        f.contains("origin reset") && f.contains("at x 0.0 y 0.0"),
+        "{f}"
+    );
+    let f = step(
+        &mut term,
+        &mut app,
+        &src,
+        Some(Event::Key(KeyEvent::new(KeyCode::Left, KeyModifiers::NONE))),
+    );
+    assert!(app.center.is_some(), "{f}");
+    step(&mut term, &mut app, &src, key(' '));
+    assert!(app.paused);
+    let f = step(&mut term, &mut app, &src, key(' '));
+    assert!(!app.paused && !f.contains("PAUSED"));
+    step(&mut term, &mut app, &src, key('q'));
+    assert!(app.quit, "a replay quits without asking");
+}
+
+#[test]
+fn quitting_while_recording_asks_first() {
+    struct Recording(LiveState);
+    impl StateSource for Recording {
+        fn state(&self) -> LiveState {
+            self.0.clone()
+        }
+        fn recording(&self) -> bool {
+            true
+        }
+    }
+    let src = Recording(lost());
+    let mut term = Terminal::new(TestBackend::new(80, 24)).unwrap();
+    let mut app = App::new(TuiConfig::default(), false);
+    let f = step(&mut term, &mut app, &src, key('q'));
+    assert!(
+        !app.quit && f.contains("Quit and close the recording"),
+        "{f}"
+    );
+    step(&mut term, &mut app, &src, key('n'));
+    assert!(!app.quit);
+    step(&mut term, &mut app, &src, key('q'));
+    step(&mut term, &mut app, &src, key('y'));
+    assert!(app.quit);
+    let f = step(&mut term, &mut app, &src, key(' '));
+    assert!(f.contains("cannot be paused") || app.quit);
+}

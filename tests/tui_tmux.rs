@@ -1,0 +1,160 @@
+//! End to end: the real binary on a real terminal (tmux), keys sent, the pane read.
+//! Needs tmux (`.ci/run` installs it); skipped locally without it, required in CI.
+
+use std::path::PathBuf;
+use std::process::Command;
+use std::time::Duration;
+
+struct Tmux {
+    socket: String,
+}
+
+impl Tmux {
+    fn cmd(&self, args: &[&str]) -> String {
+        let out = Command::new("tmux")
+            .args(["-L", &self.socket])
+            .args(args)
+            .output()
+            .expect("run tmux");
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    }
+
+    fn pane(&self) -> String {
+        self.cmd(&["capture-pane", "-p", "-t", "pdr"])
+    }
+
+    fn keys(&self, keys: &[&str]) {
+        let mut a = vec!["send-keys", "-t", "pdr"];
+        a.extend_from_slice(keys);
+        self.cmd(&a);
+    }
+
+    fn wait_for(&self, what: &str, secs: f64) -> String {
+        let until = std::time::Instant::now() + Duration::from_secs_f64(secs);
+        loop {
+            let p = self.pane();
+            if p.contains(what) || std::time::Instant::now() > until {
+                return p;
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+}
+
+impl Drop for Tmux {
+    fn drop(&mut self) {
+        let _ = Command::new("tmux")
+            .args(["-L", &self.socket, "kill-server"])
+            .output();
+    }
+}
+
+fn tmux_available() -> bool {
+    Command::new("tmux")
+        .arg("-V")
+        .output()
+        .is_ok_and(|o| o.status.success())
+}
+
+#[test]
+fn the_screen_shows_the_walk_and_q_leaves_the_terminal_clean() {
+    if !tmux_available() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI needs tmux (.ci/run installs it)"
+        );
+        eprintln!("tmux not installed: skipped");
+        return;
+    }
+    let t = Tmux {
+        socket: format!("pdr-test-{}", std::process::id()),
+    };
+    t.cmd(&[
+        "new-session",
+        "-d",
+        "-s",
+        "pdr",
+        "-x",
+        "100",
+        "-y",
+        "30",
+        "bash",
+        "--norc",
+        "--noprofile",
+    ]);
+    let bin = env!("CARGO_BIN_EXE_pdr");
+    let walk = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/demo/walk.csv");
+    // The screen's log goes to the data directory: a temporary one here.
+    let data = std::env::temp_dir().join(format!("pdr-tmux-{}", std::process::id()));
+    t.keys(&[
+        &format!(
+            "XDG_DATA_HOME={} {bin} replay {} --speed 5; echo PDR-EXITED",
+            data.display(),
+            walk.display()
+        ),
+        "Enter",
+    ]);
+    let first = t.wait_for("DISTANCE", 10.0);
+    assert!(
+        first.contains("STEPS") && first.contains("DISTANCE"),
+        "{first}"
+    );
+    assert!(first.contains("REPLAY walk.csv"), "{first}");
+    std::thread::sleep(Duration::from_millis(2500));
+    let later = t.pane();
+    assert_ne!(first, later, "the figures change as the walk plays");
+    let clock = |p: &str| p.lines().next().unwrap_or("").to_string();
+    assert_ne!(
+        clock(&first),
+        clock(&later),
+        "{}\n{}",
+        clock(&first),
+        clock(&later)
+    );
+    // Help, then quit.
+    t.keys(&["?"]);
+    let help = t.wait_for("reset the origin here", 3.0);
+    assert!(help.contains("reset the origin here"), "{help}");
+    t.keys(&["Escape"]);
+    std::thread::sleep(Duration::from_millis(300));
+    t.keys(&["q"]);
+    let after = t.wait_for("PDR-EXITED", 5.0);
+    assert!(after.contains("PDR-EXITED"), "{after}");
+    assert!(!after.contains("STEPS"), "the screen is gone: {after}");
+    // The terminal is back in cooked mode.
+    t.keys(&[
+        "stty -a | tr ' ' '\\n' | grep -qx -- -icanon && echo RAW || echo COOKED",
+        "Enter",
+    ]);
+    let tty = t.wait_for("COOKED", 3.0);
+    assert!(tty.contains("COOKED") && !tty.contains("\nRAW"), "{tty}");
+    // SIGTERM (a tablet shutting down) also restores the terminal.
+    t.keys(&["clear", "Enter"]);
+    t.keys(&[
+        &format!(
+            "bash -c 'XDG_DATA_HOME={} {bin} replay {} & p=$!; sleep 2; kill -TERM $p; wait $p; echo TERM-EXITED $?'",
+            data.display(),
+            walk.display()
+        ),
+        "Enter",
+    ]);
+    let mid = t.wait_for("DISTANCE", 5.0);
+    assert!(mid.contains("STEPS"), "{mid}");
+    let after = t.wait_for("TERM-EXITED", 8.0);
+    assert!(
+        after.contains("TERM-EXITED 0") && !after.contains("STEPS"),
+        "{after}"
+    );
+    t.keys(&[
+        "stty -a | tr ' ' '\\n' | grep -qx -- -icanon && echo RAW2 || echo COOKED2",
+        "Enter",
+    ]);
+    let tty = t.wait_for("COOKED2", 3.0);
+    assert!(tty.contains("COOKED2"), "{tty}");
+    let log = std::fs::read_to_string(data.join("pdr/pdr.log")).unwrap_or_default();
+    assert!(
+        log.contains("screen closed"),
+        "the log went to its file: {log:?}"
+    );
+    let _ = std::fs::remove_dir_all(&data);
+}
