@@ -263,3 +263,15 @@ fn quitting_while_recording_asks_first() {
     let f = step(&mut term, &mut app, &src, key(' '));
     assert!(f.contains("cannot be paused") || app.quit);
 }
+
+#[test]
+fn any_terminal_size_draws_without_panicking() {
+    let mut app = App::new(TuiConfig::default(), true);
+    app.help = true;
+    for st in [start(), lost(), drifting()] {
+        for (w, h) in [(1, 1), (10, 3), (20, 5), (40, 10), (79, 23), (300, 100)] {
+            let mut t = Terminal::new(TestBackend::new(w, h)).unwrap();
+            t.draw(|f| pdr::tui::render::draw(f, &app, &st)).unwrap();
+        }
+    }
+}
