@@ -9,6 +9,7 @@ use thiserror::Error;
 use crate::live::LiveConfig;
 use crate::nav::NavConfig;
 use crate::tui::TuiConfig;
+use crate::walk::export::ExportConfig;
 
 #[derive(Debug, Error)]
 pub enum ConfigError {
@@ -33,6 +34,7 @@ pub struct AppConfig {
     pub nav: NavConfig,
     pub live: LiveConfig,
     pub tui: TuiConfig,
+    pub export: ExportConfig,
 }
 
 impl AppConfig {
@@ -61,7 +63,8 @@ impl AppConfig {
         };
         self.nav.validate().map_err(invalid)?;
         self.live.validate().map_err(invalid)?;
-        self.tui.validate().map_err(invalid)
+        self.tui.validate().map_err(invalid)?;
+        self.export.validate().map_err(invalid)
     }
 }
 

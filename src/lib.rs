@@ -16,3 +16,4 @@ pub mod live;
 pub mod nav;
 pub mod sim;
 pub mod tui;
+pub mod walk;

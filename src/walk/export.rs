@@ -1,0 +1,480 @@
+//! Exports: the local-frame GPX-like file (schema `assets/schema/pdr-local-1.xsd`),
+//! GPX 1.1 through an origin, CSV and GeoJSON. All writes are atomic.
+
+use std::fmt::Write as _;
+use std::io::Write;
+use std::path::Path;
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+use super::geo::Origin;
+use super::{Walk, WalkError, write_atomic};
+
+pub const LOCAL_NS: &str = "urn:pdr:local:1";
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    Local,
+    Gpx,
+    Csv,
+    GeoJson,
+}
+
+impl Format {
+    pub fn parse(s: &str) -> Result<Self, String> {
+        match s {
+            "local" => Ok(Format::Local),
+            "gpx" => Ok(Format::Gpx),
+            "csv" => Ok(Format::Csv),
+            "geojson" => Ok(Format::GeoJson),
+            _ => Err(format!("-f {s:?} is not one of local, gpx, csv, geojson")),
+        }
+    }
+}
+
+/// `[export]` in the config file.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ExportConfig {
+    /// "LAT,LON,ALT_M,HEADING_DEG" of the walk's start (heading: bearing of the local x
+    /// axis, clockwise from north); empty: none (GPX and GeoJSON then need --origin).
+    pub origin: String,
+    /// Track points per second in the exported track (the footfalls are all kept).
+    pub track_rate_hz: f64,
+}
+
+impl Default for ExportConfig {
+    fn default() -> Self {
+        Self {
+            origin: String::new(),
+            track_rate_hz: 10.0,
+        }
+    }
+}
+
+impl ExportConfig {
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        if !self.origin.is_empty() {
+            Origin::parse(&self.origin).map_err(|m| ("export.origin".to_string(), m))?;
+        }
+        if !(self.track_rate_hz.is_finite() && self.track_rate_hz > 0.0) {
+            return Err((
+                "export.track_rate_hz".into(),
+                "must be a positive number".into(),
+            ));
+        }
+        Ok(())
+    }
+
+    pub fn origin(&self) -> Option<Origin> {
+        Origin::parse(&self.origin).ok()
+    }
+}
+
+/// What an export needs besides the walk.
+#[derive(Debug, Clone, Copy)]
+pub struct Options {
+    pub origin: Option<Origin>,
+    pub track_rate_hz: f64,
+    /// CSV: a row per sample instead of per footfall.
+    pub samples: bool,
+}
+
+pub const NO_ORIGIN: &str = "needs an origin: give --origin LAT,LON,ALT_M,HEADING_DEG (the \
+start's latitude and longitude in degrees, its altitude in metres, and the bearing the walker \
+faced at the start in degrees clockwise from north), or set export.origin in the config";
+
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// Seconds since the epoch of `YYYY-MM-DDTHH:MM:SSZ`.
+pub fn parse_iso(s: &str) -> Option<f64> {
+    let b = s.as_bytes();
+    if b.len() < 20 || b[4] != b'-' || b[10] != b'T' || !s.ends_with('Z') {
+        return None;
+    }
+    let num = |r: std::ops::Range<usize>| s.get(r)?.parse::<i64>().ok();
+    let (y, m, d) = (num(0..4)?, num(5..7)?, num(8..10)?);
+    let (hh, mm, ss) = (num(11..13)?, num(14..16)?, num(17..19)?);
+    // days_from_civil (Howard Hinnant).
+    let y2 = if m <= 2 { y - 1 } else { y };
+    let era = y2.div_euclid(400);
+    let yoe = y2 - era * 400;
+    let mp = (m + 9) % 12;
+    let doy = (153 * mp + 2) / 5 + d - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    let days = era * 146_097 + doe - 719_468;
+    Some((days * 86_400 + hh * 3600 + mm * 60 + ss) as f64)
+}
+
+/// ISO 8601 UTC with milliseconds.
+pub fn iso_ms(epoch_s: f64) -> String {
+    let whole = epoch_s.floor();
+    let ms = ((epoch_s - whole) * 1000.0).round().min(999.0) as u32;
+    let t = std::time::UNIX_EPOCH + std::time::Duration::from_secs(whole.max(0.0) as u64);
+    let (_, iso) = crate::imu::recorder::utc_stamps(t);
+    format!("{}.{ms:03}Z", iso.trim_end_matches('Z'))
+}
+
+struct Ctx {
+    t0: Option<f64>,
+    origin_xyz: Vector3<f64>,
+}
+
+impl Ctx {
+    fn new(w: &Walk) -> Ctx {
+        Ctx {
+            t0: w.started_utc().and_then(parse_iso),
+            origin_xyz: w.start(),
+        }
+    }
+
+    /// Position relative to the start of the walk.
+    fn rel(&self, p: &Vector3<f64>) -> Vector3<f64> {
+        p - self.origin_xyz
+    }
+
+    fn time(&self, t_s: f64) -> Option<String> {
+        self.t0.map(|t0| iso_ms(t0 + t_s))
+    }
+}
+
+fn write_local(w: &Walk, opt: &Options, out: &mut dyn Write) -> std::io::Result<()> {
+    let c = Ctx::new(w);
+    let sn = &w.final_state;
+    let d = &sn.drift;
+    let mut s = String::with_capacity(64 * 1024);
+    let _ = writeln!(s, "<?xml version=\"1.0\" encoding=\"UTF-8\"?>");
+    let _ = writeln!(
+        s,
+        "<pdrtrack xmlns=\"{LOCAL_NS}\" version=\"1\" creator=\"pdr {}\">",
+        env!("CARGO_PKG_VERSION")
+    );
+    let _ = writeln!(s, "  <metadata>");
+    let _ = writeln!(
+        s,
+        "    <name>{}</name>",
+        esc(&w.recording.display().to_string())
+    );
+    if let Some(t) = w.started_utc() {
+        let _ = writeln!(s, "    <time>{}</time>", esc(t));
+    }
+    let _ = writeln!(
+        s,
+        "    <device sensor=\"{}\" source=\"{}\" rate_hz=\"{}\"/>",
+        esc(&w.header.sensor),
+        esc(&w.header.source),
+        w.header.rate_hz
+    );
+    let _ = writeln!(s, "    <calibration>{}</calibration>", esc(&w.calibration));
+    let _ = writeln!(
+        s,
+        "    <frame>metres from the start: x along the initial heading, y to its left, z up</frame>"
+    );
+    let _ = writeln!(
+        s,
+        "    <summary steps=\"{}\" distance_m=\"{:.3}\" distance_3d_m=\"{:.3}\" duration_s=\"{:.3}\" samples=\"{}\"/>",
+        sn.steps,
+        sn.distance_m,
+        sn.distance_3d_m,
+        sn.t_s - sn.start_t_s,
+        w.samples
+    );
+    let _ = writeln!(
+        s,
+        "    <drift t_s=\"{:.3}\" heading_sigma_deg=\"{:.4}\" position_sigma_m=\"{:.4}\" gyro_bias_deg_s=\"{:.5} {:.5} {:.5}\" since_bias_update_s=\"{:.1}\"/>",
+        sn.t_s,
+        d.heading_sigma_rad.to_degrees(),
+        d.position_sigma_m,
+        d.gyro_bias_rps[0].to_degrees(),
+        d.gyro_bias_rps[1].to_degrees(),
+        d.gyro_bias_rps[2].to_degrees(),
+        d.since_bias_update_s
+    );
+    let _ = writeln!(s, "  </metadata>");
+    for (k, m) in w.marks.iter().enumerate() {
+        let p = c.rel(&w.position_at(m.t_s));
+        let _ = writeln!(
+            s,
+            "  <wpt x=\"{:.4}\" y=\"{:.4}\" z=\"{:.4}\" t_s=\"{:.3}\">",
+            p.x, p.y, p.z, m.t_s
+        );
+        if let Some(t) = c.time(m.t_s) {
+            let _ = writeln!(s, "    <time>{t}</time>");
+        }
+        let _ = writeln!(s, "    <name>M{}</name>", k + 1);
+        if !m.label.is_empty() {
+            let _ = writeln!(s, "    <desc>{}</desc>", esc(&m.label));
+        }
+        let _ = writeln!(s, "  </wpt>");
+    }
+    let _ = writeln!(s, "  <trk>\n    <name>track</name>\n    <trkseg>");
+    for (t, p) in w.thinned(opt.track_rate_hz) {
+        let p = c.rel(&p);
+        match c.time(t) {
+            Some(ts) => {
+                let _ = writeln!(
+                    s,
+                    "      <trkpt x=\"{:.4}\" y=\"{:.4}\" z=\"{:.4}\" t_s=\"{t:.3}\"><time>{ts}</time></trkpt>",
+                    p.x, p.y, p.z
+                );
+            }
+            None => {
+                let _ = writeln!(
+                    s,
+                    "      <trkpt x=\"{:.4}\" y=\"{:.4}\" z=\"{:.4}\" t_s=\"{t:.3}\"/>",
+                    p.x, p.y, p.z
+                );
+            }
+        }
+        if s.len() > 48 * 1024 {
+            out.write_all(s.as_bytes())?;
+            s.clear();
+        }
+    }
+    let _ = writeln!(s, "    </trkseg>\n  </trk>\n  <footfalls>");
+    for f in &w.footfalls {
+        let p = c.rel(&f.position_n);
+        let _ = writeln!(
+            s,
+            "    <fp step=\"{}\" t_s=\"{:.3}\" x=\"{:.4}\" y=\"{:.4}\" z=\"{:.4}\" stride_m=\"{:.4}\"/>",
+            f.step, f.t_s, p.x, p.y, p.z, f.stride_length_m
+        );
+    }
+    let _ = writeln!(s, "  </footfalls>\n</pdrtrack>");
+    out.write_all(s.as_bytes())
+}
+
+fn write_gpx(w: &Walk, opt: &Options, o: &Origin, out: &mut dyn Write) -> std::io::Result<()> {
+    let c = Ctx::new(w);
+    let mut s = String::with_capacity(64 * 1024);
+    let _ = writeln!(s, "<?xml version=\"1.0\" encoding=\"UTF-8\"?>");
+    let _ = writeln!(
+        s,
+        "<gpx version=\"1.1\" creator=\"pdr {}\" xmlns=\"http://www.topografix.com/GPX/1/1\" xmlns:pdr=\"{LOCAL_NS}\" xmlns:xsi=\"http://www.w3.org/2001/XMLSchema-instance\" xsi:schemaLocation=\"http://www.topografix.com/GPX/1/1 http://www.topografix.com/GPX/1/1/gpx.xsd\">",
+        env!("CARGO_PKG_VERSION")
+    );
+    let _ = writeln!(s, "  <metadata>");
+    let _ = writeln!(
+        s,
+        "    <name>{}</name>",
+        esc(&w.recording.display().to_string())
+    );
+    let _ = writeln!(
+        s,
+        "    <desc>pdr dead reckoning from {}, placed at {:.7},{:.7} facing {:.1} deg; {} steps, {:.1} m</desc>",
+        esc(&w.header.sensor),
+        o.lat_deg,
+        o.lon_deg,
+        o.heading_deg,
+        w.final_state.steps,
+        w.final_state.distance_m
+    );
+    if let Some(t) = w.started_utc() {
+        let _ = writeln!(s, "    <time>{}</time>", esc(t));
+    }
+    let _ = writeln!(s, "  </metadata>");
+    let point = |s: &mut String,
+                 tag: &str,
+                 indent: &str,
+                 t_s: f64,
+                 p: &Vector3<f64>,
+                 name: Option<&str>| {
+        let (lat, lon, h) = o.geodetic(p);
+        let _ = write!(
+            s,
+            "{indent}<{tag} lat=\"{lat:.9}\" lon=\"{lon:.9}\"><ele>{h:.3}</ele>"
+        );
+        if let Some(ts) = c.time(t_s) {
+            let _ = write!(s, "<time>{ts}</time>");
+        }
+        if let Some(n) = name {
+            let _ = write!(s, "<name>{}</name>", esc(n));
+        }
+        let _ = writeln!(
+            s,
+            "<extensions><pdr:local x=\"{:.4}\" y=\"{:.4}\" z=\"{:.4}\" t_s=\"{t_s:.3}\"/></extensions></{tag}>",
+            p.x, p.y, p.z
+        );
+    };
+    for (k, m) in w.marks.iter().enumerate() {
+        let p = c.rel(&w.position_at(m.t_s));
+        point(&mut s, "wpt", "  ", m.t_s, &p, Some(&format!("M{}", k + 1)));
+    }
+    let _ = writeln!(s, "  <trk>\n    <name>track</name>\n    <trkseg>");
+    for (t, p) in w.thinned(opt.track_rate_hz) {
+        point(&mut s, "trkpt", "      ", t, &c.rel(&p), None);
+        if s.len() > 48 * 1024 {
+            out.write_all(s.as_bytes())?;
+            s.clear();
+        }
+    }
+    let _ = writeln!(
+        s,
+        "    </trkseg>\n  </trk>\n  <trk>\n    <name>footfalls</name>\n    <trkseg>"
+    );
+    for f in &w.footfalls {
+        point(
+            &mut s,
+            "trkpt",
+            "      ",
+            f.t_s,
+            &c.rel(&f.position_n),
+            None,
+        );
+    }
+    let _ = writeln!(s, "    </trkseg>\n  </trk>\n</gpx>");
+    out.write_all(s.as_bytes())
+}
+
+fn write_csv(w: &Walk, opt: &Options, out: &mut dyn Write) -> std::io::Result<()> {
+    let c = Ctx::new(w);
+    let geo = |p: &Vector3<f64>| {
+        opt.origin
+            .map(|o| {
+                let (lat, lon, h) = o.geodetic(p);
+                format!(",{lat:.9},{lon:.9},{h:.3}")
+            })
+            .unwrap_or_default()
+    };
+    let geo_head = if opt.origin.is_some() {
+        ",lat_deg,lon_deg,alt_m"
+    } else {
+        ""
+    };
+    let mut s = String::new();
+    if opt.samples {
+        let _ = writeln!(s, "t_s,time_utc,x_m,y_m,z_m{geo_head}");
+        for (t, p) in &w.track {
+            let p = c.rel(p);
+            let _ = writeln!(
+                s,
+                "{t:.5},{},{:.4},{:.4},{:.4}{}",
+                c.time(*t).unwrap_or_default(),
+                p.x,
+                p.y,
+                p.z,
+                geo(&p)
+            );
+            if s.len() > 48 * 1024 {
+                out.write_all(s.as_bytes())?;
+                s.clear();
+            }
+        }
+    } else {
+        let _ = writeln!(
+            s,
+            "step,t_s,time_utc,x_m,y_m,z_m,stride_m,stride_time_s,distance_m{geo_head}"
+        );
+        let mut dist = 0.0;
+        for f in &w.footfalls {
+            dist += f.stride_length_m;
+            let p = c.rel(&f.position_n);
+            let _ = writeln!(
+                s,
+                "{},{:.3},{},{:.4},{:.4},{:.4},{:.4},{:.3},{:.3}{}",
+                f.step,
+                f.t_s,
+                c.time(f.t_s).unwrap_or_default(),
+                p.x,
+                p.y,
+                p.z,
+                f.stride_length_m,
+                f.stride_time_s,
+                dist,
+                geo(&p)
+            );
+        }
+    }
+    out.write_all(s.as_bytes())
+}
+
+fn write_geojson(w: &Walk, opt: &Options, o: &Origin, out: &mut dyn Write) -> std::io::Result<()> {
+    use serde_json::json;
+    let c = Ctx::new(w);
+    let ll = |p: &Vector3<f64>| {
+        let (lat, lon, h) = o.geodetic(&c.rel(p));
+        json!([
+            (lon * 1e9).round() / 1e9,
+            (lat * 1e9).round() / 1e9,
+            (h * 1e3).round() / 1e3
+        ])
+    };
+    let track: Vec<_> = w
+        .thinned(opt.track_rate_hz)
+        .iter()
+        .map(|(_, p)| ll(p))
+        .collect();
+    let mut features = vec![json!({
+        "type": "Feature",
+        "geometry": { "type": "LineString", "coordinates": track },
+        "properties": {
+            "name": "track",
+            "steps": w.final_state.steps,
+            "distance_m": w.final_state.distance_m,
+            "position_sigma_m": w.final_state.drift.position_sigma_m,
+            "heading_sigma_deg": w.final_state.drift.heading_sigma_rad.to_degrees(),
+        }
+    })];
+    for f in &w.footfalls {
+        let p = c.rel(&f.position_n);
+        features.push(json!({
+            "type": "Feature",
+            "geometry": { "type": "Point", "coordinates": ll(&f.position_n) },
+            "properties": { "kind": "footfall", "step": f.step, "t_s": f.t_s,
+                            "x_m": p.x, "y_m": p.y, "z_m": p.z, "stride_m": f.stride_length_m }
+        }));
+    }
+    for (k, m) in w.marks.iter().enumerate() {
+        features.push(json!({
+            "type": "Feature",
+            "geometry": { "type": "Point", "coordinates": ll(&w.position_at(m.t_s)) },
+            "properties": { "kind": "mark", "name": format!("M{}", k + 1), "label": m.label, "t_s": m.t_s }
+        }));
+    }
+    let doc = json!({ "type": "FeatureCollection", "features": features });
+    serde_json::to_writer(&mut *out, &doc).map_err(std::io::Error::other)?;
+    out.write_all(b"\n")
+}
+
+/// Exports a walk to `path` in `format` (atomically).
+pub fn export(w: &Walk, format: Format, opt: &Options, path: &Path) -> Result<(), WalkError> {
+    let need_origin = |what: &str| WalkError::File {
+        path: path.to_path_buf(),
+        message: format!("{what} {NO_ORIGIN}"),
+    };
+    match format {
+        Format::Local => write_atomic(path, |o| write_local(w, opt, o)),
+        Format::Csv => write_atomic(path, |o| write_csv(w, opt, o)),
+        Format::Gpx => {
+            let org = opt
+                .origin
+                .ok_or_else(|| need_origin("GPX (WGS84 latitude and longitude)"))?;
+            write_atomic(path, |o| write_gpx(w, opt, &org, o))
+        }
+        Format::GeoJson => {
+            let org = opt
+                .origin
+                .ok_or_else(|| need_origin("GeoJSON (WGS84 longitude and latitude)"))?;
+            write_atomic(path, |o| write_geojson(w, opt, &org, o))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn iso_round_trip() {
+        let t = parse_iso("2026-12-14T12:00:00Z").unwrap();
+        assert_eq!(t, 1_797_249_600.0);
+        assert_eq!(iso_ms(t + 1.25), "2026-12-14T12:00:01.250Z");
+        assert!(parse_iso("yesterday").is_none());
+    }
+}

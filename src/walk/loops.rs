@@ -1,0 +1,206 @@
+//! Closed-loop calibration walks (the seed's section 4): start at a marked point, walk
+//! a loop, come back to it; the return error is the system's error. X_e and Y_e are the
+//! return error's components, D the distance walked, E_a = sqrt(X_e^2 + Y_e^2) and
+//! E_r = 100 E_a / D (the seed's eqs. 8-9); the direction comes from the loop's signed
+//! area.
+
+use nalgebra::{Vector2, Vector3};
+use serde::Serialize;
+
+use super::Walk;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Turn {
+    Cw,
+    Ccw,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LoopResult {
+    pub from_s: f64,
+    pub to_s: f64,
+    pub x_e_m: f64,
+    pub y_e_m: f64,
+    pub d_m: f64,
+    pub e_a_m: f64,
+    pub e_r_pct: f64,
+    pub direction: Turn,
+    /// Signed area enclosed, m^2 (positive counter-clockwise).
+    pub area_m2: f64,
+}
+
+/// Shoelace area of a closed polygon (positive counter-clockwise).
+pub fn signed_area(pts: &[Vector2<f64>]) -> f64 {
+    let n = pts.len();
+    if n < 3 {
+        return 0.0;
+    }
+    (0..n)
+        .map(|i| {
+            let (a, b) = (pts[i], pts[(i + 1) % n]);
+            a.x * b.y - b.x * a.y
+        })
+        .sum::<f64>()
+        / 2.0
+}
+
+/// The loop between two positions and the points walked in between.
+pub fn loop_result(
+    from_s: f64,
+    to_s: f64,
+    start: Vector3<f64>,
+    end: Vector3<f64>,
+    path: &[Vector2<f64>],
+    d_m: f64,
+) -> LoopResult {
+    let e = end - start;
+    let e_a = e.xy().norm();
+    let area = signed_area(path);
+    LoopResult {
+        from_s,
+        to_s,
+        x_e_m: e.x,
+        y_e_m: e.y,
+        d_m,
+        e_a_m: e_a,
+        e_r_pct: if d_m > 0.0 {
+            100.0 * e_a / d_m
+        } else {
+            f64::NAN
+        },
+        direction: if area >= 0.0 { Turn::Ccw } else { Turn::Cw },
+        area_m2: area,
+    }
+}
+
+/// The loops of a walk: marks in pairs (start, back at the start), or without marks
+/// the whole walk when it ends where it started (within `closure_m`, or 5 % of the
+/// distance walked).
+pub fn walk_loops(w: &Walk, closure_m: f64) -> Vec<LoopResult> {
+    let mut spans: Vec<(f64, f64)> = w
+        .marks
+        .chunks_exact(2)
+        .map(|p| (p[0].t_s, p[1].t_s))
+        .filter(|(a, b)| b > a)
+        .collect();
+    if w.marks.is_empty() {
+        let (Some(first), Some(last)) = (w.track.first(), w.track.last()) else {
+            return Vec::new();
+        };
+        let gap = (last.1 - first.1).xy().norm();
+        let d = w.final_state.distance_m;
+        if d > 0.0 && gap <= closure_m.max(0.05 * d) {
+            spans.push((first.0, last.0));
+        }
+    }
+    spans
+        .into_iter()
+        .map(|(a, b)| {
+            let path: Vec<Vector2<f64>> = w
+                .footfalls
+                .iter()
+                .filter(|f| f.t_s >= a && f.t_s <= b)
+                .map(|f| f.position_n.xy())
+                .collect();
+            loop_result(
+                a,
+                b,
+                w.position_at(a),
+                w.position_at(b),
+                &path,
+                w.distance_at(b) - w.distance_at(a),
+            )
+        })
+        .collect()
+}
+
+/// Averages of E_a and E_r.
+pub fn averages(loops: &[LoopResult]) -> (f64, f64) {
+    let n = loops.len().max(1) as f64;
+    (
+        loops.iter().map(|l| l.e_a_m).sum::<f64>() / n,
+        loops.iter().map(|l| l.e_r_pct).sum::<f64>() / n,
+    )
+}
+
+/// The CSV table saved beside a recording.
+pub fn loops_csv(loops: &[LoopResult]) -> String {
+    let mut s = String::from("loop,from_s,to_s,direction,x_e_m,y_e_m,d_m,e_a_m,e_r_pct\n");
+    for (k, l) in loops.iter().enumerate() {
+        s.push_str(&format!(
+            "{},{:.3},{:.3},{},{:.3},{:.3},{:.2},{:.3},{:.3}\n",
+            k + 1,
+            l.from_s,
+            l.to_s,
+            match l.direction {
+                Turn::Cw => "cw",
+                Turn::Ccw => "ccw",
+            },
+            l.x_e_m,
+            l.y_e_m,
+            l.d_m,
+            l.e_a_m,
+            l.e_r_pct
+        ));
+    }
+    s
+}
+
+/// The seed's table layout.
+pub fn format_loops(rows: &[(String, LoopResult)]) -> String {
+    let mut s = String::from(
+        "walk                              dir    X_e [m]   Y_e [m]     D [m]   E_a [m]   E_r [%]\n",
+    );
+    for (name, l) in rows {
+        s.push_str(&format!(
+            "{:<32}  {:<4} {:>9.2} {:>9.2} {:>9.1} {:>9.2} {:>9.2}\n",
+            name,
+            match l.direction {
+                Turn::Cw => "CW",
+                Turn::Ccw => "CCW",
+            },
+            l.x_e_m,
+            l.y_e_m,
+            l.d_m,
+            l.e_a_m,
+            l.e_r_pct
+        ));
+    }
+    let loops: Vec<LoopResult> = rows.iter().map(|(_, l)| l.clone()).collect();
+    let (ea, er) = averages(&loops);
+    s.push_str(&format!(
+        "average ({} loops)                                          {:>9.2} {:>9.2}\n",
+        loops.len(),
+        ea,
+        er
+    ));
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn area_sign_gives_the_direction() {
+        let sq = [
+            Vector2::new(0.0, 0.0),
+            Vector2::new(10.0, 0.0),
+            Vector2::new(10.0, 5.0),
+            Vector2::new(0.0, 5.0),
+        ];
+        assert!((signed_area(&sq) - 50.0).abs() < 1e-12);
+        let rev: Vec<_> = sq.iter().rev().copied().collect();
+        let l = loop_result(
+            0.0,
+            1.0,
+            Vector3::zeros(),
+            Vector3::new(0.3, -0.4, 0.0),
+            &rev,
+            30.0,
+        );
+        assert_eq!(l.direction, Turn::Cw);
+        assert!((l.e_a_m - 0.5).abs() < 1e-12 && (l.e_r_pct - 100.0 * 0.5 / 30.0).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,293 @@
+//! The recorded walk: a recording navigated once, with its track, footfalls, marks and
+//! final drift status; exports, closed-loop calibration results and debrief plots.
+
+pub mod export;
+pub mod geo;
+pub mod loops;
+pub mod plot;
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use nalgebra::Vector3;
+use thiserror::Error;
+
+use crate::eval::run_walk;
+use crate::imu::recording::RecordingHeader;
+use crate::imu::{ImportError, read_recording};
+use crate::nav::{Footfall, NavConfig, NavSnapshot};
+
+#[derive(Debug, Error)]
+pub enum WalkError {
+    #[error(transparent)]
+    Import(#[from] ImportError),
+    #[error("{path}: {message}")]
+    File { path: PathBuf, message: String },
+    #[error("{path}: cannot write: {err}")]
+    Write { path: PathBuf, err: std::io::Error },
+}
+
+/// A user mark (the `m` key): time on the recording's clock.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mark {
+    pub t_s: f64,
+    pub label: String,
+}
+
+#[derive(Debug, Clone)]
+pub struct Walk {
+    pub recording: PathBuf,
+    pub header: RecordingHeader,
+    pub samples: usize,
+    /// (time, position) of every navigated sample.
+    pub track: Vec<(f64, Vector3<f64>)>,
+    pub footfalls: Vec<Footfall>,
+    pub marks: Vec<Mark>,
+    pub final_state: NavSnapshot,
+    /// What sensor compensation was applied (from the config).
+    pub calibration: String,
+}
+
+/// A one-line description of the configured sensor compensation.
+pub fn describe_compensation(nav: &NavConfig) -> String {
+    use crate::nav::SensorCompensation;
+    let c = &nav.compensation;
+    let d = SensorCompensation::default();
+    if *c == d {
+        return "none (identity compensation)".into();
+    }
+    let mut parts = Vec::new();
+    let (g, dg) = (&c.gyro, &d.gyro);
+    if g.bias_rps != dg.bias_rps {
+        parts.push("gyro bias");
+    }
+    if g.scale_rate != dg.scale_rate || g.scale_temp != dg.scale_temp {
+        parts.push("gyro scale factor");
+    }
+    if g.misalignment != dg.misalignment {
+        parts.push("gyro misalignment");
+    }
+    if g.g_sensitivity != dg.g_sensitivity {
+        parts.push("gyro g-sensitivity");
+    }
+    if c.accel != d.accel {
+        parts.push("accelerometer");
+    }
+    format!("configured: {}", parts.join(", "))
+}
+
+/// The marks file beside a recording: `walk.csv` -> `walk-marks.csv`.
+pub fn marks_path(recording: &Path) -> PathBuf {
+    sibling(recording, "marks")
+}
+
+/// The loop table beside a recording: `walk.csv` -> `walk-loops.csv`.
+pub fn loops_path(recording: &Path) -> PathBuf {
+    sibling(recording, "loops")
+}
+
+fn sibling(recording: &Path, what: &str) -> PathBuf {
+    let stem = recording
+        .file_stem()
+        .map_or_else(|| "walk".to_string(), |s| s.to_string_lossy().into_owned());
+    recording.with_file_name(format!("{stem}-{what}.csv"))
+}
+
+/// Reads a marks file (`t_s,label`, a header line allowed); a missing file is no marks.
+pub fn load_marks(path: &Path) -> Result<Vec<Mark>, WalkError> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => {
+            return Err(WalkError::File {
+                path: path.to_path_buf(),
+                message: e.to_string(),
+            });
+        }
+    };
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() {
+            continue;
+        }
+        let (t, label) = line.split_once(',').unwrap_or((line, ""));
+        match t.trim().parse::<f64>() {
+            Ok(t_s) if t_s.is_finite() => out.push(Mark {
+                t_s,
+                label: label.trim().to_string(),
+            }),
+            _ if i == 0 => continue,
+            _ => {
+                return Err(WalkError::File {
+                    path: path.to_path_buf(),
+                    message: format!("line {}: expected t_s,label, got {line:?}", i + 1),
+                });
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Appends a mark to the marks file (creating it with a header).
+pub fn append_mark(path: &Path, m: &Mark) -> std::io::Result<()> {
+    let new = !path.exists();
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)?;
+    if new {
+        writeln!(f, "t_s,label")?;
+    }
+    writeln!(f, "{:.5},{}", m.t_s, m.label.replace([',', '\n'], " "))?;
+    f.sync_data()
+}
+
+impl Walk {
+    /// Navigates a recording (and reads its marks file, if any).
+    pub fn load(recording: &Path, nav: &NavConfig) -> Result<Self, WalkError> {
+        let (header, rec) = read_recording(recording)?;
+        let r = run_walk(&rec.samples, nav, header.rate_hz);
+        if let Some(reason) = r.unaligned_reason {
+            return Err(WalkError::File {
+                path: recording.to_path_buf(),
+                message: format!("navigation never started: {reason}"),
+            });
+        }
+        Ok(Self {
+            recording: recording.to_path_buf(),
+            samples: rec.samples.len(),
+            header,
+            track: r.track,
+            footfalls: r.footfalls,
+            marks: load_marks(&marks_path(recording))?,
+            final_state: r.final_state,
+            calibration: describe_compensation(nav),
+        })
+    }
+
+    pub fn start(&self) -> Vector3<f64> {
+        self.track.first().map_or(Vector3::zeros(), |(_, p)| *p)
+    }
+
+    /// Position at time t (the last sample at or before it).
+    pub fn position_at(&self, t: f64) -> Vector3<f64> {
+        let i = self.track.partition_point(|(ts, _)| *ts <= t);
+        self.track
+            .get(i.saturating_sub(1))
+            .map_or(self.start(), |(_, p)| *p)
+    }
+
+    /// Odometer at time t (footfalls up to it).
+    pub fn distance_at(&self, t: f64) -> f64 {
+        self.footfalls
+            .iter()
+            .take_while(|f| f.t_s <= t)
+            .map(|f| f.stride_length_m)
+            .sum()
+    }
+
+    /// The track thinned to at most `rate_hz` points a second (always keeping the last).
+    pub fn thinned(&self, rate_hz: f64) -> Vec<(f64, Vector3<f64>)> {
+        let mut out: Vec<(f64, Vector3<f64>)> = Vec::new();
+        for (t, p) in &self.track {
+            if out
+                .last()
+                .is_none_or(|(lt, _)| t - lt >= 1.0 / rate_hz - 1e-9)
+            {
+                out.push((*t, *p));
+            }
+        }
+        if let (Some(last), Some(o)) = (self.track.last(), out.last())
+            && last.0 != o.0
+        {
+            out.push(*last);
+        }
+        out
+    }
+
+    /// The recording's start time (ISO 8601 UTC) from its header, if it has one.
+    pub fn started_utc(&self) -> Option<&str> {
+        self.header
+            .extra
+            .iter()
+            .find(|(k, _)| k == "started")
+            .map(|(_, v)| v.as_str())
+    }
+}
+
+/// Writes a file atomically: into `path.tmp`, synced, then renamed over `path`. On any
+/// error the temporary file is removed and `path` is untouched.
+pub fn write_atomic(
+    path: &Path,
+    write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+) -> Result<(), WalkError> {
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(".tmp");
+    let tmp = path.with_file_name(name);
+    let werr = |err: std::io::Error| WalkError::Write {
+        path: path.to_path_buf(),
+        err,
+    };
+    let result = (|| -> std::io::Result<()> {
+        let f = std::fs::File::create(&tmp)?;
+        let mut w = std::io::BufWriter::new(f);
+        write(&mut w)?;
+        let f = w.into_inner().map_err(|e| e.into_error())?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if let Err(e) = result {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(werr(e));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_interrupted_write_leaves_no_file() {
+        let d = std::env::temp_dir().join(format!("pdr-atomic-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let p = d.join("out.gpx");
+        let r = write_atomic(&p, |w| {
+            w.write_all(b"<gpx>half")?;
+            Err(std::io::Error::other("disk full"))
+        });
+        assert!(r.is_err());
+        assert!(!p.exists() && !d.join("out.gpx.tmp").exists());
+        // An existing file is not touched by a failed rewrite.
+        std::fs::write(&p, "old").unwrap();
+        let _ = write_atomic(&p, |_| Err(std::io::Error::other("no")));
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "old");
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn marks_round_trip() {
+        let d = std::env::temp_dir().join(format!("pdr-marks-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let p = marks_path(&d.join("walk.csv"));
+        assert!(p.ends_with("walk-marks.csv"));
+        assert!(load_marks(&p).unwrap().is_empty());
+        for (t, l) in [(10.0, "start"), (120.5, "loop, 1")] {
+            append_mark(
+                &p,
+                &Mark {
+                    t_s: t,
+                    label: l.into(),
+                },
+            )
+            .unwrap();
+        }
+        let m = load_marks(&p).unwrap();
+        assert_eq!(m.len(), 2);
+        assert_eq!(m[1].label, "loop  1");
+        std::fs::write(&p, "t_s,label\nabc,x\n").unwrap();
+        assert!(load_marks(&p).unwrap_err().to_string().contains("line 2"));
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+}
