@@ -89,6 +89,41 @@ enum Command {
         #[arg(long)]
         config: Option<PathBuf>,
     },
+    /// Export a recording's walk: local-frame GPX-like XML, GPX 1.1, CSV or GeoJSON.
+    Export {
+        recording: PathBuf,
+        /// local, gpx, csv or geojson.
+        #[arg(short, long)]
+        format: String,
+        #[arg(short, long)]
+        output: PathBuf,
+        /// LAT,LON,ALT_M,HEADING_DEG of the start (GPX and GeoJSON need one).
+        #[arg(long, allow_hyphen_values = true)]
+        origin: Option<String>,
+        /// CSV: a row per sample instead of per footfall.
+        #[arg(long)]
+        samples: bool,
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+    /// The closed-loop calibration table of recordings (marked loops, or walks that end
+    /// where they started), in the seed paper's layout.
+    Loops {
+        #[arg(required = true)]
+        recordings: Vec<PathBuf>,
+        #[arg(long)]
+        json: bool,
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+    /// Plot a recording's walk for a debrief report (.svg or .png).
+    Plot {
+        recording: PathBuf,
+        #[arg(short, long)]
+        output: PathBuf,
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
     /// Stream a recording out of a serial port at its real rate (demos and training
     /// without hardware).
     Feed {
@@ -252,7 +287,7 @@ fn run(cli: Cli) -> Result<()> {
                     speed.unwrap_or(1.0),
                     &file.display().to_string(),
                 )?;
-                show(&cfg, &src)
+                show(&cfg, &src, Some(file.clone()))
             } else {
                 replay(&file, speed.unwrap_or(0.0), &cfg.nav)
             }
@@ -283,6 +318,99 @@ fn run(cli: Cli) -> Result<()> {
                 Some(record.unwrap_or_else(|| cfg.live.data_dir()))
             };
             live(cfg, record_dir, duration, screen(no_tui))
+        }
+        Some(Command::Export {
+            recording,
+            format,
+            output,
+            origin,
+            samples,
+            config,
+        }) => {
+            use pdr::walk::export::{Format, Options, export};
+            let cfg = load_config(config.as_ref())?;
+            let fmt = Format::parse(&format).map_err(anyhow::Error::msg)?;
+            let origin = match origin {
+                Some(o) => Some(
+                    pdr::walk::geo::Origin::parse(&o)
+                        .map_err(|m| anyhow::anyhow!("--origin {m}"))?,
+                ),
+                None => cfg.export.origin(),
+            };
+            let walk = pdr::walk::Walk::load(&recording, &cfg.nav)?;
+            let opt = Options {
+                origin,
+                track_rate_hz: cfg.export.track_rate_hz,
+                samples,
+            };
+            export(&walk, fmt, &opt, &output)?;
+            println!(
+                "exported {} ({} footfalls, {} marks) to {}",
+                recording.display(),
+                walk.footfalls.len(),
+                walk.marks.len(),
+                output.display()
+            );
+            Ok(())
+        }
+        Some(Command::Loops {
+            recordings,
+            json,
+            config,
+        }) => {
+            use pdr::walk::loops::{averages, format_loops, walk_loops};
+            let cfg = load_config(config.as_ref())?;
+            let mut rows = Vec::new();
+            for r in &recordings {
+                let walk = pdr::walk::Walk::load(r, &cfg.nav)?;
+                let loops = walk_loops(&walk, 1.0);
+                if loops.is_empty() {
+                    eprintln!(
+                        "pdr: {}: no loop (no marks, and it does not end where it started)",
+                        r.display()
+                    );
+                }
+                let name = r.file_name().map_or_else(
+                    || r.display().to_string(),
+                    |n| n.to_string_lossy().into_owned(),
+                );
+                for (k, l) in loops.into_iter().enumerate() {
+                    rows.push((format!("{name} #{}", k + 1), l));
+                }
+            }
+            if rows.is_empty() {
+                anyhow::bail!("no closed loop in the recordings given");
+            }
+            if json {
+                let loops: Vec<_> = rows.iter().map(|(_, l)| l.clone()).collect();
+                let (ea, er) = averages(&loops);
+                let walks: Vec<_> = rows
+                    .iter()
+                    .map(|(n, l)| {
+                        let mut v = serde_json::to_value(l).unwrap_or_default();
+                        v["name"] = serde_json::Value::String(n.clone());
+                        v
+                    })
+                    .collect();
+                println!(
+                    "{}",
+                    serde_json::json!({"loops": walks, "average_e_a_m": ea, "average_e_r_pct": er})
+                );
+            } else {
+                print!("{}", format_loops(&rows));
+            }
+            Ok(())
+        }
+        Some(Command::Plot {
+            recording,
+            output,
+            config,
+        }) => {
+            let cfg = load_config(config.as_ref())?;
+            let walk = pdr::walk::Walk::load(&recording, &cfg.nav)?;
+            pdr::walk::plot::plot(&walk, &output)?;
+            println!("plotted {} to {}", recording.display(), output.display());
+            Ok(())
         }
         Some(Command::Feed {
             port,
@@ -320,7 +448,11 @@ fn screen(no_tui: bool) -> bool {
 }
 
 /// Runs the screen on a source until the user quits.
-fn show(cfg: &AppConfig, source: &dyn pdr::live::StateSource) -> Result<()> {
+fn show(
+    cfg: &AppConfig,
+    source: &dyn pdr::live::StateSource,
+    recording: Option<PathBuf>,
+) -> Result<()> {
     use pdr::tui::{App, run::Log};
     let log_path = if cfg.tui.log_file.is_empty() {
         cfg.live.data_dir().join("pdr.log")
@@ -329,6 +461,8 @@ fn show(cfg: &AppConfig, source: &dyn pdr::live::StateSource) -> Result<()> {
     };
     let mut log = Log::open(&log_path);
     let mut app = App::new(cfg.tui.clone(), App::color_from_env());
+    app.recording = recording;
+    app.nav = cfg.nav.clone();
     pdr::tui::run::run_terminal(&mut app, source, &STOP, &mut log).context("the screen failed")?;
     Ok(())
 }
@@ -346,7 +480,7 @@ fn demo(speed: Option<f64>, on_screen: bool) -> Result<()> {
             speed.unwrap_or(1.0),
             "assets/demo/walk.csv",
         )?;
-        return show(&cfg, &src);
+        return show(&cfg, &src, None);
     }
     let speed = speed.unwrap_or(0.0);
     let mut out = std::io::stdout().lock();
@@ -401,7 +535,8 @@ fn live(
         None => "cannot start the session".to_string(),
     })?;
     if on_screen {
-        show(&cfg, &session)?;
+        let rec = session.state().link.recording;
+        show(&cfg, &session, rec)?;
         let st = session.stop();
         if let Some(p) = &st.link.recording {
             println!("recorded {} rows to {}", st.link.recorded_rows, p.display());

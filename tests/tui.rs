@@ -213,7 +213,10 @@ fn scripted_session_keys_in_frames_out() {
     let f = step(&mut term, &mut app, &src, key('f'));
     assert!(f.contains("zoom 1.0x") && !f.contains("following"), "{f}");
     let f = step(&mut term, &mut app, &src, key('m'));
-    assert!(f.contains("mark 1 at") && app.marks.len() == 1, "{f}");
+    assert!(
+        f.contains("mark 1: loop start") && app.marks.len() == 1,
+        "{f}"
+    );
     let f = step(&mut term, &mut app, &src, key('r'));
     assert!(f.contains("Reset the origin"), "{f}");
     let f = step(&mut term, &mut app, &src, key('y'));
@@ -274,4 +277,44 @@ fn any_terminal_size_draws_without_panicking() {
             t.draw(|f| pdr::tui::render::draw(f, &app, &st)).unwrap();
         }
     }
+}
+
+#[test]
+fn marking_a_loop_and_exporting_from_the_screen() {
+    let dir = std::env::temp_dir().join(format!("pdr-tui-loop-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let rec = dir.join("walk.csv");
+    std::fs::write(&rec, DEMO).unwrap();
+    let mut term = Terminal::new(TestBackend::new(100, 30)).unwrap();
+    let mut app = App::new(TuiConfig::default(), true);
+    app.recording = Some(rec.clone());
+    // Mark at the start standstill, then back at the start after the walk.
+    let at_start = walked(5.0);
+    let back = walked(123.0);
+    let fixed = |st: LiveState| {
+        struct Fixed(LiveState);
+        impl StateSource for Fixed {
+            fn state(&self) -> LiveState {
+                self.0.clone()
+            }
+        }
+        Fixed(st)
+    };
+    let f = step(&mut term, &mut app, &fixed(at_start), key('m'));
+    assert!(f.contains("loop start"), "{f}");
+    let f = step(&mut term, &mut app, &fixed(back.clone()), key('m'));
+    assert!(f.contains("loop 1 closed") && f.contains(" loops "), "{f}");
+    assert_eq!(app.loops.len(), 1);
+    let l = &app.loops[0];
+    assert!(l.e_a_m < 0.5 && (l.d_m - 125.0).abs() < 3.0, "{l:?}");
+    let table = std::fs::read_to_string(pdr::walk::loops_path(&rec)).unwrap();
+    assert_eq!(table.lines().count(), 2, "{table}");
+    let marks = pdr::walk::load_marks(&pdr::walk::marks_path(&rec)).unwrap();
+    assert_eq!(marks.len(), 2);
+    let f = step(&mut term, &mut app, &fixed(back), key('e'));
+    assert!(f.contains("exported to"), "{f}");
+    let xml = std::fs::read_to_string(dir.join("walk-local.xml")).unwrap();
+    assert!(xml.contains("<pdrtrack") && xml.matches("<wpt ").count() == 2);
+    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -101,11 +101,12 @@ pub enum Confirm {
     ResetOrigin,
 }
 
-/// A point the user marked with `m` (the calibration walks use them).
+/// A point the user marked with `m`: marks in pairs are closed calibration loops.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Mark {
     pub t_s: f64,
     pub position_n: Vector3<f64>,
+    pub distance_m: f64,
 }
 
 /// What the screen shows and how.
@@ -128,6 +129,13 @@ pub struct App {
     pub marks: Vec<Mark>,
     /// A short message in the status line (e.g. "mark 2 at ...").
     pub message: Option<String>,
+    /// The session's recording (marks, the loop table and exports go beside it).
+    pub recording: Option<std::path::PathBuf>,
+    /// Closed loops of this session (pairs of marks).
+    pub loops: Vec<crate::walk::loops::LoopResult>,
+    pub show_loops: bool,
+    /// The navigation settings (to export the recording).
+    pub nav: crate::nav::NavConfig,
 }
 
 impl App {
@@ -145,6 +153,10 @@ impl App {
             origin: Vector3::zeros(),
             marks: Vec::new(),
             message: None,
+            recording: None,
+            loops: Vec::new(),
+            show_loops: false,
+            nav: crate::nav::NavConfig::default(),
         }
     }
 
@@ -226,24 +238,116 @@ impl App {
                 self.follow = true;
                 self.center = None;
             }
-            KeyCode::Char('m') => {
-                let m = Mark {
-                    t_s: st.snapshot.t_s,
-                    position_n: st.snapshot.position_n,
-                };
-                self.marks.push(m);
-                let p = m.position_n - self.origin;
-                self.message = Some(format!(
-                    "mark {} at ({:.1}, {:.1}) m, {:.1} m walked",
-                    self.marks.len(),
-                    p.x,
-                    p.y,
-                    st.snapshot.distance_m
-                ));
-            }
+            KeyCode::Char('m') => self.mark(st),
+            KeyCode::Char('l') => self.show_loops = !self.show_loops,
+            KeyCode::Char('e') => self.export(),
             KeyCode::Char('r') => self.confirm = Some(Confirm::ResetOrigin),
             _ => {}
         }
+    }
+
+    /// `m`: a mark; every second one closes a calibration loop started at the one
+    /// before, which goes into the session table (and the CSV beside the recording).
+    fn mark(&mut self, st: &LiveState) {
+        let sn = &st.snapshot;
+        if !sn.aligned {
+            self.message = Some("not navigating yet: stand still to align".into());
+            return;
+        }
+        let m = Mark {
+            t_s: sn.t_s,
+            position_n: sn.position_n,
+            distance_m: sn.distance_m,
+        };
+        self.marks.push(m);
+        if let Some(r) = &self.recording {
+            let label = if self.marks.len() % 2 == 1 {
+                "loop start"
+            } else {
+                "loop end"
+            };
+            let wm = crate::walk::Mark {
+                t_s: m.t_s,
+                label: label.into(),
+            };
+            if let Err(e) = crate::walk::append_mark(&crate::walk::marks_path(r), &wm) {
+                self.message = Some(format!("cannot save the mark: {e}"));
+                return;
+            }
+        }
+        let n = self.marks.len();
+        if n % 2 == 1 {
+            let p = m.position_n - self.origin;
+            self.message = Some(format!(
+                "mark {n}: loop start at ({:.1}, {:.1}) m; walk the loop and press m here again",
+                p.x, p.y
+            ));
+            return;
+        }
+        let a = self.marks[n - 2];
+        let path: Vec<nalgebra::Vector2<f64>> = st
+            .footfalls
+            .iter()
+            .filter(|f| f.t_s >= a.t_s && f.t_s <= m.t_s)
+            .map(|f| f.position_n.xy())
+            .collect();
+        let l = crate::walk::loops::loop_result(
+            a.t_s,
+            m.t_s,
+            a.position_n,
+            m.position_n,
+            &path,
+            m.distance_m - a.distance_m,
+        );
+        self.message = Some(format!(
+            "loop {} closed ({}): E_a {:.2} m, E_r {:.2} % of {:.1} m  (l: table)",
+            self.loops.len() + 1,
+            match l.direction {
+                crate::walk::loops::Turn::Cw => "CW",
+                crate::walk::loops::Turn::Ccw => "CCW",
+            },
+            l.e_a_m,
+            l.e_r_pct,
+            l.d_m
+        ));
+        self.loops.push(l);
+        self.show_loops = true;
+        if let Some(r) = &self.recording {
+            let csv = crate::walk::loops::loops_csv(&self.loops);
+            let path = crate::walk::loops_path(r);
+            if let Err(e) = crate::walk::write_atomic(&path, |w| w.write_all(csv.as_bytes())) {
+                self.message = Some(format!("cannot save the loop table: {e}"));
+            }
+        }
+    }
+
+    /// `e`: exports the session's recording (so far) to the local-frame format beside it.
+    fn export(&mut self) {
+        let Some(r) = self.recording.clone() else {
+            self.message =
+                Some("nothing recorded to export (use pdr export on a recording)".into());
+            return;
+        };
+        let stem = r
+            .file_stem()
+            .map_or_else(|| "walk".to_string(), |s| s.to_string_lossy().into_owned());
+        let out = r.with_file_name(format!("{stem}-local.xml"));
+        let result = crate::walk::Walk::load(&r, &self.nav).and_then(|w| {
+            crate::walk::export::export(
+                &w,
+                crate::walk::export::Format::Local,
+                &crate::walk::export::Options {
+                    origin: None,
+                    track_rate_hz: 10.0,
+                    samples: false,
+                },
+                &out,
+            )
+        });
+        self.message = Some(match result {
+            Ok(()) => format!("exported to {}", out.display()),
+            Err(e) => format!("export failed: {e}"),
+        });
     }
 
     fn ask_quit(&mut self, source: &dyn StateSource) {

@@ -176,6 +176,9 @@ pub fn draw(f: &mut Frame, app: &App, st: &LiveState) {
     draw_panel(f, app, st, body[0]);
     draw_track(f, app, st, body[1]);
     draw_footer(f, app, rows[2]);
+    if app.show_loops && !app.loops.is_empty() {
+        draw_loops(f, app, area);
+    }
     if app.help {
         draw_help(f, area);
     }
@@ -501,7 +504,9 @@ fn draw_help(f: &mut Frame, area: Rect) {
         ("arrows", "pan"),
         ("f", "fit the whole track"),
         ("c", "centre on the current position"),
-        ("m", "mark this point (calibration loops)"),
+        ("m", "mark: a loop's start, then its end"),
+        ("l", "the loop table (show / hide)"),
+        ("e", "export the recording (local frame)"),
         ("r", "reset the origin here (asks)"),
         ("?", "this help; any key closes it"),
     ];
@@ -514,10 +519,55 @@ fn draw_help(f: &mut Frame, area: Rect) {
             ])
         })
         .collect();
-    let r = centered(area, 46, keys.len() as u16 + 2);
+    let r = centered(area, 48, keys.len() as u16 + 2);
     f.render_widget(Clear, r);
     f.render_widget(
         Paragraph::new(lines).block(Block::default().borders(Borders::ALL).title(" keys ")),
+        r,
+    );
+}
+
+fn draw_loops(f: &mut Frame, app: &App, area: Rect) {
+    let mut lines = vec![Line::from(Span::styled(
+        " #  dir   X_e m  Y_e m    D m   E_a m  E_r %",
+        bold(),
+    ))];
+    let shown = app.loops.len().saturating_sub(8);
+    for (k, l) in app.loops.iter().enumerate().skip(shown) {
+        lines.push(Line::from(format!(
+            "{:>2}  {:<4}{:>6.2} {:>6.2} {:>6.1} {:>6.2} {:>6.2}",
+            k + 1,
+            match l.direction {
+                crate::walk::loops::Turn::Cw => "CW",
+                crate::walk::loops::Turn::Ccw => "CCW",
+            },
+            l.x_e_m,
+            l.y_e_m,
+            l.d_m,
+            l.e_a_m,
+            l.e_r_pct
+        )));
+    }
+    let (ea, er) = crate::walk::loops::averages(&app.loops);
+    lines.push(Line::from(Span::styled(
+        format!(
+            "average ({})            {:>6.2} {:>6.2}",
+            app.loops.len(),
+            ea,
+            er
+        ),
+        bold(),
+    )));
+    let h = lines.len() as u16 + 2;
+    let r = Rect::new(
+        area.x + area.width.saturating_sub(50),
+        area.y + area.height.saturating_sub(h + 1),
+        50.min(area.width),
+        h.min(area.height),
+    );
+    f.render_widget(Clear, r);
+    f.render_widget(
+        Paragraph::new(lines).block(Block::default().borders(Borders::ALL).title(" loops ")),
         r,
     );
 }
