@@ -47,10 +47,25 @@ impl AppConfig {
     }
 
     pub fn parse(text: &str, path: &Path) -> Result<Self, ConfigError> {
-        let cfg: AppConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
+        let mut cfg: AppConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
+        if !cfg.nav.imu.profile.is_empty() {
+            // The keys the file sets win over the profile's numbers.
+            let given: Vec<String> = toml::from_str::<toml::Table>(text)
+                .ok()
+                .and_then(|t| t.get("nav")?.get("imu")?.as_table().cloned())
+                .map(|t| t.keys().cloned().collect())
+                .unwrap_or_default();
+            apply_imu_profile(&mut cfg.nav.imu, &given).map_err(|message| {
+                ConfigError::Invalid {
+                    path: path.to_path_buf(),
+                    key: "nav.imu.profile".into(),
+                    message,
+                }
+            })?;
+        }
         cfg.validate(path)?;
         Ok(cfg)
     }
@@ -68,9 +83,55 @@ impl AppConfig {
     }
 }
 
+/// Fills the filter's noise model from a named IMU's datasheet numbers (the
+/// simulator's profiles), except for the keys in `given`.
+pub fn apply_imu_profile(imu: &mut crate::nav::ImuNoise, given: &[String]) -> Result<(), String> {
+    let p = crate::sim::SensorProfile::by_name(&imu.profile).ok_or_else(|| {
+        format!(
+            "{:?} is not one of {}",
+            imu.profile,
+            crate::sim::sensor::PROFILE_NAMES.join(", ")
+        )
+    })?;
+    let from = crate::sim::paper::nav_config_for(&p, &crate::nav::NavConfig::default()).imu;
+    let keep = |k: &str| given.iter().any(|g| g == k);
+    if !keep("gyro_arw_deg_per_sqrt_h") {
+        imu.gyro_arw_deg_per_sqrt_h = from.gyro_arw_deg_per_sqrt_h;
+    }
+    if !keep("accel_vrw_mps_per_sqrt_h") {
+        imu.accel_vrw_mps_per_sqrt_h = from.accel_vrw_mps_per_sqrt_h;
+    }
+    if !keep("gyro_bias_instability_deg_per_h") {
+        imu.gyro_bias_instability_deg_per_h = from.gyro_bias_instability_deg_per_h;
+    }
+    if !keep("accel_bias_instability_mg") {
+        imu.accel_bias_instability_mg = from.accel_bias_instability_mg;
+    }
+    if !keep("initial_accel_bias_mg") {
+        imu.initial_accel_bias_mg = from.initial_accel_bias_mg;
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_imu_profile_fills_the_keys_not_given() {
+        let c = AppConfig::parse(
+            "[nav.imu]\nprofile = \"nimu\"\naccel_vrw_mps_per_sqrt_h = 0.5\n",
+            Path::new("p.toml"),
+        )
+        .unwrap();
+        assert_eq!(c.nav.imu.gyro_arw_deg_per_sqrt_h, 4.4);
+        assert_eq!(c.nav.imu.gyro_bias_instability_deg_per_h, 80.0);
+        assert_eq!(c.nav.imu.accel_vrw_mps_per_sqrt_h, 0.5);
+        let e = AppConfig::parse("[nav.imu]\nprofile = \"mpu\"\n", Path::new("p.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("nav.imu.profile") && e.contains("p.toml"), "{e}");
+    }
 
     #[test]
     fn unknown_key_names_file_and_key() {

@@ -9,6 +9,7 @@
 //! - [`eval`]: the accuracy yardstick, `pdr eval`.
 //! - [`config`]: the application config file.
 
+pub mod calib;
 pub mod config;
 pub mod eval;
 pub mod imu;

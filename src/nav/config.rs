@@ -139,6 +139,10 @@ impl Default for StepConfig {
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ImuNoise {
+    /// A named IMU ("nimu", "siimu01") whose datasheet numbers fill the keys of this
+    /// section that the file does not set (resolved when the config file is read);
+    /// "" for none.
+    pub profile: String,
     /// Gyro angle random walk, deg/sqrt(h).
     pub gyro_arw_deg_per_sqrt_h: f64,
     /// Accelerometer velocity random walk, (m/s)/sqrt(h).
@@ -164,6 +168,7 @@ pub struct ImuNoise {
 impl Default for ImuNoise {
     fn default() -> Self {
         Self {
+            profile: String::new(),
             gyro_arw_deg_per_sqrt_h: 2.0,
             accel_vrw_mps_per_sqrt_h: 2.0,
             gyro_bias_instability_deg_per_h: 10.0,

@@ -121,10 +121,14 @@ pub fn nav_config_for(profile: &SensorProfile, base: &NavConfig) -> NavConfig {
     cfg
 }
 
-/// Scores one simulated closed-loop walk.
+/// Scores one simulated closed-loop walk, the filter told the unit's datasheet noise.
 pub fn score_walk(walk: &SimWalk, cfg: &NavConfig) -> WalkRow {
-    let nav = nav_config_for(&walk.scenario.sensor, cfg);
-    let r = run_walk(&walk.samples, &nav, walk.scenario.rate_hz);
+    score_walk_as_configured(walk, &nav_config_for(&walk.scenario.sensor, cfg))
+}
+
+/// Scores one simulated closed-loop walk with the filter exactly as configured.
+pub fn score_walk_as_configured(walk: &SimWalk, nav: &NavConfig) -> WalkRow {
+    let r = run_walk(&walk.samples, nav, walk.scenario.rate_hz);
     let start = r
         .track
         .first()

@@ -513,6 +513,21 @@ impl Triad {
     }
 }
 
+/// The errors drawn for one unit (what a calibration should find), SI units.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UnitErrors {
+    pub gyro_bias_rps: Vector3<f64>,
+    pub gyro_scale: Vector3<f64>,
+    /// Per degC, degC^2, degC^3 about 25 degC (the same on every axis).
+    pub gyro_scale_temp: [f64; 3],
+    pub gyro_misalignment: Matrix3<f64>,
+    /// rad/s per m/s^2.
+    pub gyro_g_sensitivity: Matrix3<f64>,
+    pub accel_bias_mps2: Vector3<f64>,
+    pub accel_scale: Vector3<f64>,
+    pub accel_misalignment: Matrix3<f64>,
+}
+
 /// A sensor unit: a profile with its per-unit errors drawn from a seed.
 #[derive(Debug, Clone)]
 pub struct SensorModel {
@@ -577,6 +592,19 @@ impl SensorModel {
         &self.profile
     }
 
+    pub fn unit_errors(&self) -> UnitErrors {
+        UnitErrors {
+            gyro_bias_rps: self.gyro.bias,
+            gyro_scale: self.gyro.scale0,
+            gyro_scale_temp: self.gyro.scale_temp,
+            gyro_misalignment: self.gyro.gain,
+            gyro_g_sensitivity: self.gyro.g_sens,
+            accel_bias_mps2: self.accel.bias,
+            accel_scale: self.accel.scale0,
+            accel_misalignment: self.accel.gain,
+        }
+    }
+
     /// Samples that hit the range of either triad so far.
     pub fn saturated_samples(&self) -> u64 {
         self.saturated
@@ -592,6 +620,11 @@ impl SensorModel {
     /// The unit's reading of a true state (call once per sample, in time order).
     pub fn measure(&mut self, truth: &TruthState) -> ImuSample {
         let temp = self.temperature_c(truth.t_s);
+        self.measure_at(truth, temp)
+    }
+
+    /// The same at a given sensor temperature (a temperature chamber, a rate table).
+    pub fn measure_at(&mut self, truth: &TruthState, temp: f64) -> ImuSample {
         let (w, sat_w) = self.gyro.measure(
             &truth.gyro_rps,
             &truth.accel_mps2,

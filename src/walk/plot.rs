@@ -187,11 +187,11 @@ fn esc(s: &str) -> String {
         .replace('>', "&gt;")
 }
 
-fn write_svg(w: &Walk, out: &mut dyn Write) -> std::io::Result<()> {
+fn write_svg(prims: Vec<Prim>, out: &mut dyn Write) -> std::io::Result<()> {
     let mut s = format!(
         "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{W}\" height=\"{H}\" viewBox=\"0 0 {W} {H}\">\n<rect width=\"100%\" height=\"100%\" fill=\"#ffffff\"/>\n"
     );
-    for p in scene(w) {
+    for p in prims {
         match p {
             Prim::Line(pts, c, wd) => {
                 let d: Vec<String> = pts.iter().map(|(x, y)| format!("{x:.1},{y:.1}")).collect();
@@ -345,9 +345,9 @@ impl Raster {
     }
 }
 
-fn write_png(w: &Walk, out: &mut dyn Write) -> std::io::Result<()> {
+fn write_png(prims: Vec<Prim>, out: &mut dyn Write) -> std::io::Result<()> {
     let mut r = Raster::new(W as usize, H as usize);
-    for p in scene(w) {
+    for p in prims {
         match p {
             Prim::Line(pts, c, wd) => {
                 for s in pts.windows(2) {
@@ -398,20 +398,150 @@ fn write_png(w: &Walk, out: &mut dyn Write) -> std::io::Result<()> {
     wr.finish().map_err(std::io::Error::other)
 }
 
-/// Writes the plot; the format follows the extension (.svg or .png).
-pub fn plot(w: &Walk, path: &Path) -> Result<(), WalkError> {
+/// Writes primitives as .svg or .png by the file's extension.
+fn write_by_extension(prims: Vec<Prim>, path: &Path) -> Result<(), WalkError> {
     let ext = path
         .extension()
         .map(|e| e.to_string_lossy().to_ascii_lowercase())
         .unwrap_or_default();
     match ext.as_str() {
-        "svg" => write_atomic(path, |o| write_svg(w, o)),
-        "png" => write_atomic(path, |o| write_png(w, o)),
+        "svg" => write_atomic(path, |o| write_svg(prims, o)),
+        "png" => write_atomic(path, |o| write_png(prims, o)),
         _ => Err(WalkError::File {
             path: path.to_path_buf(),
             message: "the plot's file name must end in .svg or .png".into(),
         }),
     }
+}
+
+/// Writes the walk's plot; the format follows the extension (.svg or .png).
+pub fn plot(w: &Walk, path: &Path) -> Result<(), WalkError> {
+    write_by_extension(scene(w), path)
+}
+
+/// One curve of a log-log plot: a label, its points, and a colour index.
+pub struct Series {
+    pub label: String,
+    pub points: Vec<(f64, f64)>,
+    pub color: usize,
+}
+
+const PALETTE: [Rgb; 6] = [
+    Rgb(200, 30, 30),
+    Rgb(0, 140, 60),
+    Rgb(20, 90, 200),
+    Rgb(230, 120, 0),
+    Rgb(120, 40, 160),
+    Rgb(0, 150, 160),
+];
+
+/// A log-log plot with decade grid lines (Allan deviation curves).
+pub fn plot_loglog(
+    series: &[Series],
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    path: &Path,
+) -> Result<(), WalkError> {
+    let all: Vec<(f64, f64)> = series
+        .iter()
+        .flat_map(|s| s.points.iter().copied())
+        .filter(|(x, y)| *x > 0.0 && *y > 0.0 && x.is_finite() && y.is_finite())
+        .collect();
+    let lx = |v: f64| v.log10();
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for (x, y) in &all {
+        x0 = x0.min(lx(*x));
+        x1 = x1.max(lx(*x));
+        y0 = y0.min(lx(*y));
+        y1 = y1.max(lx(*y));
+    }
+    if all.is_empty() {
+        (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
+    }
+    let (x0, x1, y0, y1) = (
+        x0.floor(),
+        x1.ceil().max(x0.floor() + 1.0),
+        y0.floor(),
+        y1.ceil().max(y0.floor() + 1.0),
+    );
+    let (l, r, t, b) = (90.0, W - 180.0, 70.0, H - 70.0);
+    let px = move |x: f64, y: f64| {
+        (
+            l + (lx(x) - x0) / (x1 - x0) * (r - l),
+            b - (lx(y) - y0) / (y1 - y0) * (b - t),
+        )
+    };
+    let mut v = Vec::new();
+    let mut d = x0;
+    while d <= x1 + 1e-9 {
+        let x = 10f64.powf(d);
+        v.push(Prim::Line(
+            vec![px(x, 10f64.powf(y0)), px(x, 10f64.powf(y1))],
+            GRID,
+            1.0,
+        ));
+        let (gx, _) = px(x, 1.0);
+        v.push(Prim::Text(
+            (gx - 14.0, b + 22.0),
+            format!("1E{d:.0}"),
+            12.0,
+            INK,
+        ));
+        d += 1.0;
+    }
+    let mut d = y0;
+    while d <= y1 + 1e-9 {
+        let y = 10f64.powf(d);
+        v.push(Prim::Line(
+            vec![px(10f64.powf(x0), y), px(10f64.powf(x1), y)],
+            GRID,
+            1.0,
+        ));
+        let (_, gy) = px(1.0, y);
+        v.push(Prim::Text((20.0, gy + 5.0), format!("1E{d:.0}"), 12.0, INK));
+        d += 1.0;
+    }
+    for (k, s) in series.iter().enumerate() {
+        let c = PALETTE[s.color % PALETTE.len()];
+        let pts: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .filter(|(x, y)| *x > 0.0 && *y > 0.0)
+            .map(|(x, y)| px(*x, *y))
+            .collect();
+        for p in &pts {
+            v.push(Prim::Dot(*p, 2.5, c));
+        }
+        v.push(Prim::Line(pts, c, 2.0));
+        let ly = t + 20.0 * k as f64;
+        v.push(Prim::Line(vec![(r + 15.0, ly), (r + 40.0, ly)], c, 3.0));
+        v.push(Prim::Text(
+            (r + 48.0, ly + 5.0),
+            s.label.to_uppercase(),
+            12.0,
+            c,
+        ));
+    }
+    v.push(Prim::Text((l, 35.0), title.to_uppercase(), 14.0, INK));
+    v.push(Prim::Text(
+        ((l + r) / 2.0 - 60.0, H - 20.0),
+        x_label.to_uppercase(),
+        14.0,
+        INK,
+    ));
+    v.push(Prim::Text(
+        (10.0, t - 20.0),
+        y_label.to_uppercase(),
+        14.0,
+        INK,
+    ));
+    write_by_extension(v, path)
 }
 
 #[allow(dead_code)]
