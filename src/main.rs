@@ -124,6 +124,21 @@ enum Command {
         #[arg(long)]
         config: Option<PathBuf>,
     },
+    /// Characterise an IMU from a static recording: Allan deviation per axis, angle and
+    /// velocity random walk, bias instability, and a config snippet.
+    Allan {
+        recording: PathBuf,
+        #[arg(long)]
+        json: bool,
+        /// Log-log plot of the curves (.svg or .png).
+        #[arg(long)]
+        plot: Option<PathBuf>,
+    },
+    /// Calibration fits, written as config snippets.
+    Calibrate {
+        #[command(subcommand)]
+        what: CalibrateCmd,
+    },
     /// Stream a recording out of a serial port at its real rate (demos and training
     /// without hardware).
     Feed {
@@ -168,6 +183,27 @@ enum Command {
         /// Only the tables whose name matches (e.g. "table-[23]").
         #[arg(long)]
         filter: Option<String>,
+    },
+}
+
+#[derive(Subcommand)]
+enum CalibrateCmd {
+    /// A static multi-pose recording (each face up and down, 5 s each): accelerometer
+    /// bias and scale, gyro g-sensitivity.
+    Poses {
+        recording: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+    /// A rate-table or temperature-sweep CSV (axis,reference_dps,measured_dps,temp_c):
+    /// per-axis cubic scale factor in temperature.
+    Sweep {
+        file: PathBuf,
+        /// Temperature the polynomials are about, degC.
+        #[arg(long, default_value_t = 25.0)]
+        temp_ref: f64,
+        #[arg(long)]
+        json: bool,
     },
 }
 
@@ -412,6 +448,90 @@ fn run(cli: Cli) -> Result<()> {
             println!("plotted {} to {}", recording.display(), output.display());
             Ok(())
         }
+        Some(Command::Allan {
+            recording,
+            json,
+            plot,
+        }) => {
+            let (h, rec) = pdr::imu::read_recording(&recording)?;
+            let r = pdr::calib::characterise(&rec.samples, h.rate_hz)
+                .map_err(|m| anyhow::anyhow!("{}: {m}", recording.display()))?;
+            if let Some(p) = &plot {
+                use pdr::walk::plot::{Series, plot_loglog};
+                let mut series = Vec::new();
+                for (k, g) in r.gyro.iter().enumerate() {
+                    series.push(Series {
+                        label: format!("gyro {} deg/h", g.axis),
+                        points: g
+                            .curve
+                            .iter()
+                            .map(|c| (c.tau_s, c.adev.to_degrees() * 3600.0))
+                            .collect(),
+                        color: k,
+                    });
+                }
+                for (k, a) in r.accel.iter().enumerate() {
+                    series.push(Series {
+                        label: format!("accel {} mg", a.axis),
+                        points: a
+                            .curve
+                            .iter()
+                            .map(|c| (c.tau_s, c.adev / pdr::nav::STANDARD_GRAVITY * 1000.0))
+                            .collect(),
+                        color: 3 + k,
+                    });
+                }
+                plot_loglog(
+                    &series,
+                    &format!("Allan deviation: {}", recording.display()),
+                    "cluster time tau [s]",
+                    "Allan deviation",
+                    p,
+                )?;
+            }
+            if json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                print!("{}", pdr::calib::format_report(&r));
+                println!();
+                print!("{}", pdr::calib::report_toml(&r));
+            }
+            Ok(())
+        }
+        Some(Command::Calibrate { what }) => match what {
+            CalibrateCmd::Poses { recording, json } => {
+                use pdr::calib::fit::{find_poses, fit_poses, pose_toml};
+                let (h, rec) = pdr::imu::read_recording(&recording)?;
+                let poses = find_poses(&rec.samples, h.rate_hz, 3.0);
+                let f = fit_poses(&poses, pdr::nav::STANDARD_GRAVITY)
+                    .map_err(|m| anyhow::anyhow!("{}: {m}", recording.display()))?;
+                if json {
+                    println!("{}", serde_json::to_string(&f)?);
+                } else {
+                    print!("{}", pose_toml(&f));
+                }
+                Ok(())
+            }
+            CalibrateCmd::Sweep {
+                file,
+                temp_ref,
+                json,
+            } => {
+                use pdr::calib::fit::{fit_sweep, parse_sweep, sweep_toml};
+                let text = std::fs::read_to_string(&file)
+                    .with_context(|| format!("cannot read {}", file.display()))?;
+                let rows =
+                    parse_sweep(&text).map_err(|m| anyhow::anyhow!("{}: {m}", file.display()))?;
+                let f = fit_sweep(&rows, temp_ref)
+                    .map_err(|m| anyhow::anyhow!("{}: {m}", file.display()))?;
+                if json {
+                    println!("{}", serde_json::to_string(&f)?);
+                } else {
+                    print!("{}", sweep_toml(&f));
+                }
+                Ok(())
+            }
+        },
         Some(Command::Feed {
             port,
             protocol,

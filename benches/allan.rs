@@ -1,0 +1,59 @@
+//! Allan characterisation speed: a 2-hour static recording at 400 Hz (the bar: seconds,
+//! not minutes), in memory and from its file. Run with `cargo bench --bench allan`.
+
+use std::time::Instant;
+
+use nalgebra::{UnitQuaternion, Vector3};
+use pdr::nav::STANDARD_GRAVITY;
+use pdr::sim::walk::TruthState;
+use pdr::sim::{SensorModel, SensorProfile};
+
+fn main() {
+    let rate = 400.0;
+    let n = (2.0 * 3600.0 * rate) as usize;
+    let mut m = SensorModel::new(&SensorProfile::nimu(), rate, 1);
+    let t = Instant::now();
+    let samples: Vec<_> = (0..n)
+        .map(|k| {
+            m.measure(&TruthState {
+                t_s: k as f64 / rate,
+                position_n: Vector3::zeros(),
+                velocity_n: Vector3::zeros(),
+                attitude_ns: UnitQuaternion::identity(),
+                gyro_rps: Vector3::zeros(),
+                accel_mps2: Vector3::new(0.0, 0.0, STANDARD_GRAVITY),
+                stance: true,
+            })
+        })
+        .collect();
+    println!(
+        "simulated {n} samples in {:.2} s",
+        t.elapsed().as_secs_f64()
+    );
+    let t = Instant::now();
+    let r = pdr::calib::characterise(&samples, rate).expect("characterise");
+    println!(
+        "allan, 2 h at 400 Hz, 6 axes, in memory: {:.2} s (gyro x ARW {:.2} deg/sqrt(h), BI {:.1} deg/h)",
+        t.elapsed().as_secs_f64(),
+        r.gyro[0].arw_deg_per_sqrt_h,
+        r.gyro[0].bias_instability_deg_per_h
+    );
+    let dir = std::env::temp_dir().join(format!("pdr-bench-allan-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let f = dir.join("static.csv");
+    let mut h = pdr::imu::RecordingHeader::new(rate, "nimu", "bench");
+    h.has_mag = true;
+    h.has_temp = true;
+    pdr::imu::write_recording(&f, &h, &samples).expect("write");
+    let t = Instant::now();
+    let (hh, rec) = pdr::imu::read_recording(&f).expect("read");
+    let read = t.elapsed().as_secs_f64();
+    pdr::calib::characterise(&rec.samples, hh.rate_hz).expect("characterise");
+    println!(
+        "allan from the file ({:.0} MB): {:.2} s ({:.2} s reading it)",
+        std::fs::metadata(&f).map_or(0, |m| m.len()) as f64 / 1e6,
+        t.elapsed().as_secs_f64(),
+        read
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
