@@ -35,6 +35,8 @@ pub struct AppConfig {
     pub live: LiveConfig,
     pub tui: TuiConfig,
     pub export: ExportConfig,
+    /// Heading aids (HDE, magnetometer); the navigation reads them from `nav.heading`.
+    pub heading: crate::nav::HeadingConfig,
 }
 
 impl AppConfig {
@@ -66,8 +68,15 @@ impl AppConfig {
                 }
             })?;
         }
+        cfg.nav.heading = cfg.heading.clone();
         cfg.validate(path)?;
         Ok(cfg)
+    }
+
+    /// Turns HDE on (`--building`).
+    pub fn set_building(&mut self) {
+        self.heading.mode = crate::nav::HeadingMode::Building;
+        self.nav.heading = self.heading.clone();
     }
 
     pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
@@ -79,6 +88,7 @@ impl AppConfig {
         self.nav.validate().map_err(invalid)?;
         self.live.validate().map_err(invalid)?;
         self.tui.validate().map_err(invalid)?;
+        self.heading.validate().map_err(invalid)?;
         self.export.validate().map_err(invalid)
     }
 }

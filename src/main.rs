@@ -48,6 +48,9 @@ enum Command {
         /// Config file (TOML) with the navigation settings.
         #[arg(long)]
         config: Option<PathBuf>,
+        /// Heading aid for buildings (HDE): `[heading] mode = "building"`.
+        #[arg(long)]
+        building: bool,
     },
     /// Replay a recording in the project's format (headless: status lines and a summary).
     Replay {
@@ -62,6 +65,9 @@ enum Command {
         /// Config file (TOML) with the navigation settings.
         #[arg(long)]
         config: Option<PathBuf>,
+        /// Heading aid for buildings (HDE): `[heading] mode = "building"`.
+        #[arg(long)]
+        building: bool,
     },
     /// Navigate live from the IMU on a serial port, recording the session.
     Live {
@@ -88,6 +94,9 @@ enum Command {
         /// Config file (TOML).
         #[arg(long)]
         config: Option<PathBuf>,
+        /// Heading aid for buildings (HDE): `[heading] mode = "building"`.
+        #[arg(long)]
+        building: bool,
     },
     /// Export a recording's walk: local-frame GPX-like XML, GPX 1.1, CSV or GeoJSON.
     Export {
@@ -183,6 +192,9 @@ enum Command {
         /// Only the tables whose name matches (e.g. "table-[23]").
         #[arg(long)]
         filter: Option<String>,
+        /// Heading aid for buildings (HDE): `[heading] mode = "building"`.
+        #[arg(long)]
+        building: bool,
     },
 }
 
@@ -221,8 +233,12 @@ fn run(cli: Cli) -> Result<()> {
             json,
             filter,
             config,
+            building,
         }) => {
-            let cfg = load_config(config.as_ref())?;
+            let mut cfg = load_config(config.as_ref())?;
+            if building {
+                cfg.set_building();
+            }
             let re = filter
                 .as_deref()
                 .map(regex::Regex::new)
@@ -275,8 +291,12 @@ fn run(cli: Cli) -> Result<()> {
             config,
             sensor,
             filter,
+            building,
         }) => {
-            let cfg = load_config(config.as_ref())?;
+            let mut cfg = load_config(config.as_ref())?;
+            if building {
+                cfg.set_building();
+            }
             let profile = sensor
                 .as_deref()
                 .map(|n| {
@@ -312,8 +332,12 @@ fn run(cli: Cli) -> Result<()> {
             speed,
             no_tui,
             config,
+            building,
         }) => {
-            let cfg = load_config(config.as_ref())?;
+            let mut cfg = load_config(config.as_ref())?;
+            if building {
+                cfg.set_building();
+            }
             if screen(no_tui) {
                 let (_h, rec) = pdr::imu::read_recording(&file)?;
                 let src = pdr::live::ReplaySession::start(
@@ -337,8 +361,12 @@ fn run(cli: Cli) -> Result<()> {
             no_tui,
             duration,
             config,
+            building,
         }) => {
             let mut cfg = load_config(config.as_ref())?;
+            if building {
+                cfg.set_building();
+            }
             if let Some(p) = port {
                 cfg.live.port = p;
             }

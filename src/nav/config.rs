@@ -239,6 +239,9 @@ pub struct NavConfig {
     pub imu: ImuNoise,
     pub filter: FilterConfig,
     pub compensation: SensorCompensation,
+    /// Heading aids: the config file's top-level `[heading]` (copied here when read).
+    #[serde(skip)]
+    pub heading: super::heading::HeadingConfig,
 }
 
 impl Default for NavConfig {
@@ -259,6 +262,7 @@ impl Default for NavConfig {
             imu: ImuNoise::default(),
             filter: FilterConfig::default(),
             compensation: SensorCompensation::default(),
+            heading: super::heading::HeadingConfig::default(),
         }
     }
 }

@@ -18,6 +18,8 @@ pub(crate) struct Prepared {
     pub dt_s: f64,
     pub gyro_rps: Vector3<f64>,
     pub accel_mps2: Vector3<f64>,
+    /// Magnetometer reading, uT, where the IMU has one.
+    pub mag_ut: Option<Vector3<f64>>,
     /// The step before this sample was a gap.
     pub gap: bool,
     /// Set by the detector: apply a zero-velocity update at this sample.

@@ -21,6 +21,7 @@ mod compensation;
 mod config;
 mod detector;
 mod eskf;
+pub mod heading;
 mod pipeline;
 pub mod strapdown;
 mod types;
@@ -32,6 +33,7 @@ pub use config::{
 };
 pub use detector::{SegmentDetector, ShoeDetector};
 pub use eskf::{Cov15, ErrorStateFilter};
+pub use heading::{HeadingAidStatus, HeadingConfig, HeadingMode};
 pub use pipeline::Pipeline;
 pub use types::{
     DriftStatus, Footfall, ImuSample, InputCounters, NavEvent, NavSnapshot, STANDARD_GRAVITY,

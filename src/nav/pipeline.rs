@@ -9,6 +9,7 @@ use super::compensation::Compensation;
 use super::config::{DetectorKind, NavConfig};
 use super::detector::{Detector, Prepared, SegmentDetector, ShoeDetector, StillDetector};
 use super::eskf::{BA, BG, Cov15, ErrorStateFilter, P, TH, Transition, V};
+use super::heading::HeadingAids;
 use super::strapdown::{IntervalFit, Strapdown};
 use super::types::{DriftStatus, Footfall, ImuSample, InputCounters, NavEvent, NavSnapshot};
 
@@ -28,6 +29,8 @@ struct AlignAcc {
     t0: f64,
     sum_f: Vector3<f64>,
     sum_w: Vector3<f64>,
+    sum_m: Vector3<f64>,
+    n_m: usize,
 }
 
 #[derive(Debug, Clone)]
@@ -70,6 +73,7 @@ pub struct Pipeline {
     prev: Option<Prepared>,
     /// The sample before `prev` (for the quadratic strapdown fit).
     prev2: Option<Prepared>,
+    aids: HeadingAids,
     align: AlignAcc,
     still: StillDetector,
     nav: Option<Nav>,
@@ -163,6 +167,7 @@ impl Pipeline {
             detector,
             prev: None,
             prev2: None,
+            aids: HeadingAids::new(&cfg.heading),
             align: AlignAcc::default(),
             still,
             nav: None,
@@ -241,6 +246,7 @@ impl Pipeline {
             dt_s: dt,
             gyro_rps: w,
             accel_mps2: f,
+            mag_ut: s.mag_ut,
             gap,
             zupt: false,
             weak: false,
@@ -300,6 +306,10 @@ impl Pipeline {
             a.n += 1;
             a.sum_f += s.accel_mps2;
             a.sum_w += s.gyro_rps;
+            if let Some(m) = s.mag_ut {
+                a.sum_m += m;
+                a.n_m += 1;
+            }
             if s.t_s - a.t0 >= self.cfg.align_s {
                 self.align_now(s, ev);
             }
@@ -326,6 +336,10 @@ impl Pipeline {
             return;
         }
         let q = level_attitude(&mean_f, &self.forward_b);
+        if a.n_m > 0 {
+            self.aids
+                .learn_field(&(a.sum_m / a.n_m as f64), &q.to_rotation_matrix());
+        }
         let imu = &self.cfg.imu;
         let (roll, pitch, _) = q.euler_angles();
         // Initial covariance: position known (the origin), at rest, tilt from gravity,
@@ -517,6 +531,16 @@ impl Pipeline {
                     stride_length_m: len,
                     stride_time_s: stride_t,
                 }));
+                // Heading aids, once per stride with the foot at rest.
+                let sigma = nav.kf.cov.b[TH][TH][(2, 2)].max(0.0).sqrt();
+                let hde = self.aids.on_stride(&d, t, sigma);
+                let c_nb = nav.sd.q_nb.to_rotation_matrix();
+                let mag = s.mag_ut.and_then(|m| self.aids.on_field(&m, &c_nb));
+                for m in [hde, mag].into_iter().flatten() {
+                    if let Some(dx) = nav.kf.cov.update_scalar(TH, 2, m.y_rad, m.var_rad2) {
+                        inject(nav, &dx);
+                    }
+                }
             }
         }
     }
@@ -613,6 +637,7 @@ impl Pipeline {
             gyro_bias_rps: nav.bg.into(),
             accel_bias_mps2: nav.ba.into(),
             since_bias_update_s: self.t_s - nav.last_bias_update_t,
+            heading_aids: self.aids.status(),
         };
         snap
     }

@@ -131,6 +131,8 @@ pub struct DriftStatus {
     /// Seconds since the gyro bias was last re-estimated in a standstill (or since the
     /// initial alignment when there was none yet).
     pub since_bias_update_s: f64,
+    /// What the heading aids (HDE, magnetometer) are doing.
+    pub heading_aids: super::heading::HeadingAidStatus,
 }
 
 /// The latest navigation state, cheap to copy to a UI.

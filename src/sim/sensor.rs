@@ -71,6 +71,18 @@ pub struct MagModel {
     pub noise_ut: f64,
     /// 1-sigma hard-iron offset per axis, uT.
     pub hard_iron_ut: f64,
+    /// Local disturbances (steel in a building): an extra field inside a circle.
+    pub disturbances: Vec<MagDisturbance>,
+}
+
+/// An extra field (walk frame, uT) within `radius_m` of (`x_m`, `y_m`).
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct MagDisturbance {
+    pub x_m: f64,
+    pub y_m: f64,
+    pub radius_m: f64,
+    pub field_ut: [f64; 3],
 }
 
 /// Sensor temperature over the walk: from `start_c` towards `end_c` (self-heating).
@@ -136,6 +148,7 @@ impl Default for MagModel {
             north_deg: 90.0,
             noise_ut: 0.0,
             hard_iron_ut: 0.0,
+            disturbances: Vec::new(),
         }
     }
 }
@@ -648,7 +661,18 @@ impl SensorModel {
             let (dip, north) = (m.dip_deg.to_radians(), m.north_deg.to_radians());
             let b_n = Vector3::new(dip.cos() * north.cos(), dip.cos() * north.sin(), -dip.sin())
                 * m.field_ut;
-            truth.attitude_ns.inverse() * b_n + self.mag_bias + gauss3(&mut self.rng) * m.noise_ut
+            let local: Vector3<f64> = m
+                .disturbances
+                .iter()
+                .filter(|d| {
+                    (truth.position_n.xy() - nalgebra::Vector2::new(d.x_m, d.y_m)).norm()
+                        <= d.radius_m
+                })
+                .map(|d| Vector3::from(d.field_ut))
+                .sum();
+            truth.attitude_ns.inverse() * (b_n + local)
+                + self.mag_bias
+                + gauss3(&mut self.rng) * m.noise_ut
         });
         let has_temp = self.profile.temperature.reported;
         ImuSample {

@@ -297,6 +297,28 @@ fn draw_panel(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
             Span::raw("")
         },
     ]));
+    let ha = sn.drift.heading_aids;
+    if ha.hde_on || ha.mag_on {
+        let mut parts = Vec::new();
+        if ha.hde_on {
+            parts.push(match ha.hde_last_t_s {
+                Some(t) => format!("HDE {} upd, {:.0} s ago", ha.hde_updates, sn.t_s - t),
+                None => "HDE on, no update yet".to_string(),
+            });
+        }
+        if ha.mag_on {
+            let n = ha.mag_updates + ha.mag_rejected;
+            parts.push(format!(
+                "MAG rej {:.0}%",
+                if n > 0 {
+                    100.0 * ha.mag_rejected as f64 / n as f64
+                } else {
+                    0.0
+                }
+            ));
+        }
+        lines.push(Line::from(parts.join("  ")));
+    }
     // Link.
     let l = &st.link;
     let ll = match l.state {
