@@ -171,6 +171,32 @@ pub struct LinkStatus {
     pub recording_error: Option<String>,
 }
 
+impl LinkStatus {
+    /// A link with nothing counted yet.
+    pub fn new(state: LinkState, source: &str, port: &str, protocol: Protocol) -> Self {
+        Self {
+            state,
+            source: source.into(),
+            port: port.into(),
+            protocol,
+            samples: 0,
+            rate_hz: 0.0,
+            bytes: 0,
+            bad_checksums: 0,
+            resyncs: 0,
+            dropped_packets: 0,
+            saturated: 0,
+            garbled_lines: 0,
+            reconnects: 0,
+            last_sample_age_s: f64::INFINITY,
+            last_error: None,
+            recording: None,
+            recorded_rows: 0,
+            recording_error: None,
+        }
+    }
+}
+
 /// The latest state of a session.
 #[derive(Debug, Clone)]
 pub struct LiveState {
@@ -313,24 +339,8 @@ impl LiveSession {
             None => None,
         };
         let link = LinkStatus {
-            state: LinkState::Connecting,
-            source: "serial".into(),
-            port: live.port.clone(),
-            protocol: live.protocol,
-            samples: 0,
-            rate_hz: 0.0,
-            bytes: 0,
-            bad_checksums: 0,
-            resyncs: 0,
-            dropped_packets: 0,
-            saturated: 0,
-            garbled_lines: 0,
-            reconnects: 0,
-            last_sample_age_s: f64::INFINITY,
-            last_error: None,
             recording: recorder.as_ref().map(|r| r.path().to_path_buf()),
-            recorded_rows: 0,
-            recording_error: None,
+            ..LinkStatus::new(LinkState::Connecting, "serial", &live.port, live.protocol)
         };
         let shared = Arc::new(Mutex::new(LiveState {
             snapshot: NavSnapshot::default(),
@@ -604,24 +614,8 @@ impl ReplaySession {
         label: &str,
     ) -> std::io::Result<Self> {
         let link = LinkStatus {
-            state: LinkState::Connected,
-            source: "replay".into(),
-            port: label.into(),
-            protocol: Protocol::Csv,
-            samples: 0,
-            rate_hz: 0.0,
-            bytes: 0,
-            bad_checksums: 0,
-            resyncs: 0,
-            dropped_packets: 0,
-            saturated: 0,
-            garbled_lines: 0,
-            reconnects: 0,
             last_sample_age_s: 0.0,
-            last_error: None,
-            recording: None,
-            recorded_rows: 0,
-            recording_error: None,
+            ..LinkStatus::new(LinkState::Connected, "replay", label, Protocol::Csv)
         };
         let shared = Arc::new(Mutex::new(LiveState {
             snapshot: NavSnapshot::default(),

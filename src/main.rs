@@ -219,6 +219,25 @@ enum CalibrateCmd {
     },
 }
 
+/// Prints one JSON object, or the text form.
+fn emit<T: serde::Serialize>(json: bool, value: &T, text: impl FnOnce(&T) -> String) -> Result<()> {
+    if json {
+        println!("{}", serde_json::to_string(value)?);
+    } else {
+        print!("{}", text(value));
+    }
+    Ok(())
+}
+
+/// The config file (or the defaults), with `--building` applied.
+fn load_config_building(path: Option<&PathBuf>, building: bool) -> Result<AppConfig> {
+    let mut cfg = load_config(path)?;
+    if building {
+        cfg.set_building();
+    }
+    Ok(cfg)
+}
+
 fn load_config(path: Option<&PathBuf>) -> Result<AppConfig> {
     match path {
         Some(p) => Ok(AppConfig::load(p)?),
@@ -235,10 +254,7 @@ fn run(cli: Cli) -> Result<()> {
             config,
             building,
         }) => {
-            let mut cfg = load_config(config.as_ref())?;
-            if building {
-                cfg.set_building();
-            }
+            let cfg = load_config_building(config.as_ref(), building)?;
             let re = filter
                 .as_deref()
                 .map(regex::Regex::new)
@@ -246,12 +262,7 @@ fn run(cli: Cli) -> Result<()> {
                 .context("--filter is not a valid regular expression")?;
             let m = Manifest::load(&manifest)?;
             let rep = evaluate_manifest(&m, &cfg.nav, re.as_ref())?;
-            if json {
-                println!("{}", serde_json::to_string(&rep)?);
-            } else {
-                print!("{}", format_table(&rep));
-            }
-            Ok(())
+            emit(json, &rep, format_table)
         }
         Some(Command::Simulate {
             scenario,
@@ -293,10 +304,7 @@ fn run(cli: Cli) -> Result<()> {
             filter,
             building,
         }) => {
-            let mut cfg = load_config(config.as_ref())?;
-            if building {
-                cfg.set_building();
-            }
+            let cfg = load_config_building(config.as_ref(), building)?;
             let profile = sensor
                 .as_deref()
                 .map(|n| {
@@ -319,12 +327,7 @@ fn run(cli: Cli) -> Result<()> {
                 .cloned()
                 .collect();
             let rep = pdr::sim::paper::run_paper(&tables, &cfg.nav, profile.as_ref())?;
-            if json {
-                println!("{}", serde_json::to_string(&rep)?);
-            } else {
-                print!("{}", pdr::sim::paper::format_paper(&rep));
-            }
-            Ok(())
+            emit(json, &rep, pdr::sim::paper::format_paper)
         }
         Some(Command::Demo { speed, no_tui }) => demo(speed, screen(no_tui)),
         Some(Command::Replay {
@@ -334,10 +337,7 @@ fn run(cli: Cli) -> Result<()> {
             config,
             building,
         }) => {
-            let mut cfg = load_config(config.as_ref())?;
-            if building {
-                cfg.set_building();
-            }
+            let cfg = load_config_building(config.as_ref(), building)?;
             if screen(no_tui) {
                 let (_h, rec) = pdr::imu::read_recording(&file)?;
                 let src = pdr::live::ReplaySession::start(
@@ -363,10 +363,7 @@ fn run(cli: Cli) -> Result<()> {
             config,
             building,
         }) => {
-            let mut cfg = load_config(config.as_ref())?;
-            if building {
-                cfg.set_building();
-            }
+            let mut cfg = load_config_building(config.as_ref(), building)?;
             if let Some(p) = port {
                 cfg.live.port = p;
             }
@@ -517,14 +514,13 @@ fn run(cli: Cli) -> Result<()> {
                     p,
                 )?;
             }
-            if json {
-                println!("{}", serde_json::to_string(&r)?);
-            } else {
-                print!("{}", pdr::calib::format_report(&r));
-                println!();
-                print!("{}", pdr::calib::report_toml(&r));
-            }
-            Ok(())
+            emit(json, &r, |r| {
+                format!(
+                    "{}\n{}",
+                    pdr::calib::format_report(r),
+                    pdr::calib::report_toml(r)
+                )
+            })
         }
         Some(Command::Calibrate { what }) => match what {
             CalibrateCmd::Poses { recording, json } => {
@@ -533,12 +529,7 @@ fn run(cli: Cli) -> Result<()> {
                 let poses = find_poses(&rec.samples, h.rate_hz, 3.0);
                 let f = fit_poses(&poses, pdr::nav::STANDARD_GRAVITY)
                     .map_err(|m| anyhow::anyhow!("{}: {m}", recording.display()))?;
-                if json {
-                    println!("{}", serde_json::to_string(&f)?);
-                } else {
-                    print!("{}", pose_toml(&f));
-                }
-                Ok(())
+                emit(json, &f, pose_toml)
             }
             CalibrateCmd::Sweep {
                 file,
@@ -552,12 +543,7 @@ fn run(cli: Cli) -> Result<()> {
                     parse_sweep(&text).map_err(|m| anyhow::anyhow!("{}: {m}", file.display()))?;
                 let f = fit_sweep(&rows, temp_ref)
                     .map_err(|m| anyhow::anyhow!("{}: {m}", file.display()))?;
-                if json {
-                    println!("{}", serde_json::to_string(&f)?);
-                } else {
-                    print!("{}", sweep_toml(&f));
-                }
-                Ok(())
+                emit(json, &f, sweep_toml)
             }
         },
         Some(Command::Feed {

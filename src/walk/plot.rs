@@ -16,7 +16,6 @@ const MARGIN: f64 = 60.0;
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Rgb(u8, u8, u8);
 
-const WHITE: Rgb = Rgb(255, 255, 255);
 const GRID: Rgb = Rgb(220, 220, 220);
 const INK: Rgb = Rgb(20, 20, 20);
 const TRACK: Rgb = Rgb(20, 90, 200);
@@ -543,9 +542,6 @@ pub fn plot_loglog(
     ));
     write_by_extension(v, path)
 }
-
-#[allow(dead_code)]
-const _BACKGROUND: Rgb = WHITE;
 
 #[cfg(test)]
 mod tests {
