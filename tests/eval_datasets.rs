@@ -102,3 +102,38 @@ fn filter_selects_recordings() {
     assert_eq!(names, ["openshoe-loop-36", "openshoe-loop-44"]);
     assert!(v["summary"].get("waypoint_median_rmse_pct").is_none());
 }
+
+/// Issue 8's bar: with HDE on, every closed loop within 0.3 %, and no recording worse
+/// than with it off.
+#[test]
+fn hde_on_the_real_walks() {
+    let Some(m) = manifest() else { return };
+    let m = m.to_str().expect("utf-8 path");
+    let off = eval_json(&["eval", m, "--json"]);
+    let on = eval_json(&["eval", m, "--json", "--building"]);
+    let score = |r: &serde_json::Value| {
+        r["return_error_pct"]
+            .as_f64()
+            .or_else(|| r["waypoint_rmse_m"].as_f64())
+            .expect("a closed-loop or waypoint score")
+    };
+    let recs_off = off["recordings"].as_array().expect("recordings");
+    let recs_on = on["recordings"].as_array().expect("recordings");
+    assert_eq!(recs_off.len(), recs_on.len());
+    for (a, b) in recs_off.iter().zip(recs_on) {
+        let (s_off, s_on) = (score(a), score(b));
+        eprintln!("{}: HDE off {s_off:.4}, on {s_on:.4}", b["name"]);
+        assert!(
+            s_on <= s_off + 1e-9,
+            "{}: worse with HDE ({s_on} vs {s_off})",
+            b["name"]
+        );
+        if let Some(pct) = b["return_error_pct"].as_f64() {
+            assert!(
+                pct <= 0.3,
+                "{}: closed loop {pct} % > 0.3 % with HDE",
+                b["name"]
+            );
+        }
+    }
+}

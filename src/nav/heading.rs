@@ -5,8 +5,12 @@
 //! While the walker goes straight near one of them, the heading error is measured as
 //! the difference and fed to the filter as a scalar update of the yaw error, with a
 //! noise that grows with the angular distance. No update while turning, on stairs or
-//! slopes, or when the walking direction is far from every dominant direction (the
-//! false-match guard).
+//! slopes, or when the heading is far from every dominant direction (the false-match
+//! guard). As in Borenstein's HDE, it is the heading itself that is compared: the foot's
+//! yaw at rest, once per stride. (The strides' displacement directions scatter more:
+//! walkers weave from foot to foot by a few degrees; on the shared recordings the yaw
+//! gave 0.07 and 0.25-0.28 % where the displacement gave 0.18 and 0.32 %.) The foot's
+//! toe-out is a constant offset, which the learned grid absorbs.
 //!
 //! Magnetometer heading: the field's horizontal direction in the navigation frame,
 //! against the one learned at the start, used only while the field's magnitude and dip
@@ -71,7 +75,7 @@ impl Default for HeadingConfig {
             match_tol_deg: 10.0,
             sigma_base_deg: 1.5,
             sigma_growth: 0.3,
-            min_heading_sigma_deg: 1.0,
+            min_heading_sigma_deg: 0.5,
             magnetometer: false,
             mag_magnitude_tol: 0.05,
             mag_dip_tol_deg: 3.0,
@@ -195,15 +199,16 @@ impl HeadingAids {
         self.status
     }
 
-    /// A stride ended (its displacement in the navigation frame): an HDE measurement
-    /// when the last `straight_strides` strides were straight, level and near a
-    /// dominant direction, and the filter's heading is uncertain enough to gain from it.
-    /// (One measurement per corridor pass, on the grounds that the walker's deviation
-    /// from the axis is shared along it, measured worse on both the simulated and the
-    /// real walks: the windows are kept.)
+    /// A stride ended (its displacement in the navigation frame, and the foot's yaw at
+    /// rest): an HDE measurement when the last `straight_strides` strides were
+    /// straight, level and near a dominant direction, and the filter's heading is
+    /// uncertain enough to gain from it. (One measurement per corridor pass, on the
+    /// grounds that the walker's deviation from the axis is shared along it, measured
+    /// worse on both the simulated and the real walks: the windows are kept.)
     pub fn on_stride(
         &mut self,
         stride_n: &Vector3<f64>,
+        foot_yaw_rad: f64,
         t_s: f64,
         heading_sigma_rad: f64,
     ) -> Option<YawMeasurement> {
@@ -216,7 +221,12 @@ impl HeadingAids {
             self.strides.clear();
             return None;
         }
-        self.strides.push(*stride_n);
+        // The heading, weighted by the stride's length.
+        self.strides.push(Vector3::new(
+            len * foot_yaw_rad.cos(),
+            len * foot_yaw_rad.sin(),
+            0.0,
+        ));
         let n = self.cfg.straight_strides;
         if self.strides.len() > n {
             self.strides.remove(0);
@@ -334,14 +344,19 @@ mod tests {
     fn learns_the_grid_then_pulls_towards_it() {
         let mut h = building();
         for _ in 0..4 {
-            assert!(h.on_stride(&stride(10.0), 0.0, 0.1).is_none());
+            assert!(
+                h.on_stride(&stride(10.0), f64::to_radians(10.0), 0.0, 0.1)
+                    .is_none()
+            );
         }
         assert!((h.status().hde_reference_deg.unwrap() - 10.0).abs() < 1e-9);
         // Walking at 103 degrees: the grid learns from it too (to 11.5), and the
         // heading is pulled towards the corridor at 101.5.
         let mut got = None;
         for _ in 0..4 {
-            got = h.on_stride(&stride(103.0), 5.0, 0.1).or(got);
+            got = h
+                .on_stride(&stride(103.0), f64::to_radians(103.0), 5.0, 0.1)
+                .or(got);
         }
         let m = got.unwrap();
         assert!(
@@ -359,11 +374,16 @@ mod tests {
         });
         let mut got = None;
         for _ in 0..4 {
-            got = h.on_stride(&stride(103.0), 5.0, 0.1).or(got);
+            got = h
+                .on_stride(&stride(103.0), f64::to_radians(103.0), 5.0, 0.1)
+                .or(got);
         }
         assert!((got.unwrap().y_rad.to_degrees() + 3.0).abs() < 1e-9);
         for _ in 0..4 {
-            assert!(h.on_stride(&stride(103.0), 6.0, 0.001).is_none());
+            assert!(
+                h.on_stride(&stride(103.0), f64::to_radians(103.0), 6.0, 0.001)
+                    .is_none()
+            );
         }
     }
 
@@ -371,20 +391,26 @@ mod tests {
     fn no_update_when_turning_on_stairs_or_far_from_the_grid() {
         let mut h = building();
         for _ in 0..4 {
-            h.on_stride(&stride(0.0), 0.0, 0.1);
+            h.on_stride(&stride(0.0), f64::to_radians(0.0), 0.0, 0.1);
         }
         // 45 degrees off every corridor: the guard.
         for _ in 0..8 {
-            assert!(h.on_stride(&stride(45.0), 1.0, 0.1).is_none());
+            assert!(
+                h.on_stride(&stride(45.0), f64::to_radians(45.0), 1.0, 0.1)
+                    .is_none()
+            );
         }
         // Turning: directions spread over 40 degrees.
         for d in [80.0, 90.0, 100.0, 110.0, 120.0] {
-            assert!(h.on_stride(&stride(d), 2.0, 0.1).is_none());
+            assert!(
+                h.on_stride(&stride(d), f64::to_radians(d), 2.0, 0.1)
+                    .is_none()
+            );
         }
         // Stairs: 0.34 m up per 0.56 m stride.
         for _ in 0..8 {
             assert!(
-                h.on_stride(&Vector3::new(0.56, 0.0, 0.34), 3.0, 0.1)
+                h.on_stride(&Vector3::new(0.56, 0.0, 0.34), 0.0, 3.0, 0.1)
                     .is_none()
             );
         }

@@ -533,7 +533,8 @@ impl Pipeline {
                 }));
                 // Heading aids, once per stride with the foot at rest.
                 let sigma = nav.kf.cov.b[TH][TH][(2, 2)].max(0.0).sqrt();
-                let hde = self.aids.on_stride(&d, t, sigma);
+                let foot_yaw = yaw_of(&nav.sd.q_nb, &self.forward_b);
+                let hde = self.aids.on_stride(&d, foot_yaw, t, sigma);
                 let c_nb = nav.sd.q_nb.to_rotation_matrix();
                 let mag = s.mag_ut.and_then(|m| self.aids.on_field(&m, &c_nb));
                 for m in [hde, mag].into_iter().flatten() {
