@@ -77,16 +77,7 @@ impl Default for LiveConfig {
 
 impl LiveConfig {
     pub fn validate(&self) -> Result<(), (String, String)> {
-        let pos = |k: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err((
-                    format!("live.{k}"),
-                    format!("must be a positive number, got {v}"),
-                ))
-            }
-        };
+        let pos = |k: &str, v: f64| crate::nav::check_positive(&format!("live.{k}"), v);
         pos("rate_hz", self.rate_hz)?;
         pos("stale_after_s", self.stale_after_s)?;
         pos("reconnect_min_s", self.reconnect_min_s)?;
@@ -365,9 +356,7 @@ impl LiveSession {
                 };
                 let mut pipeline = Pipeline::new(nav, live.rate_hz);
                 let mut link = link;
-                let mut footfalls_new: Vec<Footfall> = Vec::new();
-                let mut gaps_new = 0u64;
-                let mut events = Vec::new();
+                let mut out = Outbox::new(sh);
                 let mut decoded = Vec::new();
                 let mut buf = vec![0u8; 4096];
                 let mut backoff = live.reconnect_min_s;
@@ -376,8 +365,6 @@ impl LiveSession {
                 // After a reconnection: the first sample's time continues from here.
                 let mut rebase_to: Option<f64> = None;
                 let mut offset = 0.0;
-                let mut rate_window: (Instant, u64) = (Instant::now(), 0);
-                let mut last_publish = Instant::now();
                 let mut connected_before = false;
                 let stale = Duration::from_secs_f64(live.stale_after_s);
                 'session: while !st.load(Ordering::Relaxed) {
@@ -390,7 +377,7 @@ impl LiveSession {
                                 LinkState::Connecting
                             };
                             link.last_error = Some(format!("{}: {e}", live.port));
-                            publish(&sh, &pipeline, &link, &mut footfalls_new, &mut gaps_new);
+                            out.publish(&pipeline, &link);
                             let until = Instant::now() + Duration::from_secs_f64(backoff);
                             while Instant::now() < until {
                                 if st.load(Ordering::Relaxed) {
@@ -448,15 +435,7 @@ impl LiveSession {
                                             Err(e) => link.recording_error = Some(e.to_string()),
                                         }
                                     }
-                                    events.clear();
-                                    pipeline.push_into(&s, &mut events);
-                                    for e in events.drain(..) {
-                                        match e {
-                                            NavEvent::Footfall(f) => footfalls_new.push(f),
-                                            NavEvent::Gap { .. } => gaps_new += 1,
-                                            _ => {}
-                                        }
-                                    }
+                                    out.push(&mut pipeline, &s);
                                     link.samples += 1;
                                     if saturated {
                                         link.saturated += 1;
@@ -489,37 +468,24 @@ impl LiveSession {
                         if link.state == LinkState::Connected && heard.elapsed() > stale {
                             link.state = LinkState::NoData;
                         }
-                        if rate_window.0.elapsed() >= Duration::from_secs(1) {
-                            let dt = rate_window.0.elapsed().as_secs_f64();
-                            link.rate_hz = (link.samples - rate_window.1) as f64 / dt;
-                            rate_window = (Instant::now(), link.samples);
-                        }
+                        out.update_rate(&mut link);
                         if let Some(r) = recorder.as_mut()
                             && let Err(e) = r.maybe_flush(Instant::now())
                         {
                             link.recording_error = Some(e.to_string());
                         }
-                        if last_publish.elapsed() >= Duration::from_millis(50) {
-                            publish(&sh, &pipeline, &link, &mut footfalls_new, &mut gaps_new);
-                            last_publish = Instant::now();
-                        }
+                        out.maybe_publish(&pipeline, &link);
                     }
-                    publish(&sh, &pipeline, &link, &mut footfalls_new, &mut gaps_new);
+                    out.publish(&pipeline, &link);
                 }
                 if let Some(r) = recorder.as_mut()
                     && let Err(e) = r.flush()
                 {
                     link.recording_error = Some(e.to_string());
                 }
-                events.clear();
-                events.extend(pipeline.finish());
-                for e in events.drain(..) {
-                    if let NavEvent::Footfall(f) = e {
-                        footfalls_new.push(f);
-                    }
-                }
+                out.finish(&mut pipeline);
                 link.state = LinkState::Stopped;
-                publish(&sh, &pipeline, &link, &mut footfalls_new, &mut gaps_new);
+                out.publish(&pipeline, &link);
             })?;
         Ok(Self {
             shared,
@@ -530,10 +496,7 @@ impl LiveSession {
 
     /// The latest state (a copy).
     pub fn state(&self) -> LiveState {
-        match self.shared.lock() {
-            Ok(g) => g.clone(),
-            Err(p) => p.into_inner().clone(),
-        }
+        read_state(&self.shared)
     }
 
     /// Stops the thread (the recording is flushed) and returns the final state.
@@ -555,22 +518,86 @@ impl Drop for LiveSession {
     }
 }
 
-fn publish(
-    shared: &Arc<Mutex<LiveState>>,
-    p: &Pipeline,
-    link: &LinkStatus,
-    new_falls: &mut Vec<Footfall>,
-    new_gaps: &mut u64,
-) {
-    let mut g = match shared.lock() {
-        Ok(g) => g,
-        Err(p) => p.into_inner(),
-    };
-    g.snapshot = p.snapshot();
-    g.link = link.clone();
-    g.footfalls.append(new_falls);
-    g.gaps += *new_gaps;
-    *new_gaps = 0;
+/// A copy of the latest state (a poisoned lock still holds the last good one).
+fn read_state(shared: &Mutex<LiveState>) -> LiveState {
+    match shared.lock() {
+        Ok(g) => g.clone(),
+        Err(p) => p.into_inner().clone(),
+    }
+}
+
+/// What a session thread hands to the screen: the pipeline's footfalls and gaps since
+/// the last publication, the measured rate, and the latest state every 50 ms.
+struct Outbox {
+    shared: Arc<Mutex<LiveState>>,
+    footfalls: Vec<Footfall>,
+    gaps: u64,
+    events: Vec<NavEvent>,
+    last_publish: Instant,
+    rate_window: (Instant, u64),
+}
+
+impl Outbox {
+    fn new(shared: Arc<Mutex<LiveState>>) -> Self {
+        Self {
+            shared,
+            footfalls: Vec::new(),
+            gaps: 0,
+            events: Vec::new(),
+            last_publish: Instant::now(),
+            rate_window: (Instant::now(), 0),
+        }
+    }
+
+    /// One sample through the pipeline, keeping its footfalls and gaps.
+    fn push(&mut self, p: &mut Pipeline, s: &ImuSample) {
+        self.events.clear();
+        p.push_into(s, &mut self.events);
+        for e in self.events.drain(..) {
+            match e {
+                NavEvent::Footfall(f) => self.footfalls.push(f),
+                NavEvent::Gap { .. } => self.gaps += 1,
+                _ => {}
+            }
+        }
+    }
+
+    /// The end of the input: the pipeline's last footfalls.
+    fn finish(&mut self, p: &mut Pipeline) {
+        for e in p.finish() {
+            if let NavEvent::Footfall(f) = e {
+                self.footfalls.push(f);
+            }
+        }
+    }
+
+    /// The sample rate over the last second, once a second.
+    fn update_rate(&mut self, link: &mut LinkStatus) {
+        let dt = self.rate_window.0.elapsed().as_secs_f64();
+        if dt >= 1.0 {
+            link.rate_hz = (link.samples - self.rate_window.1) as f64 / dt;
+            self.rate_window = (Instant::now(), link.samples);
+        }
+    }
+
+    fn maybe_publish(&mut self, p: &Pipeline, link: &LinkStatus) {
+        if self.last_publish.elapsed() >= Duration::from_millis(50) {
+            self.publish(p, link);
+        }
+    }
+
+    fn publish(&mut self, p: &Pipeline, link: &LinkStatus) {
+        let mut g = match self.shared.lock() {
+            Ok(g) => g,
+            Err(p) => p.into_inner(),
+        };
+        g.snapshot = p.snapshot();
+        g.link = link.clone();
+        g.footfalls.append(&mut self.footfalls);
+        g.gaps += self.gaps;
+        self.gaps = 0;
+        self.last_publish = Instant::now();
+    }
 }
 
 /// What a screen or a status printer reads: the latest state, and a few controls.
@@ -631,14 +658,10 @@ impl ReplaySession {
             .spawn(move || {
                 let mut p = Pipeline::new(nav, rate_hz);
                 let mut link = link;
-                let mut falls = Vec::new();
-                let mut gaps = 0u64;
-                let mut events = Vec::new();
+                let mut out = Outbox::new(sh);
                 let t0 = samples.first().map_or(0.0, |s| s.t_s);
                 // Wall-clock time corresponding to t0 (moved on while paused).
                 let mut epoch = Instant::now();
-                let mut last_publish = Instant::now();
-                let mut rate_window: (Instant, u64) = (Instant::now(), 0);
                 for s in &samples {
                     if st.load(Ordering::Relaxed) {
                         break;
@@ -647,10 +670,7 @@ impl ReplaySession {
                         let before = Instant::now();
                         std::thread::sleep(Duration::from_millis(20));
                         epoch += before.elapsed();
-                        if last_publish.elapsed() >= Duration::from_millis(50) {
-                            publish(&sh, &p, &link, &mut falls, &mut gaps);
-                            last_publish = Instant::now();
-                        }
+                        out.maybe_publish(&p, &link);
                     }
                     if speed > 0.0 {
                         let due = Duration::from_secs_f64(((s.t_s - t0) / speed).max(0.0));
@@ -658,36 +678,15 @@ impl ReplaySession {
                             std::thread::sleep(w);
                         }
                     }
-                    events.clear();
-                    p.push_into(s, &mut events);
-                    for e in events.drain(..) {
-                        match e {
-                            NavEvent::Footfall(f) => falls.push(f),
-                            NavEvent::Gap { .. } => gaps += 1,
-                            _ => {}
-                        }
-                    }
+                    out.push(&mut p, s);
                     link.samples += 1;
-                    if rate_window.0.elapsed() >= Duration::from_secs(1) {
-                        let dt = rate_window.0.elapsed().as_secs_f64();
-                        link.rate_hz = (link.samples - rate_window.1) as f64 / dt;
-                        rate_window = (Instant::now(), link.samples);
-                    }
-                    if last_publish.elapsed() >= Duration::from_millis(50) {
-                        publish(&sh, &p, &link, &mut falls, &mut gaps);
-                        last_publish = Instant::now();
-                    }
+                    out.update_rate(&mut link);
+                    out.maybe_publish(&p, &link);
                 }
-                events.clear();
-                events.extend(p.finish());
-                for e in events.drain(..) {
-                    if let NavEvent::Footfall(f) = e {
-                        falls.push(f);
-                    }
-                }
+                out.finish(&mut p);
                 link.state = LinkState::Stopped;
                 link.rate_hz = 0.0;
-                publish(&sh, &p, &link, &mut falls, &mut gaps);
+                out.publish(&p, &link);
             })?;
         Ok(Self {
             shared,
@@ -708,10 +707,7 @@ impl ReplaySession {
 
 impl StateSource for ReplaySession {
     fn state(&self) -> LiveState {
-        match self.shared.lock() {
-            Ok(g) => g.clone(),
-            Err(p) => p.into_inner().clone(),
-        }
+        read_state(&self.shared)
     }
     fn set_paused(&self, paused: bool) {
         self.paused.store(paused, Ordering::Relaxed);
