@@ -267,19 +267,22 @@ impl Default for NavConfig {
     }
 }
 
+/// A config value that must be a finite number above zero: `Err((key, why))`.
+pub fn check_positive(key: &str, v: f64) -> Result<(), (String, String)> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err((
+            key.to_string(),
+            format!("must be a positive number, got {v}"),
+        ))
+    }
+}
+
 impl NavConfig {
     /// Checks ranges; returns the first offending key and why.
     pub fn validate(&self) -> Result<(), (String, String)> {
-        fn pos(key: &str, v: f64) -> Result<(), (String, String)> {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err((
-                    key.to_string(),
-                    format!("must be a positive number, got {v}"),
-                ))
-            }
-        }
+        let pos = check_positive;
         fn nonneg(key: &str, v: f64) -> Result<(), (String, String)> {
             if v.is_finite() && v >= 0.0 {
                 Ok(())

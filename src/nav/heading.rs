@@ -86,16 +86,7 @@ impl Default for HeadingConfig {
 
 impl HeadingConfig {
     pub fn validate(&self) -> Result<(), (String, String)> {
-        let pos = |k: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err((
-                    format!("heading.{k}"),
-                    format!("must be a positive number, got {v}"),
-                ))
-            }
-        };
+        let pos = |k: &str, v: f64| super::config::check_positive(&format!("heading.{k}"), v);
         pos("dominant_step_deg", self.dominant_step_deg)?;
         if !(360.0 / self.dominant_step_deg).fract().abs().lt(&1e-9) {
             return Err((

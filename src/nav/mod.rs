@@ -29,7 +29,7 @@ mod types;
 pub use compensation::{Compensation, SensorCompensation};
 pub use config::{
     DetectorKind, FilterConfig, ForwardAxis, ImuNoise, NavConfig, SegmentConfig, ShoeConfig,
-    StepConfig,
+    StepConfig, check_positive,
 };
 pub use detector::{SegmentDetector, ShoeDetector};
 pub use eskf::{Cov15, ErrorStateFilter};
