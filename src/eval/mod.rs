@@ -108,12 +108,17 @@ impl WalkResult {
 
     /// Odometer reading at time `t` (footfalls up to and including t).
     pub fn distance_at(&self, t: f64) -> f64 {
-        self.footfalls
-            .iter()
-            .take_while(|f| f.t_s <= t)
-            .map(|f| f.stride_length_m)
-            .sum()
+        odometer_at(&self.footfalls, t)
     }
+}
+
+/// The odometer at time `t`: stride lengths of the footfalls up to and including t.
+pub fn odometer_at(footfalls: &[Footfall], t: f64) -> f64 {
+    footfalls
+        .iter()
+        .take_while(|f| f.t_s <= t)
+        .map(|f| f.stride_length_m)
+        .sum()
 }
 
 #[derive(Debug, Clone, Serialize, PartialEq)]

@@ -18,7 +18,7 @@
 //! IMU's noise; [`round_like_file`] gives the exact values a reader will see.
 
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use super::import::{ImportError, Recording, parse_recording};
 use super::manifest::{AccelUnit, GyroUnit, MagUnit, RecordingSpec, TimeSpec, TimeUnit, VecSpec};
@@ -248,28 +248,43 @@ impl<W: Write> RecordingWriter<W> {
     }
 }
 
-/// Writes a whole recording to `path` (through a temporary file and a rename, so a
-/// reader never sees half of it).
+/// Writes a file atomically: into `path.tmp`, synced, then renamed over `path`. On
+/// any error the temporary file is removed and `path` is untouched, so a reader never
+/// sees half a file. (Recordings, simulated walks and exports all go through it.)
+pub fn write_atomic(
+    path: &Path,
+    write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+) -> std::io::Result<()> {
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(".tmp");
+    let tmp = path.with_file_name(name);
+    let result = (|| -> std::io::Result<()> {
+        let f = std::fs::File::create(&tmp)?;
+        let mut w = std::io::BufWriter::new(f);
+        write(&mut w)?;
+        let f = w.into_inner().map_err(|e| e.into_error())?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+/// Writes a whole recording to `path`, atomically.
 pub fn write_recording(
     path: &Path,
     header: &RecordingHeader,
     samples: &[ImuSample],
 ) -> std::io::Result<()> {
-    let tmp = tmp_path(path);
-    let file = std::fs::File::create(&tmp)?;
-    let mut w = RecordingWriter::new(std::io::BufWriter::new(file), header.clone())?;
-    for s in samples {
-        w.write(s)?;
-    }
-    let file = w.into_inner().into_inner().map_err(|e| e.into_error())?;
-    file.sync_all()?;
-    std::fs::rename(&tmp, path)
-}
-
-fn tmp_path(path: &Path) -> PathBuf {
-    let mut name = path.file_name().unwrap_or_default().to_os_string();
-    name.push(".tmp");
-    path.with_file_name(name)
+    write_atomic(path, |out| {
+        let mut w = RecordingWriter::new(out, header.clone())?;
+        for s in samples {
+            w.write(s)?;
+        }
+        Ok(())
+    })
 }
 
 /// Whether the text starts like a `pdr` recording.

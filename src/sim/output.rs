@@ -1,11 +1,10 @@
 //! Writes a simulated walk as a folder `pdr eval` and `pdr replay` read: the recording,
 //! its manifest with the truth, the footprints and a down-sampled true trajectory.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use super::scenario::SimWalk;
-use crate::imu::recording::{RecordingHeader, write_recording};
+use crate::imu::recording::{RecordingHeader, write_atomic, write_recording};
 
 /// What was written.
 #[derive(Debug, Clone, PartialEq)]
@@ -36,14 +35,8 @@ pub fn header_for(walk: &SimWalk) -> RecordingHeader {
     h
 }
 
-fn write_atomic(path: &Path, text: &str) -> std::io::Result<()> {
-    let mut name = path.file_name().unwrap_or_default().to_os_string();
-    name.push(".tmp");
-    let tmp = path.with_file_name(name);
-    let mut f = std::fs::File::create(&tmp)?;
-    f.write_all(text.as_bytes())?;
-    f.sync_all()?;
-    std::fs::rename(&tmp, path)
+fn write_text(path: &Path, text: &str) -> std::io::Result<()> {
+    write_atomic(path, |w| w.write_all(text.as_bytes()))
 }
 
 /// Writes `dir/walk.csv`, `dir/manifest.toml`, `dir/footprints.csv` (time_s,x_m,y_m,z_m
@@ -60,7 +53,7 @@ pub fn write_sim_dir(walk: &SimWalk, dir: &Path) -> std::io::Result<SimOutput> {
     for (t, p) in walk.footprints() {
         fp.push_str(&format!("{t:.4},{:.4},{:.4},{:.4}\n", p.x, p.y, p.z));
     }
-    write_atomic(&footprints, &fp)?;
+    write_text(&footprints, &fp)?;
 
     let truth = dir.join("truth.csv");
     let mut tr = String::from("time_s,x_m,y_m,z_m,heading_deg,stance\n");
@@ -79,7 +72,7 @@ pub fn write_sim_dir(walk: &SimWalk, dir: &Path) -> std::io::Result<SimOutput> {
             u8::from(s.stance)
         ));
     }
-    write_atomic(&truth, &tr)?;
+    write_text(&truth, &tr)?;
 
     let sc = &walk.scenario;
     let name = format!("{}-seed{}", sc.name, walk.seed);
@@ -100,7 +93,7 @@ pub fn write_sim_dir(walk: &SimWalk, dir: &Path) -> std::io::Result<SimOutput> {
         );
     }
     let manifest = dir.join("manifest.toml");
-    write_atomic(&manifest, &m)?;
+    write_text(&manifest, &m)?;
     Ok(SimOutput {
         recording,
         manifest,

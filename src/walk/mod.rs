@@ -180,11 +180,7 @@ impl Walk {
 
     /// Odometer at time t (footfalls up to it).
     pub fn distance_at(&self, t: f64) -> f64 {
-        self.footfalls
-            .iter()
-            .take_while(|f| f.t_s <= t)
-            .map(|f| f.stride_length_m)
-            .sum()
+        crate::eval::odometer_at(&self.footfalls, t)
     }
 
     /// The track thinned to at most `rate_hz` points a second (always keeping the last).
@@ -216,32 +212,15 @@ impl Walk {
     }
 }
 
-/// Writes a file atomically: into `path.tmp`, synced, then renamed over `path`. On any
-/// error the temporary file is removed and `path` is untouched.
+/// [`crate::imu::recording::write_atomic`], with the file named in the error.
 pub fn write_atomic(
     path: &Path,
     write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
 ) -> Result<(), WalkError> {
-    let mut name = path.file_name().unwrap_or_default().to_os_string();
-    name.push(".tmp");
-    let tmp = path.with_file_name(name);
-    let werr = |err: std::io::Error| WalkError::Write {
+    crate::imu::recording::write_atomic(path, write).map_err(|err| WalkError::Write {
         path: path.to_path_buf(),
         err,
-    };
-    let result = (|| -> std::io::Result<()> {
-        let f = std::fs::File::create(&tmp)?;
-        let mut w = std::io::BufWriter::new(f);
-        write(&mut w)?;
-        let f = w.into_inner().map_err(|e| e.into_error())?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(werr(e));
-    }
-    Ok(())
+    })
 }
 
 #[cfg(test)]
