@@ -1,32 +1,18 @@
 //! The application config file (TOML). Every field is optional; unknown keys are errors
 //! that name the file and the key.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use serde::{Deserialize, Serialize};
-use thiserror::Error;
 
+use crate::error::Invalid;
 use crate::live::LiveConfig;
 use crate::nav::NavConfig;
 use crate::tui::TuiConfig;
 use crate::walk::export::ExportConfig;
 
-#[derive(Debug, Error)]
-pub enum ConfigError {
-    #[error("{path}: cannot read the config: {source}")]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
-    #[error("{path}: {message}")]
-    Parse { path: PathBuf, message: String },
-    #[error("{path}: key `{key}` {message}")]
-    Invalid {
-        path: PathBuf,
-        key: String,
-        message: String,
-    },
-}
+/// The config file's error: it names the file, and the key.
+pub type ConfigError = crate::error::FileError;
 
 #[derive(Debug, Clone, Default, PartialEq, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]
@@ -35,13 +21,12 @@ pub struct AppConfig {
     pub live: LiveConfig,
     pub tui: TuiConfig,
     pub export: ExportConfig,
-    /// Heading aids (HDE, magnetometer); the navigation reads them from `nav.heading`.
-    pub heading: crate::nav::HeadingConfig,
 }
 
 impl AppConfig {
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            what: "config",
             path: path.to_path_buf(),
             source,
         })?;
@@ -49,46 +34,45 @@ impl AppConfig {
     }
 
     pub fn parse(text: &str, path: &Path) -> Result<Self, ConfigError> {
+        let table: toml::Table = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        if table.contains_key("heading") {
+            return Err(ConfigError::invalid(
+                path,
+                Invalid::new("heading", "has moved: the heading aids are `[nav.heading]`"),
+            ));
+        }
         let mut cfg: AppConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
         if !cfg.nav.imu.profile.is_empty() {
             // The keys the file sets win over the profile's numbers.
-            let given: Vec<String> = toml::from_str::<toml::Table>(text)
-                .ok()
-                .and_then(|t| t.get("nav")?.get("imu")?.as_table().cloned())
+            let given: Vec<String> = table
+                .get("nav")
+                .and_then(|n| n.get("imu")?.as_table())
                 .map(|t| t.keys().cloned().collect())
                 .unwrap_or_default();
             apply_imu_profile(&mut cfg.nav.imu, &given).map_err(|message| {
-                ConfigError::Invalid {
-                    path: path.to_path_buf(),
-                    key: "nav.imu.profile".into(),
-                    message,
-                }
+                ConfigError::invalid(path, Invalid::new("nav.imu.profile", message))
             })?;
         }
-        cfg.nav.heading = cfg.heading.clone();
         cfg.validate(path)?;
         Ok(cfg)
     }
 
     /// Turns HDE on (`--building`).
     pub fn set_building(&mut self) {
-        self.heading.mode = crate::nav::HeadingMode::Building;
-        self.nav.heading = self.heading.clone();
+        self.nav.heading.mode = crate::nav::HeadingMode::Building;
     }
 
     pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
-        let invalid = |(key, message): (String, String)| ConfigError::Invalid {
-            path: path.to_path_buf(),
-            key,
-            message,
-        };
+        let invalid = |e: Invalid| ConfigError::invalid(path, e);
         self.nav.validate().map_err(invalid)?;
         self.live.validate().map_err(invalid)?;
         self.tui.validate().map_err(invalid)?;
-        self.heading.validate().map_err(invalid)?;
         self.export.validate().map_err(invalid)
     }
 }
@@ -141,6 +125,21 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("nav.imu.profile") && e.contains("p.toml"), "{e}");
+    }
+
+    #[test]
+    fn heading_aids_have_one_home() {
+        let c =
+            AppConfig::parse("[nav.heading]\nmode = \"building\"\n", Path::new("h.toml")).unwrap();
+        assert_eq!(c.nav.heading.mode, crate::nav::HeadingMode::Building);
+        let e = AppConfig::parse("[heading]\nmode = \"building\"\n", Path::new("h.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("h.toml") && e.contains("[nav.heading]"), "{e}");
+        let e = AppConfig::parse("[nav.heading]\nstraight_strides = 1\n", Path::new("h.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("nav.heading.straight_strides"), "{e}");
     }
 
     #[test]

@@ -11,6 +11,7 @@
 
 pub mod calib;
 pub mod config;
+pub mod error;
 pub mod eval;
 pub mod imu;
 pub mod nav;

@@ -141,7 +141,7 @@ fn the_magnetometer_aid_acts_on_real_data() {
     let cfg = dir.join("mag.toml");
     std::fs::write(
         &cfg,
-        "[heading]\nmagnetometer = true\nmag_magnitude_tol = 0.5\nmag_dip_tol_deg = 45.0\nmin_heading_sigma_deg = 0.01\n",
+        "[nav.heading]\nmagnetometer = true\nmag_magnitude_tol = 0.5\nmag_dip_tol_deg = 45.0\nmin_heading_sigma_deg = 0.01\n",
     )
     .unwrap();
     let off = eval_json(&["eval", m, "--json", "--filter", "^openshoe"]);

@@ -8,7 +8,8 @@ use std::time::{Duration, Instant};
 use pdr::imu::memsense::{self, MemsenseConfig, MemsenseDecoder};
 use pdr::imu::recording::{RecordingHeader, round_like_file};
 use pdr::live::{
-    LinkState, LiveConfig, LiveSession, LiveState, Protocol, SessionSetup, serial_opener,
+    LinkState, LiveConfig, LiveSession, LiveState, Protocol, SessionSetup, StateSource,
+    serial_opener,
 };
 use pdr::nav::{ImuSample, NavConfig};
 use pdr::sim::{Scenario, Xorshift64};

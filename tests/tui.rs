@@ -279,8 +279,8 @@ fn scripted_session_keys_in_frames_out() {
 fn quitting_while_recording_asks_first() {
     struct Recording(LiveState);
     impl StateSource for Recording {
-        fn state(&self) -> LiveState {
-            self.0.clone()
+        fn refresh(&self, st: &mut LiveState) {
+            *st = self.0.clone();
         }
         fn recording(&self) -> bool {
             true
@@ -331,8 +331,8 @@ fn marking_a_loop_and_exporting_from_the_screen() {
     let fixed = |st: LiveState| {
         struct Fixed(LiveState);
         impl StateSource for Fixed {
-            fn state(&self) -> LiveState {
-                self.0.clone()
+            fn refresh(&self, st: &mut LiveState) {
+                *st = self.0.clone();
             }
         }
         Fixed(st)
@@ -348,9 +348,30 @@ fn marking_a_loop_and_exporting_from_the_screen() {
     assert_eq!(table.lines().count(), 2, "{table}");
     let marks = pdr::walk::load_marks(&pdr::walk::marks_path(&rec)).unwrap();
     assert_eq!(marks.len(), 2);
-    let f = step(&mut term, &mut app, &fixed(back), key('e'));
-    assert!(f.contains("exported to"), "{f}");
+    // The export runs off the render thread: the frame says it started, its outcome
+    // comes back as the message.
+    let f = step(&mut term, &mut app, &fixed(back.clone()), key('e'));
+    assert!(f.contains("exporting to"), "{f}");
+    let m = app.message.clone().unwrap_or_default();
+    assert!(m.contains("exported to"), "{m}");
     let xml = std::fs::read_to_string(dir.join("walk-local.xml")).unwrap();
     assert!(xml.contains("<pdrtrack") && xml.matches("<wpt ").count() == 2);
+    // `e` follows [export]: a tenth of the track rate gives about a tenth of the points.
+    let dense = xml.matches("<trkpt ").count();
+    app.export.track_rate_hz = 1.0;
+    step(&mut term, &mut app, &fixed(back.clone()), key('e'));
+    let xml = std::fs::read_to_string(dir.join("walk-local.xml")).unwrap();
+    let sparse = xml.matches("<trkpt ").count();
+    assert!(
+        sparse * 5 < dense && sparse > 50,
+        "{sparse} points at 1 Hz, {dense} at 10 Hz"
+    );
+    // A mark pressed in the same frame as the quit is written before the screen closes.
+    let stop = AtomicBool::new(false);
+    let mut ev = ScriptedEvents(VecDeque::from(vec![key('m'), key('q'), None]));
+    run(&mut term, &mut app, &fixed(back), &mut ev, &stop, Some(5)).unwrap();
+    assert!(app.quit);
+    let marks = pdr::walk::load_marks(&pdr::walk::marks_path(&rec)).unwrap();
+    assert_eq!(marks.len(), 3, "the third mark is on disk");
     std::fs::remove_dir_all(&dir).unwrap();
 }

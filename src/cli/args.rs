@@ -99,7 +99,7 @@ pub struct EvalArgs {
     /// Config file (TOML) with the navigation settings.
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Heading aid for buildings (HDE): `[heading] mode = "building"`.
+    /// Heading aid for buildings (HDE): `[nav.heading] mode = "building"`.
     #[arg(long)]
     pub building: bool,
 }
@@ -117,7 +117,7 @@ pub struct ReplayArgs {
     /// Config file (TOML) with the navigation settings.
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Heading aid for buildings (HDE): `[heading] mode = "building"`.
+    /// Heading aid for buildings (HDE): `[nav.heading] mode = "building"`.
     #[arg(long)]
     pub building: bool,
 }
@@ -147,7 +147,7 @@ pub struct LiveArgs {
     /// Config file (TOML).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Heading aid for buildings (HDE): `[heading] mode = "building"`.
+    /// Heading aid for buildings (HDE): `[nav.heading] mode = "building"`.
     #[arg(long)]
     pub building: bool,
 }
@@ -249,7 +249,7 @@ pub struct PaperArgs {
     /// Only the tables whose name matches (e.g. "table-[23]").
     #[arg(long)]
     pub filter: Option<String>,
-    /// Heading aid for buildings (HDE): `[heading] mode = "building"`.
+    /// Heading aid for buildings (HDE): `[nav.heading] mode = "building"`.
     #[arg(long)]
     pub building: bool,
 }

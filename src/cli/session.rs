@@ -108,6 +108,7 @@ pub(crate) fn show(
     let mut app = App::new(cfg.tui.clone(), App::color_from_env());
     app.recording = recording;
     app.nav = cfg.nav.clone();
+    app.export = cfg.export.clone();
     pdr::tui::run::run_terminal(&mut app, source, &STOP).context("the screen failed")?;
     Ok(())
 }
@@ -159,7 +160,7 @@ pub(crate) fn run_live(
     duration: Option<f64>,
     on_screen: bool,
 ) -> Result<()> {
-    use pdr::live::{LiveSession, SessionSetup, serial_opener};
+    use pdr::live::{LiveSession, LiveState, SessionSetup, StateSource, serial_opener};
     let stop = &STOP;
     let session = LiveSession::start(SessionSetup {
         opener: serial_opener(&cfg.live),
@@ -181,7 +182,9 @@ pub(crate) fn run_live(
         return Ok(());
     }
     let mut out = std::io::stdout().lock();
-    let st = session.state();
+    // Kept across status lines: each refresh copies only the new footfalls.
+    let mut st = LiveState::default();
+    session.refresh(&mut st);
     writeln!(
         out,
         "pdr live: {} ({:?}, {} baud){}",
@@ -198,7 +201,7 @@ pub(crate) fn run_live(
         && duration.is_none_or(|d| start.elapsed().as_secs_f64() < d)
     {
         std::thread::sleep(std::time::Duration::from_millis(1000));
-        let st = session.state();
+        session.refresh(&mut st);
         let sn = &st.snapshot;
         let l = &st.link;
         writeln!(

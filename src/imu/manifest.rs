@@ -3,24 +3,9 @@
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
-use thiserror::Error;
 
-#[derive(Debug, Error)]
-pub enum ManifestError {
-    #[error("{path}: cannot read the manifest: {source}")]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
-    #[error("{path}: {message}")]
-    Parse { path: PathBuf, message: String },
-    #[error("{path}: recording {name:?}: {message}")]
-    Invalid {
-        path: PathBuf,
-        name: String,
-        message: String,
-    },
-}
+/// A manifest's error: it names the file, and the recording or key.
+pub type ManifestError = crate::error::FileError;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
 pub enum TimeUnit {
@@ -191,6 +176,7 @@ pub struct Manifest {
 impl Manifest {
     pub fn load(path: &Path) -> Result<Self, ManifestError> {
         let text = std::fs::read_to_string(path).map_err(|source| ManifestError::Io {
+            what: "manifest",
             path: path.to_path_buf(),
             source,
         })?;
@@ -205,9 +191,9 @@ impl Manifest {
         let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
         let mut seen = std::collections::HashSet::new();
         for r in &file.recording {
-            let invalid = |message: String| ManifestError::Invalid {
+            let invalid = |message: String| ManifestError::Entry {
                 path: path.to_path_buf(),
-                name: r.name.clone(),
+                entry: format!("recording {:?}", r.name),
                 message,
             };
             if !seen.insert(r.name.clone()) {

@@ -267,7 +267,8 @@ impl SensorProfile {
     }
 
     /// Checks that every number is usable; `Err((key, message))`.
-    pub fn validate(&self) -> Result<(), (String, String)> {
+    pub fn validate(&self) -> Result<(), crate::nav::validate::Invalid> {
+        use crate::nav::validate::{Invalid, check_range};
         let g = &self.gyro;
         let a = &self.accel;
         let nonneg = [
@@ -301,17 +302,15 @@ impl SensorProfile {
             ),
         ];
         for (k, v) in nonneg {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err((k.into(), format!("must be a number >= 0, got {v}")));
-            }
+            check_range(k, v, 0.0..=1e9)?;
         }
         for (k, bits, range) in [
             ("gyro.bits", g.bits, g.range_deg_s),
             ("accel.bits", a.bits, a.range_g),
         ] {
             if bits > 0 && (!(4..=32).contains(&bits) || range == 0.0) {
-                return Err((
-                    k.into(),
+                return Err(Invalid::new(
+                    k,
                     format!("must be 0 (none) or 4..32 with a range set, got {bits}"),
                 ));
             }

@@ -76,12 +76,13 @@ pub struct SensorCompensation {
 }
 
 impl SensorCompensation {
-    pub fn validate(&self) -> Result<(), (String, String)> {
+    pub fn validate(&self) -> Result<(), super::validate::Invalid> {
+        use super::validate::Invalid;
         let finite = |key: &str, vals: &[f64]| {
             if vals.iter().all(|v| v.is_finite()) {
                 Ok(())
             } else {
-                Err((key.to_string(), "must be finite numbers".to_string()))
+                Err(Invalid::new(key, "must be finite numbers"))
             }
         };
         let g = &self.gyro;
@@ -98,9 +99,9 @@ impl SensorCompensation {
         finite("accel.temp_ref_c", &[a.temp_ref_c])?;
         finite("accel.misalignment", a.misalignment.as_flattened())?;
         if a.scale.iter().any(|s| *s <= -1.0) {
-            return Err((
-                "accel.scale".into(),
-                "a scale error of -1 or less would flip the axis".into(),
+            return Err(Invalid::new(
+                "accel.scale",
+                "a scale error of -1 or less would flip the axis",
             ));
         }
         for (name, m) in [
@@ -108,7 +109,7 @@ impl SensorCompensation {
             ("accel.misalignment", &a.misalignment),
         ] {
             if rows(m).determinant().abs() < 1e-6 {
-                return Err((name.into(), "the matrix is singular".into()));
+                return Err(Invalid::new(name, "the matrix is singular"));
             }
         }
         Ok(())
@@ -239,6 +240,6 @@ mod tests {
     fn singular_misalignment_rejected() {
         let mut cfg = SensorCompensation::default();
         cfg.accel.misalignment = [[0.0; 3]; 3];
-        assert_eq!(cfg.validate().unwrap_err().0, "accel.misalignment");
+        assert_eq!(cfg.validate().unwrap_err().key, "accel.misalignment");
     }
 }

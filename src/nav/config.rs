@@ -3,6 +3,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use std::ops::RangeInclusive;
+
 use super::compensation::SensorCompensation;
 use super::types::STANDARD_GRAVITY;
 
@@ -269,8 +271,7 @@ pub struct NavConfig {
     pub imu: ImuNoise,
     pub filter: FilterConfig,
     pub compensation: SensorCompensation,
-    /// Heading aids: the config file's top-level `[heading]` (copied here when read).
-    #[serde(skip)]
+    /// Heading aids (HDE, magnetometer): `[nav.heading]`.
     pub heading: super::heading::HeadingConfig,
 }
 
@@ -297,109 +298,146 @@ impl Default for NavConfig {
     }
 }
 
-pub use super::validate::check_positive;
+use super::validate::{Invalid, check_count, check_range};
 
 impl NavConfig {
-    /// Checks ranges; returns the first offending key and why.
-    pub fn validate(&self) -> Result<(), (String, String)> {
-        let pos = check_positive;
-        fn nonneg(key: &str, v: f64) -> Result<(), (String, String)> {
-            if v.is_finite() && v >= 0.0 {
-                Ok(())
-            } else {
-                Err((
-                    key.to_string(),
-                    format!("must be zero or positive, got {v}"),
-                ))
-            }
+    /// Checks every number against the range it may take (each has a ceiling: a huge
+    /// window or time would size a buffer); the first offending key and why.
+    pub fn validate(&self) -> Result<(), Invalid> {
+        let numbers: [(&str, f64, RangeInclusive<f64>); 40] = [
+            ("gravity_mps2", self.gravity_mps2, 9.0..=10.5),
+            ("align_s", self.align_s, 0.05..=60.0),
+            ("align_min_s", self.align_min_s, 0.01..=60.0),
+            ("min_standstill_s", self.min_standstill_s, 0.1..=600.0),
+            ("standstill_gyro_rps", self.standstill_gyro_rps, 1e-4..=1.0),
+            ("gap_factor", self.gap_factor, 1.01..=100.0),
+            ("max_bridge_s", self.max_bridge_s, 1e-3..=10.0),
+            ("shoe.window_s", self.shoe.window_s, 0.005..=2.0),
+            ("shoe.gyro_tol_rps", self.shoe.gyro_tol_rps, 1e-3..=100.0),
+            (
+                "shoe.accel_tol_mps2",
+                self.shoe.accel_tol_mps2,
+                1e-3..=100.0,
+            ),
+            ("shoe.threshold", self.shoe.threshold, 1e-6..=1e6),
+            (
+                "shoe.valley_threshold",
+                self.shoe.valley_threshold,
+                1e-6..=1e6,
+            ),
+            (
+                "shoe.rescue_threshold",
+                self.shoe.rescue_threshold,
+                1e-6..=1e6,
+            ),
+            ("shoe.rescue_factor", self.shoe.rescue_factor, 1e-3..=1e3),
+            ("shoe.max_valley_s", self.shoe.max_valley_s, 0.01..=10.0),
+            (
+                "shoe.min_swing_fraction",
+                self.shoe.min_swing_fraction,
+                1e-3..=10.0,
+            ),
+            ("shoe.prior_swing_s", self.shoe.prior_swing_s, 0.01..=10.0),
+            ("shoe.lull_merge_s", self.shoe.lull_merge_s, 1e-3..=10.0),
+            ("shoe.depth_factor", self.shoe.depth_factor, 0.01..=1e3),
+            ("segment.segment_s", self.segment.segment_s, 0.05..=10.0),
+            (
+                "segment.gyro_threshold_rps",
+                self.segment.gyro_threshold_rps,
+                1e-3..=100.0,
+            ),
+            (
+                "segment.accel_tol_mps2",
+                self.segment.accel_tol_mps2,
+                1e-3..=100.0,
+            ),
+            ("step.min_stance_s", self.step.min_stance_s, 0.0..=10.0),
+            ("step.min_stride_m", self.step.min_stride_m, 0.0..=10.0),
+            (
+                "imu.gyro_arw_deg_per_sqrt_h",
+                self.imu.gyro_arw_deg_per_sqrt_h,
+                1e-6..=1e4,
+            ),
+            (
+                "imu.accel_vrw_mps_per_sqrt_h",
+                self.imu.accel_vrw_mps_per_sqrt_h,
+                1e-6..=1e4,
+            ),
+            (
+                "imu.gyro_bias_instability_deg_per_h",
+                self.imu.gyro_bias_instability_deg_per_h,
+                0.0..=1e6,
+            ),
+            (
+                "imu.accel_bias_instability_mg",
+                self.imu.accel_bias_instability_mg,
+                0.0..=1e4,
+            ),
+            ("imu.bias_tau_s", self.imu.bias_tau_s, 1.0..=1e7),
+            (
+                "imu.initial_gyro_bias_deg_s",
+                self.imu.initial_gyro_bias_deg_s,
+                1e-6..=100.0,
+            ),
+            (
+                "imu.initial_accel_bias_mg",
+                self.imu.initial_accel_bias_mg,
+                1e-6..=1e4,
+            ),
+            (
+                "imu.moving_start_gyro_bias_deg_s",
+                self.imu.moving_start_gyro_bias_deg_s,
+                1e-6..=100.0,
+            ),
+            (
+                "filter.zupt_sigma_mps",
+                self.filter.zupt_sigma_mps,
+                1e-6..=10.0,
+            ),
+            (
+                "filter.zaru_sigma_deg_s",
+                self.filter.zaru_sigma_deg_s,
+                1e-6..=100.0,
+            ),
+            (
+                "filter.initial_tilt_deg",
+                self.filter.initial_tilt_deg,
+                1e-6..=90.0,
+            ),
+            (
+                "filter.moving_start_tilt_deg",
+                self.filter.moving_start_tilt_deg,
+                1e-6..=90.0,
+            ),
+            (
+                "filter.zupt_gate_speed_mps",
+                self.filter.zupt_gate_speed_mps,
+                1e-6..=100.0,
+            ),
+            (
+                "filter.zupt_gate_mps_per_rad",
+                self.filter.zupt_gate_mps_per_rad,
+                0.0..=100.0,
+            ),
+            (
+                "filter.zupt_gate_max_s",
+                self.filter.zupt_gate_max_s,
+                0.01..=10.0,
+            ),
+            (
+                "filter.bias_wander_deg_s_per_sqrt_min",
+                self.filter.bias_wander_deg_s_per_sqrt_min,
+                0.0..=100.0,
+            ),
+        ];
+        for (k, v, range) in numbers {
+            check_range(k, v, range).map_err(|e| e.within("nav"))?;
         }
-        pos("nav.gravity_mps2", self.gravity_mps2)?;
-        pos("nav.align_s", self.align_s)?;
-        pos("nav.align_min_s", self.align_min_s)?;
-        pos("nav.min_standstill_s", self.min_standstill_s)?;
-        pos("nav.standstill_gyro_rps", self.standstill_gyro_rps)?;
-        if !(self.gap_factor.is_finite() && self.gap_factor > 1.0) {
-            return Err((
-                "nav.gap_factor".into(),
-                format!("must be greater than 1, got {}", self.gap_factor),
-            ));
-        }
-        pos("nav.max_bridge_s", self.max_bridge_s)?;
-        pos("nav.shoe.window_s", self.shoe.window_s)?;
-        pos("nav.shoe.gyro_tol_rps", self.shoe.gyro_tol_rps)?;
-        pos("nav.shoe.accel_tol_mps2", self.shoe.accel_tol_mps2)?;
-        pos("nav.shoe.threshold", self.shoe.threshold)?;
-        pos("nav.shoe.valley_threshold", self.shoe.valley_threshold)?;
-        pos("nav.shoe.rescue_threshold", self.shoe.rescue_threshold)?;
-        pos("nav.shoe.rescue_factor", self.shoe.rescue_factor)?;
-        pos("nav.shoe.max_valley_s", self.shoe.max_valley_s)?;
-        pos("nav.shoe.min_swing_fraction", self.shoe.min_swing_fraction)?;
-        pos("nav.shoe.prior_swing_s", self.shoe.prior_swing_s)?;
-        pos("nav.shoe.lull_merge_s", self.shoe.lull_merge_s)?;
-        pos("nav.shoe.depth_factor", self.shoe.depth_factor)?;
-        pos("nav.segment.segment_s", self.segment.segment_s)?;
-        pos(
-            "nav.segment.gyro_threshold_rps",
-            self.segment.gyro_threshold_rps,
-        )?;
-        pos("nav.segment.accel_tol_mps2", self.segment.accel_tol_mps2)?;
-        nonneg("nav.step.min_stance_s", self.step.min_stance_s)?;
-        nonneg("nav.step.min_stride_m", self.step.min_stride_m)?;
-        if self.step.speed_strides == 0 {
-            return Err(("nav.step.speed_strides".into(), "must be at least 1".into()));
-        }
-        pos(
-            "nav.imu.gyro_arw_deg_per_sqrt_h",
-            self.imu.gyro_arw_deg_per_sqrt_h,
-        )?;
-        pos(
-            "nav.imu.accel_vrw_mps_per_sqrt_h",
-            self.imu.accel_vrw_mps_per_sqrt_h,
-        )?;
-        nonneg(
-            "nav.imu.gyro_bias_instability_deg_per_h",
-            self.imu.gyro_bias_instability_deg_per_h,
-        )?;
-        nonneg(
-            "nav.imu.accel_bias_instability_mg",
-            self.imu.accel_bias_instability_mg,
-        )?;
-        pos("nav.imu.bias_tau_s", self.imu.bias_tau_s)?;
-        pos(
-            "nav.imu.initial_gyro_bias_deg_s",
-            self.imu.initial_gyro_bias_deg_s,
-        )?;
-        pos(
-            "nav.imu.initial_accel_bias_mg",
-            self.imu.initial_accel_bias_mg,
-        )?;
-        pos("nav.filter.zupt_sigma_mps", self.filter.zupt_sigma_mps)?;
-        pos("nav.filter.zaru_sigma_deg_s", self.filter.zaru_sigma_deg_s)?;
-        pos("nav.filter.initial_tilt_deg", self.filter.initial_tilt_deg)?;
-        pos(
-            "nav.filter.zupt_gate_speed_mps",
-            self.filter.zupt_gate_speed_mps,
-        )?;
-        pos(
-            "nav.filter.zupt_gate_mps_per_rad",
-            self.filter.zupt_gate_mps_per_rad,
-        )?;
-        pos("nav.filter.zupt_gate_max_s", self.filter.zupt_gate_max_s)?;
-        pos(
-            "nav.filter.moving_start_tilt_deg",
-            self.filter.moving_start_tilt_deg,
-        )?;
-        pos(
-            "nav.imu.moving_start_gyro_bias_deg_s",
-            self.imu.moving_start_gyro_bias_deg_s,
-        )?;
-        nonneg(
-            "nav.filter.bias_wander_deg_s_per_sqrt_min",
-            self.filter.bias_wander_deg_s_per_sqrt_min,
-        )?;
+        check_count("nav.step.speed_strides", self.step.speed_strides, 1..=1000)?;
+        self.heading.validate().map_err(|e| e.within("nav.heading"))?;
         self.compensation
             .validate()
-            .map_err(|(k, m)| (format!("nav.compensation.{k}"), m))?;
+            .map_err(|e| e.within("nav.compensation"))?;
         Ok(())
     }
 }

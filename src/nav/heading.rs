@@ -16,6 +16,7 @@
 //! against the one learned at the start, used only while the field's magnitude and dip
 //! stay near their values at the start (indoor steel disturbs both).
 
+use super::validate::{Invalid, check_count, check_range};
 use nalgebra::{Rotation3, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -27,7 +28,7 @@ pub enum HeadingMode {
     Building,
 }
 
-/// `[heading]` in the config file.
+/// `[nav.heading]` in the config file.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct HeadingConfig {
@@ -85,41 +86,40 @@ impl Default for HeadingConfig {
 }
 
 impl HeadingConfig {
-    pub fn validate(&self) -> Result<(), (String, String)> {
-        let pos = |k: &str, v: f64| super::validate::check_positive(&format!("heading.{k}"), v);
-        pos("dominant_step_deg", self.dominant_step_deg)?;
-        if !(360.0 / self.dominant_step_deg).fract().abs().lt(&1e-9) {
-            return Err((
-                "heading.dominant_step_deg".into(),
-                "must divide 360 (e.g. 90 or 45)".into(),
+    /// Checks every key (names relative to the section: `dominant_step_deg`).
+    pub fn validate(&self) -> Result<(), Invalid> {
+        for (k, v, range) in [
+            ("dominant_step_deg", self.dominant_step_deg, 1.0..=180.0),
+            ("straight_tol_deg", self.straight_tol_deg, 1e-3..=90.0),
+            ("max_grade", self.max_grade, 1e-3..=100.0),
+            ("match_tol_deg", self.match_tol_deg, 1e-3..=90.0),
+            ("sigma_base_deg", self.sigma_base_deg, 1e-3..=180.0),
+            (
+                "min_heading_sigma_deg",
+                self.min_heading_sigma_deg,
+                0.0..=180.0,
+            ),
+            ("mag_magnitude_tol", self.mag_magnitude_tol, 1e-3..=100.0),
+            ("mag_dip_tol_deg", self.mag_dip_tol_deg, 1e-3..=180.0),
+            ("mag_sigma_deg", self.mag_sigma_deg, 1e-3..=180.0),
+            ("sigma_growth", self.sigma_growth, 0.0..=1e3),
+        ] {
+            check_range(k, v, range)?;
+        }
+        if (360.0 / self.dominant_step_deg).fract().abs() >= 1e-9 {
+            return Err(Invalid::new(
+                "dominant_step_deg",
+                format!(
+                    "must divide 360 (e.g. 90 or 45), got {}",
+                    self.dominant_step_deg
+                ),
             ));
         }
-        pos("straight_tol_deg", self.straight_tol_deg)?;
-        pos("max_grade", self.max_grade)?;
-        pos("match_tol_deg", self.match_tol_deg)?;
-        pos("sigma_base_deg", self.sigma_base_deg)?;
-        if !(self.min_heading_sigma_deg.is_finite() && self.min_heading_sigma_deg >= 0.0) {
-            return Err((
-                "heading.min_heading_sigma_deg".into(),
-                "must be >= 0".into(),
-            ));
-        }
-        pos("mag_magnitude_tol", self.mag_magnitude_tol)?;
-        pos("mag_dip_tol_deg", self.mag_dip_tol_deg)?;
-        pos("mag_sigma_deg", self.mag_sigma_deg)?;
-        if !(self.sigma_growth.is_finite() && self.sigma_growth >= 0.0) {
-            return Err(("heading.sigma_growth".into(), "must be >= 0".into()));
-        }
-        if self.straight_strides < 2 {
-            return Err((
-                "heading.straight_strides".into(),
-                "must be at least 2".into(),
-            ));
-        }
+        check_count("straight_strides", self.straight_strides, 2..=1000)?;
         if self.match_tol_deg >= self.dominant_step_deg / 2.0 {
-            return Err((
-                "heading.match_tol_deg".into(),
-                "must be under half the dominant step (or every heading matches)".into(),
+            return Err(Invalid::new(
+                "match_tol_deg",
+                "must be under half the dominant step (or every heading matches)",
             ));
         }
         Ok(())

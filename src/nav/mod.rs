@@ -25,12 +25,12 @@ pub mod heading;
 mod pipeline;
 pub mod strapdown;
 mod types;
-mod validate;
+pub mod validate;
 
 pub use compensation::{Compensation, SensorCompensation};
 pub use config::{
     DetectorKind, FilterConfig, ForwardAxis, ImuNoise, NavConfig, SegmentConfig, ShoeConfig,
-    StepConfig, check_positive,
+    StepConfig,
 };
 pub use detector::{SegmentDetector, ShoeDetector};
 pub use eskf::{Cov15, ErrorStateFilter};

@@ -11,6 +11,7 @@ use crate::imu::memsense::MemsenseConfig;
 use crate::imu::mip::MipConfig;
 use crate::imu::protocol::Settings;
 use crate::imu::recorder::default_data_dir;
+use crate::nav::validate::{Invalid, RATE_RANGE_HZ, check_count, check_range};
 
 /// `[live]` in the config file.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
@@ -60,31 +61,35 @@ impl Default for LiveConfig {
 }
 
 impl LiveConfig {
-    pub fn validate(&self) -> Result<(), (String, String)> {
-        let pos = |k: &str, v: f64| crate::nav::check_positive(&format!("live.{k}"), v);
-        pos("rate_hz", self.rate_hz)?;
-        pos("stale_after_s", self.stale_after_s)?;
-        pos("reconnect_min_s", self.reconnect_min_s)?;
-        pos("reconnect_max_s", self.reconnect_max_s)?;
-        if self.baud == 0 {
-            return Err(("live.baud".into(), "must be positive".into()));
+    pub fn validate(&self) -> Result<(), Invalid> {
+        let live = |e: Invalid| e.within("live");
+        for (k, v, range) in [
+            ("rate_hz", self.rate_hz, RATE_RANGE_HZ),
+            ("stale_after_s", self.stale_after_s, 0.01..=3600.0),
+            ("reconnect_min_s", self.reconnect_min_s, 0.01..=3600.0),
+            ("reconnect_max_s", self.reconnect_max_s, 0.01..=3600.0),
+        ] {
+            check_range(k, v, range).map_err(live)?;
         }
-        if self.read_timeout_ms == 0 || self.read_timeout_ms > 1000 {
-            return Err((
-                "live.read_timeout_ms".into(),
-                "must be within 1..1000".into(),
+        if self.reconnect_max_s < self.reconnect_min_s {
+            return Err(Invalid::new(
+                "live.reconnect_max_s",
+                format!(
+                    "must be at least reconnect_min_s ({}), got {}",
+                    self.reconnect_min_s, self.reconnect_max_s
+                ),
             ));
         }
-        self.axes.matrix().map_err(|m| ("live.axes".into(), m))?;
+        check_count("baud", self.baud, 50..=16_000_000).map_err(live)?;
+        check_count("read_timeout_ms", self.read_timeout_ms, 1..=1000).map_err(live)?;
+        self.axes
+            .matrix()
+            .map_err(|m| Invalid::new("live.axes", m))?;
         self.memsense
             .validate()
-            .map_err(|(k, m)| (format!("live.memsense.{k}"), m))?;
-        self.csv
-            .validate()
-            .map_err(|(k, m)| (format!("live.csv.{k}"), m))?;
-        self.mip
-            .validate()
-            .map_err(|(k, m)| (format!("live.mip.{k}"), m))?;
+            .map_err(|e| e.within("live.memsense"))?;
+        self.csv.validate().map_err(|e| e.within("live.csv"))?;
+        self.mip.validate().map_err(|e| e.within("live.mip"))?;
         Ok(())
     }
 

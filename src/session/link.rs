@@ -83,3 +83,10 @@ impl LinkStatus {
         }
     }
 }
+
+impl Default for LinkStatus {
+    /// Nothing heard of yet.
+    fn default() -> Self {
+        Self::new(LinkState::Connecting, "", "", Protocol::Csv)
+    }
+}

@@ -15,7 +15,8 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use super::{
-    LinkState, LinkStatus, LiveConfig, LiveState, Navigator, Outbox, StateSource, read_state,
+    LinkState, LinkStatus, LiveConfig, LiveState, Navigator, Outbox, StateSource, is_recording,
+    refresh_from,
 };
 use crate::imu::protocol::Decoder;
 use crate::imu::recorder::{SessionRecorder, utc_stamps};
@@ -272,18 +273,13 @@ impl LiveSession {
         })
     }
 
-    /// The latest state (a copy).
-    pub fn state(&self) -> LiveState {
-        read_state(&self.shared)
-    }
-
     /// Stops the thread (the recording is flushed) and returns the final state.
     pub fn stop(mut self) -> LiveState {
         self.stop.store(true, Ordering::Relaxed);
         if let Some(t) = self.thread.take() {
             let _ = t.join();
         }
-        self.state()
+        StateSource::state(&self)
     }
 }
 
@@ -297,10 +293,10 @@ impl Drop for LiveSession {
 }
 
 impl StateSource for LiveSession {
-    fn state(&self) -> LiveState {
-        LiveSession::state(self)
+    fn refresh(&self, st: &mut LiveState) {
+        refresh_from(&self.shared, st);
     }
     fn recording(&self) -> bool {
-        self.state().link.recording.is_some()
+        is_recording(&self.shared)
     }
 }

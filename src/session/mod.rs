@@ -20,7 +20,7 @@ pub use navigator::Navigator;
 pub use replay::ReplaySession;
 
 /// The latest state of a session.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct LiveState {
     pub snapshot: NavSnapshot,
     pub link: LinkStatus,
@@ -44,7 +44,16 @@ impl LiveState {
 
 /// What a screen or a status printer reads: the latest state, and a few controls.
 pub trait StateSource {
-    fn state(&self) -> LiveState;
+    /// Brings `st` up to date: the latest snapshot and link status, and the footfalls
+    /// after those `st` already holds (the stride log only grows, so a screen that
+    /// keeps its copy takes only what is new each frame).
+    fn refresh(&self, st: &mut LiveState);
+    /// A copy of the whole state.
+    fn state(&self) -> LiveState {
+        let mut st = LiveState::default();
+        self.refresh(&mut st);
+        st
+    }
     /// Pause or resume (a replay; a live link cannot be paused).
     fn set_paused(&self, _paused: bool) {}
     fn can_pause(&self) -> bool {
@@ -56,11 +65,27 @@ pub trait StateSource {
     }
 }
 
-/// A copy of the latest state (a poisoned lock still holds the last good one).
-pub(crate) fn read_state(shared: &Mutex<LiveState>) -> LiveState {
+/// Brings `st` up to date from the published state (a poisoned lock still holds the
+/// last good one): the small parts are copied, the footfalls appended.
+pub(crate) fn refresh_from(shared: &Mutex<LiveState>, st: &mut LiveState) {
+    let g = match shared.lock() {
+        Ok(g) => g,
+        Err(p) => p.into_inner(),
+    };
+    st.snapshot = g.snapshot;
+    st.link.clone_from(&g.link);
+    st.gaps = g.gaps;
+    match g.footfalls.get(st.footfalls.len()..) {
+        Some(new) => st.footfalls.extend_from_slice(new),
+        None => st.footfalls.clone_from(&g.footfalls),
+    }
+}
+
+/// Whether the published state names a recording.
+pub(crate) fn is_recording(shared: &Mutex<LiveState>) -> bool {
     match shared.lock() {
-        Ok(g) => g.clone(),
-        Err(p) => p.into_inner().clone(),
+        Ok(g) => g.link.recording.is_some(),
+        Err(p) => p.into_inner().link.recording.is_some(),
     }
 }
 
@@ -118,5 +143,41 @@ impl Outbox {
         g.footfalls.append(&mut self.nav.take_footfalls());
         g.gaps = self.nav.gaps;
         self.last_publish = Instant::now();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nav::Footfall;
+
+    #[test]
+    fn a_refresh_appends_only_the_new_footfalls() {
+        let shared = Mutex::new(LiveState::default());
+        let ff = |t: f64| Footfall {
+            step: 1,
+            t_s: t,
+            position_n: Default::default(),
+            stride_n: Default::default(),
+            stride_length_m: 0.0,
+            stride_time_s: 0.0,
+            motion: Default::default(),
+        };
+        shared.lock().unwrap().footfalls = vec![ff(1.0), ff(2.0)];
+        let mut st = LiveState::default();
+        refresh_from(&shared, &mut st);
+        assert_eq!(st.footfalls.len(), 2);
+        // The screen's copy keeps what it has; only the third comes across.
+        st.footfalls[0].t_s = -1.0;
+        shared.lock().unwrap().footfalls.push(ff(3.0));
+        shared.lock().unwrap().snapshot.steps = 3;
+        refresh_from(&shared, &mut st);
+        let t: Vec<f64> = st.footfalls.iter().map(|f| f.t_s).collect();
+        assert_eq!(t, [-1.0, 2.0, 3.0]);
+        assert_eq!(st.snapshot.steps, 3);
+        // A shorter log (a new session) replaces the copy.
+        shared.lock().unwrap().footfalls = vec![ff(9.0)];
+        refresh_from(&shared, &mut st);
+        assert_eq!(st.footfalls.len(), 1);
     }
 }

@@ -5,7 +5,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use super::{
-    LinkState, LinkStatus, LiveState, Navigator, Outbox, Protocol, StateSource, read_state,
+    LinkState, LinkStatus, LiveState, Navigator, Outbox, Protocol, StateSource, refresh_from,
 };
 use crate::nav::{ImuSample, NavConfig};
 
@@ -78,8 +78,8 @@ impl ReplaySession {
 }
 
 impl StateSource for ReplaySession {
-    fn state(&self) -> LiveState {
-        read_state(&self.shared)
+    fn refresh(&self, st: &mut LiveState) {
+        refresh_from(&self.shared, st);
     }
     fn set_paused(&self, paused: bool) {
         self.paused.store(paused, Ordering::Relaxed);

@@ -2,6 +2,7 @@
 //! latest published state. The pipeline runs in its own thread (a [`StateSource`]);
 //! this side draws at a fixed rate.
 
+pub mod effects;
 pub mod render;
 pub mod run;
 
@@ -9,7 +10,10 @@ use nalgebra::{Vector2, Vector3};
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use serde::{Deserialize, Serialize};
 
+pub use effects::Action;
+
 use crate::live::{LiveState, StateSource};
+use crate::nav::validate::{Invalid, check_range};
 
 /// Frames a second the screen may draw at (`tui.fps`).
 pub const FPS_RANGE: std::ops::RangeInclusive<f64> = 10.0..=30.0;
@@ -48,18 +52,8 @@ impl Default for TuiConfig {
 }
 
 impl TuiConfig {
-    pub fn validate(&self) -> Result<(), (String, String)> {
-        if !FPS_RANGE.contains(&self.fps) {
-            return Err((
-                "tui.fps".into(),
-                format!(
-                    "must be within {}..{}, got {}",
-                    FPS_RANGE.start(),
-                    FPS_RANGE.end(),
-                    self.fps
-                ),
-            ));
-        }
+    pub fn validate(&self) -> Result<(), Invalid> {
+        check_range("tui.fps", self.fps, FPS_RANGE)?;
         for (k, w, a) in [
             (
                 "heading_sigma",
@@ -73,8 +67,8 @@ impl TuiConfig {
             ),
             ("bias_age", self.bias_age_warn_s, self.bias_age_alarm_s),
         ] {
-            if !(w.is_finite() && a.is_finite() && w > 0.0 && a >= w) {
-                return Err((
+            if !(w.is_finite() && a.is_finite() && w > 0.0 && a >= w && a <= 1e9) {
+                return Err(Invalid::new(
                     format!("tui.{k}_alarm"),
                     format!("thresholds must be positive with warn <= alarm (got {w}, {a})"),
                 ));
@@ -144,6 +138,8 @@ pub struct App {
     pub show_loops: bool,
     /// The navigation settings (to export the recording).
     pub nav: crate::nav::NavConfig,
+    /// `[export]`: what `e` writes.
+    pub export: crate::walk::export::ExportConfig,
 }
 
 impl App {
@@ -165,6 +161,7 @@ impl App {
             loops: Vec::new(),
             show_loops: false,
             nav: crate::nav::NavConfig::default(),
+            export: crate::walk::export::ExportConfig::default(),
         }
     }
 
@@ -179,11 +176,17 @@ impl App {
         ((hi - lo).max() / self.zoom / 8.0).max(0.5)
     }
 
-    /// Handles a key; `source` gets pause and resume.
-    pub fn on_key(&mut self, key: KeyEvent, st: &LiveState, source: &dyn StateSource) {
+    /// Handles a key: the screen's own state changes here (`source` gets pause and
+    /// resume); what it asks of the disk comes back as actions for the effects worker.
+    pub fn on_key(
+        &mut self,
+        key: KeyEvent,
+        st: &LiveState,
+        source: &dyn StateSource,
+    ) -> Vec<Action> {
         if key.modifiers.contains(KeyModifiers::CONTROL) && key.code == KeyCode::Char('c') {
             self.ask_quit(source);
-            return;
+            return Vec::new();
         }
         if let Some(c) = self.confirm {
             match key.code {
@@ -203,12 +206,12 @@ impl App {
                     self.message = Some("cancelled".into());
                 }
             }
-            return;
+            return Vec::new();
         }
         if self.help {
             self.help = false;
             if key.code != KeyCode::Char('q') {
-                return;
+                return Vec::new();
             }
         }
         self.message = None;
@@ -246,21 +249,22 @@ impl App {
                 self.follow = true;
                 self.center = None;
             }
-            KeyCode::Char('m') => self.mark(st),
+            KeyCode::Char('m') => return self.mark(st),
             KeyCode::Char('l') => self.show_loops = !self.show_loops,
-            KeyCode::Char('e') => self.export(),
+            KeyCode::Char('e') => return self.export().into_iter().collect(),
             KeyCode::Char('r') => self.confirm = Some(Confirm::ResetOrigin),
             _ => {}
         }
+        Vec::new()
     }
 
     /// `m`: a mark; every second one closes a calibration loop started at the one
     /// before, which goes into the session table (and the CSV beside the recording).
-    fn mark(&mut self, st: &LiveState) {
+    fn mark(&mut self, st: &LiveState) -> Vec<Action> {
         let sn = &st.snapshot;
         if !sn.aligned {
             self.message = Some("not navigating yet: stand still to align".into());
-            return;
+            return Vec::new();
         }
         let m = Mark {
             t_s: sn.t_s,
@@ -268,20 +272,20 @@ impl App {
             distance_m: sn.distance_m,
         };
         self.marks.push(m);
+        let mut actions = Vec::new();
         if let Some(r) = &self.recording {
             let label = if self.marks.len() % 2 == 1 {
                 "loop start"
             } else {
                 "loop end"
             };
-            let wm = crate::walk::Mark {
-                t_s: m.t_s,
-                label: label.into(),
-            };
-            if let Err(e) = crate::walk::append_mark(&crate::walk::marks_path(r), &wm) {
-                self.message = Some(format!("cannot save the mark: {e}"));
-                return;
-            }
+            actions.push(Action::SaveMark {
+                recording: r.clone(),
+                mark: crate::walk::Mark {
+                    t_s: m.t_s,
+                    label: label.into(),
+                },
+            });
         }
         let n = self.marks.len();
         if n % 2 == 1 {
@@ -290,7 +294,7 @@ impl App {
                 "mark {n}: loop start at ({:.1}, {:.1}) m; walk the loop and press m here again",
                 p.x, p.y
             ));
-            return;
+            return actions;
         }
         let a = self.marks[n - 2];
         let path: Vec<nalgebra::Vector2<f64>> = st
@@ -321,41 +325,31 @@ impl App {
         self.loops.push(l);
         self.show_loops = true;
         if let Some(r) = &self.recording {
-            let csv = crate::walk::loops::loops_csv(&self.loops);
-            let path = crate::walk::loops_path(r);
-            if let Err(e) = crate::walk::write_atomic(&path, |w| w.write_all(csv.as_bytes())) {
-                self.message = Some(format!("cannot save the loop table: {e}"));
-            }
+            actions.push(Action::SaveLoops {
+                recording: r.clone(),
+                csv: crate::walk::loops::loops_csv(&self.loops),
+            });
         }
+        actions
     }
 
-    /// `e`: exports the session's recording (so far) to the local-frame format beside it.
-    fn export(&mut self) {
+    /// `e`: exports the session's recording (so far) to the local-frame format beside
+    /// it, with the `[export]` settings.
+    fn export(&mut self) -> Option<Action> {
         let Some(r) = self.recording.clone() else {
             self.message =
                 Some("nothing recorded to export (use pdr export on a recording)".into());
-            return;
+            return None;
         };
-        let stem = r
-            .file_stem()
-            .map_or_else(|| "walk".to_string(), |s| s.to_string_lossy().into_owned());
-        let out = r.with_file_name(format!("{stem}-local.xml"));
-        let result = crate::walk::Walk::load(&r, &self.nav).and_then(|w| {
-            crate::walk::export::export(
-                &w,
-                crate::walk::export::Format::Local,
-                &crate::walk::export::Options {
-                    origin: None,
-                    track_rate_hz: 10.0,
-                    samples: false,
-                },
-                &out,
-            )
-        });
-        self.message = Some(match result {
-            Ok(()) => format!("exported to {}", out.display()),
-            Err(e) => format!("export failed: {e}"),
-        });
+        self.message = Some(format!(
+            "exporting to {} ...",
+            effects::export_path(&r).display()
+        ));
+        Some(Action::Export {
+            recording: r,
+            nav: Box::new(self.nav.clone()),
+            export: self.export.clone(),
+        })
     }
 
     fn ask_quit(&mut self, source: &dyn StateSource) {

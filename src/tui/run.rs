@@ -9,7 +9,9 @@ use ratatui::Terminal;
 use ratatui::backend::Backend;
 use ratatui::crossterm::event::{self, Event, KeyEventKind};
 
+use super::effects::Effects;
 use super::{App, render};
+use crate::live::LiveState;
 use crate::live::{LinkState, StateSource};
 
 /// Input events: `Ok(None)` when `timeout` passed without one.
@@ -59,8 +61,14 @@ where
     let mut next = Instant::now();
     let mut frames = 0u64;
     let mut last_state: Option<LinkState> = None;
+    let effects = Effects::start()?;
+    // The screen's copy of the state: each frame brings in only what is new.
+    let mut st = LiveState::default();
     loop {
-        let st = source.state();
+        source.refresh(&mut st);
+        if let Some(m) = effects.finished().pop() {
+            app.message = Some(m);
+        }
         if last_state != Some(st.link.state) {
             tracing::info!(
                 "link {} ({}){}",
@@ -92,7 +100,11 @@ where
             }
             match events.next(next - now)? {
                 Some(Event::Key(k)) if k.kind == KeyEventKind::Press => {
-                    app.on_key(k, &st, source);
+                    for a in app.on_key(k, &st, source) {
+                        if let Some(m) = effects.send(a) {
+                            app.message = Some(m);
+                        }
+                    }
                     if app.quit {
                         break;
                     }
@@ -103,6 +115,10 @@ where
                 None => break,
             }
         }
+    }
+    // Marks and exports asked for before quitting are finished, not dropped.
+    if let Some(m) = effects.close().pop() {
+        app.message = Some(m);
     }
     tracing::info!("screen closed");
     Ok(())

@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use super::geo::Origin;
 use super::{Walk, WalkError, write_atomic};
+use crate::nav::validate::{Invalid, check_range};
 
 pub const LOCAL_NS: &str = "urn:pdr:local:1";
 
@@ -54,17 +55,11 @@ impl Default for ExportConfig {
 }
 
 impl ExportConfig {
-    pub fn validate(&self) -> Result<(), (String, String)> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         if !self.origin.is_empty() {
-            Origin::parse(&self.origin).map_err(|m| ("export.origin".to_string(), m))?;
+            Origin::parse(&self.origin).map_err(|m| Invalid::new("export.origin", m))?;
         }
-        if !(self.track_rate_hz.is_finite() && self.track_rate_hz > 0.0) {
-            return Err((
-                "export.track_rate_hz".into(),
-                "must be a positive number".into(),
-            ));
-        }
-        Ok(())
+        check_range("export.track_rate_hz", self.track_rate_hz, 0.001..=1000.0)
     }
 
     pub fn origin(&self) -> Option<Origin> {

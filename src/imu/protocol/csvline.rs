@@ -7,6 +7,7 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::imu::manifest::{AccelUnit, GyroUnit, TimeUnit};
+use crate::nav::validate::{Invalid, RATE_RANGE_HZ, check_range};
 use crate::nav::{ImuSample, STANDARD_GRAVITY};
 
 /// Longest line accepted (a board printing garbage without newlines is cut off).
@@ -62,19 +63,19 @@ impl Default for CsvFormat {
 }
 
 impl CsvFormat {
-    pub fn validate(&self) -> Result<(), (String, String)> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         use Field::*;
         for need in [Gx, Gy, Gz, Ax, Ay, Az] {
             if self.columns.iter().filter(|c| **c == need).count() != 1 {
-                return Err((
-                    "columns".into(),
+                return Err(Invalid::new(
+                    "columns",
                     format!("needs each of gx gy gz ax ay az exactly once (check {need:?})"),
                 ));
             }
         }
         for once in [T, Mx, My, Mz, Temp] {
             if self.columns.iter().filter(|c| **c == once).count() > 1 {
-                return Err(("columns".into(), format!("{once:?} appears twice")));
+                return Err(Invalid::new("columns", format!("{once:?} appears twice")));
             }
         }
         let mags = [Mx, My, Mz]
@@ -82,21 +83,18 @@ impl CsvFormat {
             .filter(|m| self.columns.contains(m))
             .count();
         if mags != 0 && mags != 3 {
-            return Err(("columns".into(), "mx my mz go together".into()));
+            return Err(Invalid::new("columns", "mx my mz go together"));
         }
         if ![",", ";", "\t", " "].contains(&self.delimiter.as_str()) {
-            return Err((
-                "delimiter".into(),
+            return Err(Invalid::new(
+                "delimiter",
                 format!(
                     "{:?} is not one of \",\" \";\" \"\\t\" \" \"",
                     self.delimiter
                 ),
             ));
         }
-        if !(self.rate_hz.is_finite() && self.rate_hz > 0.0) {
-            return Err(("rate_hz".into(), "must be a positive number".into()));
-        }
-        Ok(())
+        check_range("rate_hz", self.rate_hz, RATE_RANGE_HZ)
     }
 }
 

@@ -9,6 +9,7 @@
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
+use crate::nav::validate::{Invalid, check_finite, check_positive_max};
 use crate::nav::{ImuSample, STANDARD_GRAVITY};
 
 pub const PACKET_LEN: usize = 38;
@@ -42,7 +43,7 @@ impl Default for MemsenseConfig {
 }
 
 impl MemsenseConfig {
-    pub fn validate(&self) -> Result<(), (String, String)> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         for (k, v) in [
             ("timer_s_per_count", self.timer_s_per_count),
             ("gyro_deg_s_per_count", self.gyro_deg_s_per_count),
@@ -50,14 +51,9 @@ impl MemsenseConfig {
             ("mag_gauss_per_count", self.mag_gauss_per_count),
             ("temp_c_per_count", self.temp_c_per_count),
         ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err((k.into(), format!("must be a positive number, got {v}")));
-            }
+            check_positive_max(k, v, 1e6)?;
         }
-        if !self.temp_offset_c.is_finite() {
-            return Err(("temp_offset_c".into(), "must be a number".into()));
-        }
-        Ok(())
+        check_finite("temp_offset_c", self.temp_offset_c)
     }
 }
 

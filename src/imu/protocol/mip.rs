@@ -24,6 +24,7 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use super::{Counters, Decoded, Decoder, PeriodTracker, ProtocolImpl, Settings, find_sync};
+use crate::nav::validate::{Invalid, check_range};
 use crate::nav::{ImuSample, STANDARD_GRAVITY};
 
 pub const SYNC: [u8; 2] = [0x75, 0x65];
@@ -57,14 +58,8 @@ impl Default for MipConfig {
 }
 
 impl MipConfig {
-    pub fn validate(&self) -> Result<(), (String, String)> {
-        if !(self.internal_tick_s.is_finite() && self.internal_tick_s > 0.0) {
-            return Err((
-                "internal_tick_s".into(),
-                format!("must be a positive number, got {}", self.internal_tick_s),
-            ));
-        }
-        Ok(())
+    pub fn validate(&self) -> Result<(), Invalid> {
+        check_range("internal_tick_s", self.internal_tick_s, 1e-9..=1.0)
     }
 }
 

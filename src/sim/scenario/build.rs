@@ -6,11 +6,7 @@ use std::path::Path as FsPath;
 use super::*;
 
 pub(super) fn invalid(path: &FsPath, key: &str, message: impl Into<String>) -> ScenarioError {
-    ScenarioError::Invalid {
-        path: path.to_path_buf(),
-        key: key.into(),
-        message: message.into(),
-    }
+    ScenarioError::invalid(path, crate::error::Invalid::new(key, message))
 }
 
 pub(super) fn positive(path: &FsPath, key: &str, v: f64) -> Result<f64, ScenarioError> {
@@ -91,7 +87,7 @@ pub(super) fn build_sensor(
             })?;
     profile
         .validate()
-        .map_err(|(k, m)| invalid(path, &format!("sensor.{k}"), m))?;
+        .map_err(|e| ScenarioError::invalid(path, e.within("sensor")))?;
     Ok(profile)
 }
 

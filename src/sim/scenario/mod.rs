@@ -5,7 +5,6 @@ use std::path::{Path as FsPath, PathBuf};
 
 use nalgebra::{Rotation3, Vector3};
 use serde::Deserialize;
-use thiserror::Error;
 
 use super::noise::Xorshift64;
 use super::path::{Leg, Path};
@@ -16,22 +15,8 @@ use crate::nav::ImuSample;
 mod build;
 use build::*;
 
-#[derive(Debug, Error)]
-pub enum ScenarioError {
-    #[error("{path}: cannot read the scenario: {source}")]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
-    #[error("{path}: {message}")]
-    Parse { path: PathBuf, message: String },
-    #[error("{path}: key `{key}` {message}")]
-    Invalid {
-        path: PathBuf,
-        key: String,
-        message: String,
-    },
-}
+/// A scenario file's error: it names the file, and the key.
+pub type ScenarioError = crate::error::FileError;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -172,6 +157,7 @@ impl SimWalk {
 impl Scenario {
     pub fn load(path: &FsPath) -> Result<Self, ScenarioError> {
         let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+            what: "scenario",
             path: path.to_path_buf(),
             source,
         })?;
