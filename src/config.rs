@@ -25,7 +25,7 @@ pub struct AppConfig {
 
 impl AppConfig {
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+        let text = crate::files::read_settings(path).map_err(|source| ConfigError::Io {
             what: "config",
             path: path.to_path_buf(),
             source,

@@ -13,6 +13,7 @@ pub mod calib;
 pub mod config;
 pub mod error;
 pub mod eval;
+pub mod files;
 pub mod imu;
 pub mod nav;
 pub mod session;

@@ -10,17 +10,24 @@ mod cli;
 fn main() -> ExitCode {
     let cli = cli::Cli::parse();
     cli::logging::init(cli.verbose);
-    if let Err(e) =
-        ctrlc::set_handler(|| cli::STOP.store(true, std::sync::atomic::Ordering::Relaxed))
-    {
-        eprintln!("pdr: cannot install the signal handler: {e}");
+    cli::signals::install();
+    let result = cli::run(cli);
+    pdr::files::remove_temporaries();
+    // Stopped by a signal: 128 + its number, whatever the command made of it.
+    if let Some(code) = cli::signals::exit_code() {
+        if let Err(e) = &result {
+            eprintln!("pdr: stopped: {e}");
+        }
+        return ExitCode::from(code);
     }
-    match cli::run(cli) {
+    match result {
         Ok(()) => ExitCode::SUCCESS,
         // A closed pipe (`pdr | head`) is the reader's choice, not a failure.
         Err(e)
-            if e.downcast_ref::<std::io::Error>()
-                .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe) =>
+            if e.chain().any(|c| {
+                c.downcast_ref::<std::io::Error>()
+                    .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+            }) =>
         {
             ExitCode::SUCCESS
         }

@@ -138,33 +138,34 @@ fn bad_manifest_key() {
 }
 
 #[test]
-fn live_on_a_missing_port_says_so_and_keeps_trying() {
-    let out = Command::new(env!("CARGO_BIN_EXE_pdr"))
-        .args([
+fn live_on_a_port_that_cannot_open_is_an_error_listing_the_ports() {
+    let d = tmp("ports");
+    let file = d.join("plain.txt");
+    std::fs::write(&file, "not a tty").unwrap();
+    for port in [
+        "/nonexistent/ttyIMU",
+        file.to_str().unwrap(),
+        d.to_str().unwrap(),
+        "/dev/null",
+    ] {
+        let t0 = std::time::Instant::now();
+        let (ok, err) = pdr(&[
             "live",
             "--port",
-            "/nonexistent/ttyIMU",
+            port,
             "--no-record",
             "--no-tui",
             "--duration",
-            "1.5",
-        ])
-        .output()
-        .expect("run pdr");
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(
-        text.contains("/nonexistent/ttyIMU") && text.contains("connecting"),
-        "{text}"
-    );
-    assert!(
-        text.lines().last().unwrap_or("").starts_with("stopped:"),
-        "{text}"
-    );
+            "30",
+        ]);
+        assert!(!ok, "{port}: {err}");
+        assert!(
+            err.contains(port) && err.contains("serial ports here"),
+            "{port}: {err}"
+        );
+        assert!(t0.elapsed().as_secs_f64() < 10.0, "{port}: fails at once");
+    }
+    std::fs::remove_dir_all(&d).unwrap();
 }
 
 #[test]
@@ -175,19 +176,31 @@ fn live_settings_are_checked() {
         "nmea",
         "--no-record",
         "--duration",
-        "0",
+        "0.1",
     ]);
     assert!(!ok && err.contains("nmea"), "{err}");
     let d = tmp("live-config");
     let cfg = d.join("pdr.toml");
     std::fs::write(&cfg, "[live]\naxes = [\"x\", \"x\", \"z\"]\n").unwrap();
-    let (ok, err) = pdr(&["live", "--config", cfg.to_str().unwrap(), "--duration", "0"]);
+    let (ok, err) = pdr(&[
+        "live",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--duration",
+        "0.1",
+    ]);
     assert!(
         !ok && err.contains("live.axes") && err.contains("pdr.toml"),
         "{err}"
     );
     std::fs::write(&cfg, "[live.csv]\ncolumns = [\"t\", \"gx\"]\n").unwrap();
-    let (ok, err) = pdr(&["live", "--config", cfg.to_str().unwrap(), "--duration", "0"]);
+    let (ok, err) = pdr(&[
+        "live",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--duration",
+        "0.1",
+    ]);
     assert!(!ok && err.contains("live.csv.columns"), "{err}");
     std::fs::remove_dir_all(&d).unwrap();
 }

@@ -40,6 +40,8 @@ fn link(source: &str, state: LinkState) -> LinkStatus {
         recording: None,
         recorded_rows: 12000,
         recording_error: None,
+        frames: 12000,
+        rate_mismatch: None,
     }
 }
 

@@ -134,7 +134,7 @@ fn the_screen_shows_the_walk_and_q_leaves_the_terminal_clean() {
     t.keys(&["clear", "Enter"]);
     t.keys(&[
         &format!(
-            "bash -c 'XDG_DATA_HOME={} {bin} replay {} & p=$!; sleep 2; kill -TERM $p; wait $p; echo TERM-EXITED $?'",
+            "bash -c 'XDG_DATA_HOME={} {bin} replay {} & p=$!; sleep 3; kill -TERM $p; wait $p; echo TERM-EXITED $?'",
             data.display(),
             walk.display()
         ),
@@ -142,9 +142,9 @@ fn the_screen_shows_the_walk_and_q_leaves_the_terminal_clean() {
     ]);
     let mid = t.wait_for("DISTANCE", 5.0);
     assert!(mid.contains("STEPS"), "{mid}");
-    let after = t.wait_for("TERM-EXITED", 8.0);
+    let after = t.wait_for("TERM-EXITED 1", 8.0);
     assert!(
-        after.contains("TERM-EXITED 0") && !after.contains("STEPS"),
+        after.contains("TERM-EXITED 143") && !after.contains("STEPS"),
         "{after}"
     );
     t.keys(&[

@@ -14,12 +14,14 @@ pub(crate) fn eval(a: EvalArgs) -> Result<()> {
         manifest,
         json,
         filter,
+        allow_outside,
         config,
         building,
     } = a;
     let cfg = load_config_building(config.as_ref(), building)?;
     let re = filter_regex(filter.as_deref())?;
-    let m = Manifest::load(&manifest)?;
+    let mut m = Manifest::load(&manifest)?;
+    m.allow_outside = allow_outside;
     let rep = evaluate_manifest(&m, &cfg.nav, re.as_ref())?;
     for r in &rep.recordings {
         if let Some(e) = &r.error {
@@ -40,7 +42,7 @@ pub(crate) fn simulate(a: SimulateArgs) -> Result<()> {
     let walk = sc.simulate(seed);
     let out = pdr::sim::output::write_sim_dir(&walk, &output)
         .with_context(|| format!("cannot write the walk to {}", output.display()))?;
-    println!(
+    say!(
         "{}: {:.0} s, {} strides, {:.1} m ({}), {} samples at {} Hz, sensor {}{}",
         sc.name,
         walk.motion.duration_s(),
@@ -60,8 +62,8 @@ pub(crate) fn simulate(a: SimulateArgs) -> Result<()> {
             String::new()
         }
     );
-    println!("wrote {}", out.recording.display());
-    println!("wrote {}", out.manifest.display());
+    say!("wrote {}", out.recording.display());
+    say!("wrote {}", out.manifest.display());
     Ok(())
 }
 
@@ -166,7 +168,7 @@ pub(crate) fn calibrate(a: CalibrateArgs) -> Result<()> {
             json,
         } => {
             use pdr::calib::fit::{fit_sweep, parse_sweep, sweep_toml};
-            let text = std::fs::read_to_string(&file)
+            let text = pdr::files::read_settings(&file)
                 .with_context(|| format!("cannot read {}", file.display()))?;
             let rows =
                 parse_sweep(&text).map_err(|m| anyhow::anyhow!("{}: {m}", file.display()))?;

@@ -15,6 +15,10 @@ pub struct Cli {
     /// to standard error, or to the log file while the screen is open.
     #[arg(short, long, action = clap::ArgAction::Count, global = true)]
     pub verbose: u8,
+    /// Let an output replace a read-only file (an output that is an input, a directory
+    /// or a device is refused all the same).
+    #[arg(long, global = true)]
+    pub force: bool,
     #[command(subcommand)]
     pub command: Option<Command>,
 }
@@ -66,7 +70,7 @@ pub enum CalibrateCmd {
     Sweep {
         file: PathBuf,
         /// Temperature the polynomials are about, degC.
-        #[arg(long, default_value_t = 25.0)]
+        #[arg(long, default_value_t = 25.0, value_parser = temperature)]
         temp_ref: f64,
         #[arg(long)]
         json: bool,
@@ -77,9 +81,9 @@ pub enum CalibrateCmd {
 
 #[derive(Args)]
 pub struct DemoArgs {
-    /// Playback speed relative to real time (0 = as fast as possible; default 1 on
-    /// the screen, 0 with status lines).
-    #[arg(long)]
+    /// Playback speed relative to real time, 0.001-100000 (0 = as fast as possible;
+    /// default 1 on the screen, 0 with status lines).
+    #[arg(long, value_parser = replay_speed)]
     pub speed: Option<f64>,
     /// Status lines instead of the screen.
     #[arg(long)]
@@ -96,6 +100,9 @@ pub struct EvalArgs {
     /// Only recordings whose name matches this regular expression.
     #[arg(long)]
     pub filter: Option<String>,
+    /// Let the manifest name files outside its own folder.
+    #[arg(long)]
+    pub allow_outside: bool,
     /// Config file (TOML) with the navigation settings.
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -107,9 +114,9 @@ pub struct EvalArgs {
 #[derive(Args)]
 pub struct ReplayArgs {
     pub file: PathBuf,
-    /// Playback speed relative to real time (0 = as fast as possible; default 1 on
-    /// the screen, 0 with status lines).
-    #[arg(long)]
+    /// Playback speed relative to real time, 0.001-100000 (0 = as fast as possible;
+    /// default 1 on the screen, 0 with status lines).
+    #[arg(long, value_parser = replay_speed)]
     pub speed: Option<f64>,
     /// Status lines instead of the screen.
     #[arg(long)]
@@ -142,7 +149,7 @@ pub struct LiveArgs {
     #[arg(long)]
     pub no_tui: bool,
     /// Stop after this many seconds (default: until Ctrl-C).
-    #[arg(long)]
+    #[arg(long, value_parser = duration_s)]
     pub duration: Option<f64>,
     /// Config file (TOML).
     #[arg(long)]
@@ -214,8 +221,8 @@ pub struct FeedArgs {
     pub protocol: pdr::imu::Protocol,
     #[arg(long, default_value_t = 115_200)]
     pub baud: u32,
-    /// Playback speed relative to real time.
-    #[arg(long, default_value_t = 1.0)]
+    /// Playback speed relative to real time, 0.001-100000.
+    #[arg(long, default_value_t = 1.0, value_parser = feed_speed)]
     pub speed: f64,
     pub file: PathBuf,
     /// Config file (TOML): the memsense scale factors and the csv format.
@@ -252,4 +259,42 @@ pub struct PaperArgs {
     /// Heading aid for buildings (HDE): `[nav.heading] mode = "building"`.
     #[arg(long)]
     pub building: bool,
+}
+
+/// A number within a range, for clap (a NaN, an infinity or a huge value is an error
+/// naming the range, not a panic later).
+fn number_in(s: &str, lo: f64, hi: f64) -> Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("{s:?} is not a number"))?;
+    if v.is_finite() && (lo..=hi).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("must be within {lo}..{hi}, got {s}"))
+    }
+}
+
+/// `--speed` of a replay: 0 (as fast as possible), or 0.001-100000.
+fn replay_speed(s: &str) -> Result<f64, String> {
+    let v = number_in(s, 0.0, 1e5)?;
+    if v > 0.0 && v < 1e-3 {
+        return Err(format!("must be 0 or within 0.001..100000, got {s}"));
+    }
+    Ok(v)
+}
+
+/// `--speed` of the feeder: 0.001-100000.
+fn feed_speed(s: &str) -> Result<f64, String> {
+    number_in(s, 1e-3, 1e5)
+}
+
+/// `--duration`: 0.001 s to a year.
+fn duration_s(s: &str) -> Result<f64, String> {
+    number_in(s, 1e-3, 3.2e7)
+}
+
+/// A temperature, degC.
+fn temperature(s: &str) -> Result<f64, String> {
+    number_in(s, -100.0, 200.0)
 }

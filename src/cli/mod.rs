@@ -1,11 +1,29 @@
 //! The command line: the clap definitions (`args`), one small function per command,
 //! and the headless reports. `main.rs` only parses and dispatches.
 
+/// `println!` that returns the error of a closed stdout (`pdr ... | head -1`) instead
+/// of panicking; `main` ends quietly on it.
+macro_rules! say {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout(), $($t)*)?
+    }};
+}
+
+/// `print!`, the same way.
+macro_rules! say_raw {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        write!(std::io::stdout(), $($t)*)?
+    }};
+}
+
 mod analysis;
 pub mod args;
 pub mod logging;
 mod report;
 mod session;
+pub mod signals;
 mod walks;
 
 use std::path::PathBuf;
@@ -20,6 +38,7 @@ pub(crate) use session::*;
 
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> Result<()> {
+    pdr::files::allow_read_only_overwrite(cli.force);
     match cli.command {
         Some(Command::Eval(a)) => analysis::eval(a),
         Some(Command::Simulate(a)) => analysis::simulate(a),
@@ -40,9 +59,7 @@ pub fn run(cli: Cli) -> Result<()> {
 /// The bundled demo walk (assets/demo), compiled in so `pdr` runs from anywhere.
 pub(crate) const DEMO_WALK: &str = include_str!("../../assets/demo/walk.csv");
 
-/// SIGINT and SIGTERM set this: every mode stops cleanly (the recording flushed, the
-/// terminal restored).
-pub(crate) static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+pub(crate) use signals::STOP;
 
 /// The config file (or the defaults), with `--building` applied.
 pub(crate) fn load_config_building(path: Option<&PathBuf>, building: bool) -> Result<AppConfig> {

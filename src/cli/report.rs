@@ -9,9 +9,9 @@ pub(crate) fn emit<T: serde::Serialize>(
     text: impl FnOnce(&T) -> String,
 ) -> Result<()> {
     if json {
-        println!("{}", serde_json::to_string(value)?);
+        say!("{}", serde_json::to_string(value)?);
     } else {
-        print!("{}", text(value));
+        say_raw!("{}", text(value));
     }
     Ok(())
 }
@@ -69,7 +69,7 @@ pub(crate) fn play(
     let start = std::time::Instant::now();
     let t0 = samples.first().map_or(0.0, |s| s.t_s);
     let mut start_p = None;
-    for s in samples {
+    for (i, s) in samples.iter().enumerate() {
         for e in navigator.push(s) {
             match *e {
                 NavEvent::Aligned { t_s, moving, .. } => writeln!(
@@ -96,10 +96,9 @@ pub(crate) fn play(
             start_p = Some(p.position_n());
         }
         if speed > 0.0 {
-            let due = std::time::Duration::from_secs_f64(((s.t_s - t0) / speed).max(0.0));
-            if let Some(wait) = due.checked_sub(start.elapsed()) {
-                std::thread::sleep(wait);
-            }
+            super::signals::wait_until(start, (s.t_s - t0) / speed)?;
+        } else if i % 4096 == 0 {
+            super::signals::check()?;
         }
         if p.aligned() && p.time_s() >= next_status {
             next_status = p.time_s() + every_s;

@@ -97,6 +97,7 @@ pub(crate) fn show(
     source: &dyn pdr::live::StateSource,
     recording: Option<PathBuf>,
 ) -> Result<()> {
+    super::signals::stops_by_itself();
     use pdr::tui::App;
     let log_path = if cfg.tui.log_file.is_empty() {
         cfg.live.data_dir().join("pdr.log")
@@ -105,16 +106,21 @@ pub(crate) fn show(
     };
     super::logging::to_file(&log_path);
     tracing::info!("screen opened");
+    let open = &super::signals::SCREEN_OPEN;
+    open.store(true, std::sync::atomic::Ordering::SeqCst);
     let mut app = App::new(cfg.tui.clone(), App::color_from_env());
     app.recording = recording;
     app.nav = cfg.nav.clone();
     app.export = cfg.export.clone();
-    pdr::tui::run::run_terminal(&mut app, source, &STOP).context("the screen failed")?;
+    let r = pdr::tui::run::run_terminal(&mut app, source, &STOP);
+    open.store(false, std::sync::atomic::Ordering::SeqCst);
+    r.context("the screen failed")?;
     Ok(())
 }
 
 /// Plays the bundled demo walk through the live pipeline.
 pub(crate) fn play_demo(speed: Option<f64>, on_screen: bool) -> Result<()> {
+    super::signals::stops_by_itself();
     let path = std::path::Path::new("assets/demo/walk.csv");
     let (header, rec) = pdr::imu::recording::parse_pdr_recording(DEMO_WALK, path)?;
     if on_screen {
@@ -160,10 +166,19 @@ pub(crate) fn run_live(
     duration: Option<f64>,
     on_screen: bool,
 ) -> Result<()> {
-    use pdr::live::{LiveSession, LiveState, SessionSetup, StateSource, serial_opener};
+    super::signals::stops_by_itself();
+    use pdr::live::{LiveSession, LiveState, Opener, SessionSetup, StateSource, serial_opener};
     let stop = &STOP;
+    // The port must open now: a wrong name is an error that lists the ports there are,
+    // not a session retrying for ever. (Once open, a lost port is reopened.)
+    let mut reopen = serial_opener(&cfg.live);
+    let mut first = Some(reopen().map_err(|e| port_error(&cfg.live.port, &e))?);
+    let opener: Opener = Box::new(move || match first.take() {
+        Some(s) => Ok(s),
+        None => reopen(),
+    });
     let session = LiveSession::start(SessionSetup {
-        opener: serial_opener(&cfg.live),
+        opener,
         live: cfg.live.clone(),
         nav: cfg.nav.clone(),
         record_dir: record_dir.clone(),
@@ -177,11 +192,14 @@ pub(crate) fn run_live(
         show(&cfg, &session, rec)?;
         let st = session.stop();
         if let Some(p) = &st.link.recording {
-            println!("recorded {} rows to {}", st.link.recorded_rows, p.display());
+            say!("recorded {} rows to {}", st.link.recorded_rows, p.display());
         }
-        return Ok(());
+        return session_verdict(&st, duration);
     }
-    let mut out = std::io::stdout().lock();
+    // Headless: a terminal that goes away (or `nohup`) does not end the recording, and
+    // status lines that can no longer be printed are dropped.
+    super::signals::keep_running_on_hangup();
+    let mut out = StatusOut(Some(std::io::stdout().lock()));
     // Kept across status lines: each refresh copies only the new footfalls.
     let mut st = LiveState::default();
     session.refresh(&mut st);
@@ -229,6 +247,9 @@ pub(crate) fn run_live(
                 .filter(|_| l.state != pdr::live::LinkState::Connected)
                 .map_or(String::new(), |e| format!("  ({e})"))
         )?;
+        for a in l.alerts() {
+            writeln!(out, "        {a}")?;
+        }
     }
     let st = session.stop();
     let sn = &st.snapshot;
@@ -257,10 +278,72 @@ pub(crate) fn run_live(
     if let Some(u) = sn.drift.unreliable {
         writeln!(out, "TRACK UNRELIABLE at the end: {u}")?;
     }
+    for a in st.link.alerts() {
+        writeln!(out, "{a}")?;
+    }
+    session_verdict(&st, duration)
+}
+
+/// How a live session ended: an error if its recording failed, or if it ran out its
+/// `--duration` without a single sample.
+fn session_verdict(st: &pdr::live::LiveState, duration: Option<f64>) -> Result<()> {
     if let Some(e) = &st.link.recording_error {
-        anyhow::bail!("the recording failed: {e}");
+        anyhow::bail!(
+            "the recording failed: {e} ({} rows on disk)",
+            st.link.recorded_rows
+        );
+    }
+    if st.link.samples == 0 && duration.is_some() && !super::signals::stopping() {
+        anyhow::bail!(
+            "no sample arrived from {} in the whole session ({}; check the protocol, the baud rate and the cable)",
+            st.link.port,
+            st.link
+                .last_error
+                .as_deref()
+                .unwrap_or("the port opened, then stayed silent")
+        );
     }
     Ok(())
+}
+
+/// Status lines on standard output; once it cannot be written (the terminal went away)
+/// they are dropped and the session goes on.
+struct StatusOut<W: Write>(Option<W>);
+
+impl<W: Write> Write for StatusOut<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        if let Some(w) = self.0.as_mut()
+            && w.write_all(buf).is_err()
+        {
+            tracing::warn!("standard output is gone: status lines dropped, recording on");
+            self.0 = None;
+        }
+        Ok(buf.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        if let Some(w) = self.0.as_mut()
+            && w.flush().is_err()
+        {
+            self.0 = None;
+        }
+        Ok(())
+    }
+}
+
+/// A serial port that would not open, with the ports this machine has.
+fn port_error(port: &str, e: &std::io::Error) -> anyhow::Error {
+    let ports = match serialport::available_ports() {
+        Ok(p) if !p.is_empty() => p
+            .iter()
+            .map(|p| p.port_name.clone())
+            .collect::<Vec<_>>()
+            .join(", "),
+        Ok(_) => "none found".into(),
+        Err(e) => format!("cannot list them: {e}"),
+    };
+    anyhow::anyhow!(
+        "cannot open the serial port {port}: {e} (serial ports here: {ports}; --port or [live] port chooses one)"
+    )
 }
 
 /// `pdr feed`: a recording out of a serial port, at its own pace.
@@ -272,10 +355,8 @@ pub(crate) fn run_feed(
     file: &std::path::Path,
     live: &pdr::live::LiveConfig,
 ) -> Result<()> {
+    super::signals::stops_by_itself();
     use std::io::Write as _;
-    if !(speed.is_finite() && speed > 0.0) {
-        anyhow::bail!("--speed must be a positive number");
-    }
     let (_h, rec) = pdr::imu::read_recording(file)?;
     let mut p = serialport::new(port, baud)
         .timeout(std::time::Duration::from_secs(2))
@@ -286,15 +367,12 @@ pub(crate) fn run_feed(
     let settings = live.protocol_settings();
     let imp = protocol.imp();
     for s in &rec.samples {
-        let due = std::time::Duration::from_secs_f64(((s.t_s - t0) / speed).max(0.0));
-        if let Some(wait) = due.checked_sub(start.elapsed()) {
-            std::thread::sleep(wait);
-        }
+        super::signals::wait_until(start, (s.t_s - t0) / speed)?;
         let bytes = imp.encode(s, &settings);
         p.write_all(&bytes)
             .with_context(|| format!("writing to {port}"))?;
     }
-    println!(
+    say!(
         "fed {} samples from {} to {port}",
         rec.samples.len(),
         file.display()
@@ -308,6 +386,7 @@ pub(crate) fn run_replay(
     speed: f64,
     nav: &pdr::nav::NavConfig,
 ) -> Result<()> {
+    super::signals::stops_by_itself();
     let mut out = std::io::stdout().lock();
     let (header, rec) = pdr::imu::read_recording(file)?;
     writeln!(

@@ -24,6 +24,7 @@ pub(crate) fn export(a: ExportArgs) -> Result<()> {
         }
         None => cfg.export.origin(),
     };
+    refuse_overwriting_inputs(&output, &recording)?;
     let walk = pdr::walk::Walk::load(&recording, &cfg.nav)?;
     let opt = Options {
         origin,
@@ -31,7 +32,7 @@ pub(crate) fn export(a: ExportArgs) -> Result<()> {
         samples,
     };
     export(&walk, fmt, &opt, &output)?;
-    println!(
+    say!(
         "exported {} ({} footfalls, {} marks) to {}",
         recording.display(),
         walk.footfalls.len(),
@@ -82,12 +83,12 @@ pub(crate) fn loops(a: LoopsArgs) -> Result<()> {
                 v
             })
             .collect();
-        println!(
+        say!(
             "{}",
             serde_json::json!({"loops": walks, "average_e_a_m": ea, "average_e_r_pct": er})
         );
     } else {
-        print!("{}", format_loops(&rows));
+        say_raw!("{}", format_loops(&rows));
     }
     Ok(())
 }
@@ -100,8 +101,18 @@ pub(crate) fn plot(a: PlotArgs) -> Result<()> {
         config,
     } = a;
     let cfg = load_config(config.as_ref())?;
+    refuse_overwriting_inputs(&output, &recording)?;
     let walk = pdr::walk::Walk::load(&recording, &cfg.nav)?;
     pdr::walk::plot::plot(&walk, &output)?;
-    println!("plotted {} to {}", recording.display(), output.display());
+    say!("plotted {} to {}", recording.display(), output.display());
+    Ok(())
+}
+
+/// An output may not be the recording it is made from, nor the marks or loop table
+/// beside it (by device and inode: another spelling or a hard link is caught too).
+fn refuse_overwriting_inputs(output: &std::path::Path, recording: &std::path::Path) -> Result<()> {
+    let marks = pdr::walk::marks_path(recording);
+    let loops = pdr::walk::loops_path(recording);
+    pdr::files::refuse_input_as_output(output, &[recording, &marks, &loops])?;
     Ok(())
 }

@@ -15,6 +15,8 @@ use crate::walk::{Walk, navigate};
 pub enum EvalError {
     #[error(transparent)]
     Import(#[from] ImportError),
+    #[error(transparent)]
+    Manifest(#[from] crate::error::FileError),
     #[error("{path}:{line}: {message}")]
     Waypoints {
         path: PathBuf,
@@ -128,7 +130,7 @@ fn max(v: &[f64]) -> Option<f64> {
 
 /// Reads a waypoint CSV `time_s,x_m,y_m` (a header line is allowed).
 pub fn load_waypoints(path: &Path) -> Result<Vec<(f64, Vector2<f64>)>, EvalError> {
-    let text = std::fs::read_to_string(path).map_err(|source| {
+    let text = crate::files::read_settings(path).map_err(|source| {
         EvalError::Import(ImportError::Io {
             path: path.to_path_buf(),
             source,
@@ -252,6 +254,7 @@ pub fn evaluate_recording(
     manifest: &Manifest,
     cfg: &NavConfig,
 ) -> Result<(RecordingReport, Walk), EvalError> {
+    manifest.resolve(&spec.file)?;
     let rec: Recording = load_recording(spec, &manifest.dir)?;
     let walk = navigate(&rec.samples, cfg, spec.rate_hz);
     let error = walk.unaligned_reason.as_ref().map(|reason| {
@@ -265,7 +268,7 @@ pub fn evaluate_recording(
         _ if error.is_some() => TruthMetrics::None {},
         Some(Truth::ClosedLoop { .. }) => closed_loop_metrics(&walk),
         Some(Truth::Waypoints { file, .. }) => {
-            let wps = load_waypoints(&manifest.resolve(file))?;
+            let wps = load_waypoints(&manifest.resolve(file)?)?;
             waypoint_metrics(&walk, &wps)
         }
         Some(Truth::Distance {

@@ -68,10 +68,11 @@ pub fn load_recording(spec: &RecordingSpec, base_dir: &Path) -> Result<Recording
     } else {
         base_dir.join(&spec.file)
     };
-    let bytes = std::fs::read(&path).map_err(|source| ImportError::Io {
-        path: path.clone(),
-        source,
-    })?;
+    let bytes = crate::files::read_regular(&path, crate::imu::recording::MAX_RECORDING_BYTES)
+        .map_err(|source| ImportError::Io {
+            path: path.clone(),
+            source,
+        })?;
     let text = String::from_utf8_lossy(&bytes);
     parse_recording(spec, &text, &path)
 }

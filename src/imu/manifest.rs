@@ -171,11 +171,13 @@ pub struct Manifest {
     pub path: PathBuf,
     pub dir: PathBuf,
     pub recordings: Vec<RecordingSpec>,
+    /// Files may be anywhere (`--allow-outside`); otherwise inside [`Manifest::dir`].
+    pub allow_outside: bool,
 }
 
 impl Manifest {
     pub fn load(path: &Path) -> Result<Self, ManifestError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ManifestError::Io {
+        let text = crate::files::read_settings(path).map_err(|source| ManifestError::Io {
             what: "manifest",
             path: path.to_path_buf(),
             source,
@@ -223,14 +225,40 @@ impl Manifest {
             path: path.to_path_buf(),
             dir,
             recordings: file.recording,
+            allow_outside: false,
         })
     }
 
-    pub fn resolve(&self, p: &Path) -> PathBuf {
-        if p.is_absolute() {
+    /// A file the manifest names, relative to its folder. It may not leave that folder
+    /// (an absolute path, `..`, or a symbolic link out of it) unless `allow_outside`
+    /// (`--allow-outside`): a manifest from elsewhere must not read what it likes.
+    pub fn resolve(&self, p: &Path) -> Result<PathBuf, ManifestError> {
+        let full = if p.is_absolute() {
             p.to_path_buf()
         } else {
             self.dir.join(p)
+        };
+        if self.allow_outside {
+            return Ok(full);
         }
+        let outside = |why: &str| ManifestError::Entry {
+            path: self.path.clone(),
+            entry: format!("file {:?}", p.display().to_string()),
+            message: format!("{why} leaves the manifest's folder (--allow-outside allows it)"),
+        };
+        if p.is_absolute() {
+            return Err(outside("an absolute path"));
+        }
+        if p.components()
+            .any(|c| matches!(c, std::path::Component::ParentDir))
+        {
+            return Err(outside("a path through `..`"));
+        }
+        if let (Ok(f), Ok(d)) = (full.canonicalize(), self.dir.canonicalize())
+            && !f.starts_with(&d)
+        {
+            return Err(outside("a symbolic link that"));
+        }
+        Ok(full)
     }
 }

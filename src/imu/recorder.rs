@@ -16,6 +16,8 @@ pub struct SessionRecorder {
     path: PathBuf,
     w: RecordingWriter<BufWriter<File>>,
     last_flush: Instant,
+    /// Rows known to be in the file (written before the last successful flush).
+    durable: u64,
 }
 
 /// The user's data directory for recordings: `$XDG_DATA_HOME/pdr`, else
@@ -30,28 +32,62 @@ pub fn default_data_dir() -> PathBuf {
     PathBuf::from("pdr-data")
 }
 
+/// A session's recording file, created (so its name is taken and the directory known
+/// to be writable) before its header is known: the header carries the sample rate
+/// measured from the stream's first timestamps.
+pub struct ReservedRecording {
+    path: PathBuf,
+    file: File,
+}
+
+impl ReservedRecording {
+    /// Creates `dir/name`, never overwriting: if the name is taken (another session
+    /// started in the same second), `-1`, `-2`, ... is added, atomically (`O_EXCL`).
+    pub fn create(dir: &Path, name: &str) -> std::io::Result<Self> {
+        std::fs::create_dir_all(dir)?;
+        let stem = Path::new(name).file_stem().map_or_else(
+            || "session".to_string(),
+            |s| s.to_string_lossy().into_owned(),
+        );
+        for k in 0..10_000 {
+            let path = if k == 0 {
+                dir.join(name)
+            } else {
+                dir.join(format!("{stem}-{k}.csv"))
+            };
+            match File::options().write(true).create_new(true).open(&path) {
+                Ok(file) => return Ok(Self { path, file }),
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+                Err(e) => return Err(e),
+            }
+        }
+        Err(std::io::Error::new(
+            std::io::ErrorKind::AlreadyExists,
+            format!("{}: 10000 sessions named {stem}", dir.display()),
+        ))
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Writes the header: the recording starts.
+    pub fn start(self, header: RecordingHeader) -> std::io::Result<SessionRecorder> {
+        let mut w = RecordingWriter::new(BufWriter::with_capacity(64 * 1024, self.file), header)?;
+        w.flush()?;
+        Ok(SessionRecorder {
+            path: self.path,
+            w,
+            last_flush: Instant::now(),
+            durable: 0,
+        })
+    }
+}
+
 impl SessionRecorder {
     /// Creates `dir/name` (never overwriting: a suffix is added if it exists).
     pub fn create(dir: &Path, name: &str, header: RecordingHeader) -> std::io::Result<Self> {
-        std::fs::create_dir_all(dir)?;
-        let mut path = dir.join(name);
-        let mut k = 1;
-        while path.exists() {
-            let stem = Path::new(name).file_stem().map_or_else(
-                || "session".to_string(),
-                |s| s.to_string_lossy().into_owned(),
-            );
-            path = dir.join(format!("{stem}-{k}.csv"));
-            k += 1;
-        }
-        let file = File::options().write(true).create_new(true).open(&path)?;
-        let mut w = RecordingWriter::new(BufWriter::with_capacity(64 * 1024, file), header)?;
-        w.flush()?;
-        Ok(Self {
-            path,
-            w,
-            last_flush: Instant::now(),
-        })
+        ReservedRecording::create(dir, name)?.start(header)
     }
 
     pub fn path(&self) -> &Path {
@@ -80,7 +116,15 @@ impl SessionRecorder {
     }
 
     pub fn flush(&mut self) -> std::io::Result<()> {
-        self.w.flush()
+        self.w.flush()?;
+        self.durable = self.w.rows();
+        Ok(())
+    }
+
+    /// Rows known to be on disk: those before the last flush that succeeded (after a
+    /// failed write, the rows written since are not claimed).
+    pub fn durable_rows(&self) -> u64 {
+        self.durable
     }
 }
 

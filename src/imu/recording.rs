@@ -248,29 +248,7 @@ impl<W: Write> RecordingWriter<W> {
     }
 }
 
-/// Writes a file atomically: into `path.tmp`, synced, then renamed over `path`. On
-/// any error the temporary file is removed and `path` is untouched, so a reader never
-/// sees half a file. (Recordings, simulated walks and exports all go through it.)
-pub fn write_atomic(
-    path: &Path,
-    write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
-) -> std::io::Result<()> {
-    let mut name = path.file_name().unwrap_or_default().to_os_string();
-    name.push(".tmp");
-    let tmp = path.with_file_name(name);
-    let result = (|| -> std::io::Result<()> {
-        let f = std::fs::File::create(&tmp)?;
-        let mut w = std::io::BufWriter::new(f);
-        write(&mut w)?;
-        let f = w.into_inner().map_err(|e| e.into_error())?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
-}
+pub use crate::files::write_atomic;
 
 /// Writes a whole recording to `path`, atomically.
 pub fn write_recording(
@@ -292,11 +270,16 @@ pub fn is_pdr_recording(text: &str) -> bool {
     text.starts_with(MAGIC)
 }
 
+/// The largest recording read (a day at 1 kHz is about 8 GB).
+pub const MAX_RECORDING_BYTES: u64 = 16 << 30;
+
 /// Reads a `pdr` recording: its header and samples.
 pub fn read_recording(path: &Path) -> Result<(RecordingHeader, Recording), ImportError> {
-    let bytes = std::fs::read(path).map_err(|source| ImportError::Io {
-        path: path.to_path_buf(),
-        source,
+    let bytes = crate::files::read_regular(path, MAX_RECORDING_BYTES).map_err(|source| {
+        ImportError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
     })?;
     parse_pdr_recording(&String::from_utf8_lossy(&bytes), path)
 }

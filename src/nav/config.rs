@@ -434,7 +434,9 @@ impl NavConfig {
             check_range(k, v, range).map_err(|e| e.within("nav"))?;
         }
         check_count("nav.step.speed_strides", self.step.speed_strides, 1..=1000)?;
-        self.heading.validate().map_err(|e| e.within("nav.heading"))?;
+        self.heading
+            .validate()
+            .map_err(|e| e.within("nav.heading"))?;
         self.compensation
             .validate()
             .map_err(|e| e.within("nav.compensation"))?;

@@ -54,8 +54,14 @@ pub struct LinkStatus {
     pub last_sample_age_s: f64,
     pub last_error: Option<String>,
     pub recording: Option<PathBuf>,
+    /// Rows known to be in the recording file (flushed).
     pub recorded_rows: u64,
     pub recording_error: Option<String>,
+    /// Frames decoded (checksums good).
+    pub frames: u64,
+    /// The rate the stream's timestamps show, and `live.rate_hz`, when they disagree
+    /// by more than 10 % (navigation then runs at the measured rate).
+    pub rate_mismatch: Option<(f64, f64)>,
 }
 
 impl LinkStatus {
@@ -80,6 +86,8 @@ impl LinkStatus {
             recording: None,
             recorded_rows: 0,
             recording_error: None,
+            frames: 0,
+            rate_mismatch: None,
         }
     }
 }
@@ -88,5 +96,106 @@ impl Default for LinkStatus {
     /// Nothing heard of yet.
     fn default() -> Self {
         Self::new(LinkState::Connecting, "", "", Protocol::Csv)
+    }
+}
+
+/// Something about the link or the recording the walker must be told, in red.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LinkAlert {
+    /// The recording stopped being written (disk full, an I/O error).
+    RecordingFailed { error: String, rows_on_disk: u64 },
+    /// The stream's timestamps disagree with `live.rate_hz`.
+    RateMismatch {
+        measured_hz: f64,
+        configured_hz: f64,
+    },
+    /// Too many frames fail their checksum or cannot be read.
+    Degraded { bad_share: f64 },
+    /// Readings at the end of the sensor's range.
+    Saturated { share: f64 },
+}
+
+/// A bad-frame share above this is LINK DEGRADED.
+pub const DEGRADED_SHARE: f64 = 0.02;
+
+impl std::fmt::Display for LinkAlert {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            LinkAlert::RecordingFailed {
+                error,
+                rows_on_disk,
+            } => write!(f, "RECORDING FAILED: {error} ({rows_on_disk} rows on disk)"),
+            LinkAlert::RateMismatch {
+                measured_hz,
+                configured_hz,
+            } => write!(
+                f,
+                "RATE {measured_hz:.0} Hz, not live.rate_hz {configured_hz} Hz: navigating at {measured_hz:.0} Hz"
+            ),
+            LinkAlert::Degraded { bad_share } => {
+                write!(f, "LINK DEGRADED: {:.1} % of frames bad", 100.0 * bad_share)
+            }
+            LinkAlert::Saturated { share } => write!(
+                f,
+                "SATURATED: {:.2} % of samples at full scale: distance and heading unreliable",
+                100.0 * share
+            ),
+        }
+    }
+}
+
+impl LinkStatus {
+    /// What is wrong with the link or the recording, worst first.
+    pub fn alerts(&self) -> Vec<LinkAlert> {
+        let mut a = Vec::new();
+        if let Some(e) = &self.recording_error {
+            a.push(LinkAlert::RecordingFailed {
+                error: e.clone(),
+                rows_on_disk: self.recorded_rows,
+            });
+        }
+        if let Some((m, c)) = self.rate_mismatch {
+            a.push(LinkAlert::RateMismatch {
+                measured_hz: m,
+                configured_hz: c,
+            });
+        }
+        let bad = self.bad_checksums + self.garbled_lines;
+        let total = bad + self.frames;
+        if bad >= 10 && bad as f64 > DEGRADED_SHARE * total as f64 {
+            a.push(LinkAlert::Degraded {
+                bad_share: bad as f64 / total as f64,
+            });
+        }
+        if self.saturated > 0 && self.samples > 0 {
+            a.push(LinkAlert::Saturated {
+                share: self.saturated as f64 / self.samples as f64,
+            });
+        }
+        a
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn alerts_say_what_is_wrong() {
+        let mut l = LinkStatus::default();
+        assert!(l.alerts().is_empty());
+        l.frames = 900;
+        l.garbled_lines = 100;
+        l.samples = 900;
+        l.saturated = 9;
+        l.recording_error = Some("No space left on device".into());
+        l.recorded_rows = 491;
+        l.rate_mismatch = Some((200.0, 400.0));
+        let words: Vec<String> = l.alerts().iter().map(|a| a.to_string()).collect();
+        assert_eq!(words.len(), 4, "{words:?}");
+        assert!(words[0].contains("RECORDING FAILED") && words[0].contains("491 rows on disk"));
+        assert!(words[1].contains("200 Hz") && words[1].contains("400 Hz"));
+        assert!(words[2].contains("LINK DEGRADED: 10.0 %"));
+        assert!(words[3].contains("SATURATED: 1.00 %"));
     }
 }

@@ -16,12 +16,12 @@ use std::time::{Duration, Instant};
 
 use super::{
     LinkState, LinkStatus, LiveConfig, LiveState, Navigator, Outbox, StateSource, is_recording,
-    refresh_from,
+    rate_from_timestamps, refresh_from,
 };
 use crate::imu::protocol::Decoder;
-use crate::imu::recorder::{SessionRecorder, utc_stamps};
+use crate::imu::recorder::{ReservedRecording, SessionRecorder, utc_stamps};
 use crate::imu::recording::{RecordingHeader, round_like_file};
-use crate::nav::NavConfig;
+use crate::nav::{ImuSample, NavConfig};
 
 /// Something that gives bytes: the serial port, or anything else in tests.
 pub trait ByteSource: Send {
@@ -77,6 +77,30 @@ pub struct SessionSetup {
     pub record_dir: Option<PathBuf>,
 }
 
+/// Samples whose timestamps tell the stream's rate before navigation starts.
+const RATE_PROBE: usize = 64;
+
+/// One sample into the recording (if there is one and it has not failed).
+fn record(recorder: &mut Option<SessionRecorder>, link: &mut LinkStatus, s: &ImuSample) {
+    if link.recording_error.is_some() {
+        return;
+    }
+    if let Some(r) = recorder.as_mut()
+        && let Err(e) = r.write(s)
+    {
+        recording_failed(link, &e);
+    }
+}
+
+/// The recording failed: said once in the log, shown until the end; the rows already
+/// on disk stay counted.
+fn recording_failed(link: &mut LinkStatus, e: &std::io::Error) {
+    if link.recording_error.is_none() {
+        tracing::error!("the recording failed: {e}");
+        link.recording_error = Some(e.to_string());
+    }
+}
+
 fn is_timeout(e: &std::io::Error) -> bool {
     use std::io::ErrorKind::*;
     matches!(e.kind(), TimedOut | WouldBlock | Interrupted)
@@ -104,19 +128,20 @@ impl LiveSession {
         header.has_mag = imp.has_mag(&settings);
         header.has_temp = imp.has_temp(&settings);
         let mut decoder: Box<dyn Decoder> = imp.decoder(&settings);
+        // What a sample is rounded like (the header's columns; the rate comes later).
+        let round_as = header.clone();
         let (stamp, iso) = utc_stamps(std::time::SystemTime::now());
         header.extra.push(("started".into(), iso));
         header.extra.push(("axes".into(), live.axes.0.join(",")));
-        let mut recorder = match &record_dir {
-            Some(d) => Some(SessionRecorder::create(
-                d,
-                &format!("pdr-{stamp}.csv"),
-                header.clone(),
-            )?),
+        // The file is taken now; its header (with the rate the stream shows) is written
+        // when the first samples have come.
+        let mut reserved = match &record_dir {
+            Some(d) => Some(ReservedRecording::create(d, &format!("pdr-{stamp}.csv"))?),
             None => None,
         };
+        let mut recorder: Option<SessionRecorder> = None;
         let link = LinkStatus {
-            recording: recorder.as_ref().map(|r| r.path().to_path_buf()),
+            recording: reserved.as_ref().map(|r| r.path().to_path_buf()),
             ..LinkStatus::new(LinkState::Connecting, "serial", &live.port, live.protocol)
         };
         let shared = Arc::new(Mutex::new(LiveState::new(link.clone())));
@@ -126,7 +151,37 @@ impl LiveSession {
             .name("pdr-link".into())
             .spawn(move || {
                 let mut link = link;
-                let mut out = Outbox::new(sh, Navigator::new(nav, live.rate_hz));
+                let mut out = Outbox::new(sh);
+                // The first samples, until their timestamps have told the rate.
+                let mut probe: Vec<ImuSample> = Vec::with_capacity(RATE_PROBE);
+                let mut start = |probe: &mut Vec<ImuSample>,
+                                 out: &mut Outbox,
+                                 link: &mut LinkStatus,
+                                 recorder: &mut Option<SessionRecorder>| {
+                    let rate = match rate_from_timestamps(probe) {
+                        Some(m) if (m - live.rate_hz).abs() > 0.1 * live.rate_hz => {
+                            tracing::warn!(
+                                "the stream runs at {m:.1} Hz, not live.rate_hz = {} Hz: navigating at {m:.1} Hz",
+                                live.rate_hz
+                            );
+                            link.rate_mismatch = Some((m, live.rate_hz));
+                            m
+                        }
+                        _ => live.rate_hz,
+                    };
+                    header.rate_hz = rate;
+                    if let Some(r) = reserved.take() {
+                        match r.start(header.clone()) {
+                            Ok(r) => *recorder = Some(r),
+                            Err(e) => recording_failed(link, &e),
+                        }
+                    }
+                    out.start(Navigator::new(nav.clone(), rate));
+                    for s in probe.drain(..) {
+                        record(recorder, link, &s);
+                        out.push(&s);
+                    }
+                };
                 let mut decoded = Vec::new();
                 let mut buf = vec![0u8; 4096];
                 let mut backoff = live.reconnect_min_s;
@@ -201,19 +256,16 @@ impl LiveSession {
                                     s.mag_ut = s.mag_ut.map(|m| axes * m);
                                     // Navigate on exactly what the recording holds, so
                                     // replaying it reproduces this track.
-                                    let s = round_like_file(&s, &header);
-                                    if let Some(r) = recorder.as_mut() {
-                                        match r.write(&s) {
-                                            Ok(()) => link.recorded_rows = r.rows(),
-                                            Err(e) => {
-                                                if link.recording_error.is_none() {
-                                                    tracing::error!("the recording failed: {e}");
-                                                }
-                                                link.recording_error = Some(e.to_string());
-                                            }
+                                    let s = round_like_file(&s, &round_as);
+                                    if out.navigating() {
+                                        record(&mut recorder, &mut link, &s);
+                                        out.push(&s);
+                                    } else {
+                                        probe.push(s);
+                                        if probe.len() >= RATE_PROBE {
+                                            start(&mut probe, &mut out, &mut link, &mut recorder);
                                         }
                                     }
-                                    out.push(&s);
                                     link.samples += 1;
                                     if saturated {
                                         link.saturated += 1;
@@ -248,19 +300,36 @@ impl LiveSession {
                             link.state = LinkState::NoData;
                         }
                         out.update_rate(&mut link);
-                        if let Some(r) = recorder.as_mut()
-                            && let Err(e) = r.maybe_flush(Instant::now())
-                        {
-                            link.recording_error = Some(e.to_string());
+                        if let Some(r) = recorder.as_mut() {
+                            match r.maybe_flush(Instant::now()) {
+                                Ok(()) => link.recorded_rows = r.durable_rows(),
+                                Err(e) => recording_failed(&mut link, &e),
+                            }
                         }
+                        let c = decoder.counters();
+                        link.frames = c.frames;
                         out.maybe_publish(&link);
                     }
                     out.publish(&link);
                 }
-                if let Some(r) = recorder.as_mut()
-                    && let Err(e) = r.flush()
-                {
-                    link.recording_error = Some(e.to_string());
+                // Too few samples to tell the rate: the configured one.
+                if !out.navigating() && !probe.is_empty() {
+                    start(&mut probe, &mut out, &mut link, &mut recorder);
+                }
+                if let Some(r) = recorder.as_mut() {
+                    match r.flush() {
+                        Ok(()) => link.recorded_rows = r.durable_rows(),
+                        Err(e) => recording_failed(&mut link, &e),
+                    }
+                }
+                drop(recorder);
+                // No sample ever came: no empty recording left behind.
+                if let Some(r) = reserved.take() {
+                    let p = r.path().to_path_buf();
+                    drop(r);
+                    if std::fs::remove_file(&p).is_ok() {
+                        link.recording = None;
+                    }
                 }
                 out.finish();
                 link.state = LinkState::Stopped;

@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 pub use crate::imu::protocol::Protocol;
 use crate::nav::{Footfall, ImuSample, NavSnapshot};
 pub use config::LiveConfig;
-pub use link::{LinkState, LinkStatus};
+pub use link::{DEGRADED_SHARE, LinkAlert, LinkState, LinkStatus};
 pub use live::{ByteSource, LiveSession, Opener, SessionSetup, serial_opener};
 pub use navigator::Navigator;
 pub use replay::ReplaySession;
@@ -90,32 +90,46 @@ pub(crate) fn is_recording(shared: &Mutex<LiveState>) -> bool {
 }
 
 /// What a session thread hands to the screen: the pipeline's footfalls and gaps since
-/// the last publication, the measured rate, and the latest state every 50 ms.
+/// the last publication, the measured rate, and the latest state every 50 ms. Its
+/// navigator starts when the sample rate is known (see [`Outbox::start`]).
 pub(crate) struct Outbox {
     shared: Arc<Mutex<LiveState>>,
-    nav: Navigator,
+    nav: Option<Navigator>,
     last_publish: Instant,
     rate_window: (Instant, u64),
 }
 
 impl Outbox {
-    pub(crate) fn new(shared: Arc<Mutex<LiveState>>, nav: Navigator) -> Self {
+    pub(crate) fn new(shared: Arc<Mutex<LiveState>>) -> Self {
         Self {
             shared,
-            nav,
+            nav: None,
             last_publish: Instant::now(),
             rate_window: (Instant::now(), 0),
         }
     }
 
+    /// Navigation starts (the rate it runs at is known).
+    pub(crate) fn start(&mut self, nav: Navigator) {
+        self.nav = Some(nav);
+    }
+
+    pub(crate) fn navigating(&self) -> bool {
+        self.nav.is_some()
+    }
+
     /// One sample through the navigation loop.
     pub(crate) fn push(&mut self, s: &ImuSample) {
-        self.nav.push(s);
+        if let Some(n) = self.nav.as_mut() {
+            n.push(s);
+        }
     }
 
     /// The end of the input: the last footfalls.
     pub(crate) fn finish(&mut self) {
-        self.nav.finish();
+        if let Some(n) = self.nav.as_mut() {
+            n.finish();
+        }
     }
 
     /// The sample rate over the last second, once a second.
@@ -138,12 +152,30 @@ impl Outbox {
             Ok(g) => g,
             Err(p) => p.into_inner(),
         };
-        g.snapshot = self.nav.pipeline().snapshot();
+        if let Some(n) = self.nav.as_mut() {
+            g.snapshot = n.pipeline().snapshot();
+            g.footfalls.append(&mut n.take_footfalls());
+            g.gaps = n.gaps;
+        }
         g.link = link.clone();
-        g.footfalls.append(&mut self.nav.take_footfalls());
-        g.gaps = self.nav.gaps;
         self.last_publish = Instant::now();
     }
+}
+
+/// The sample rate the timestamps of a stream's first samples say (the median
+/// interval), if they say one.
+pub(crate) fn rate_from_timestamps(samples: &[ImuSample]) -> Option<f64> {
+    let mut dt: Vec<f64> = samples
+        .windows(2)
+        .map(|w| w[1].t_s - w[0].t_s)
+        .filter(|d| d.is_finite() && *d > 0.0)
+        .collect();
+    if dt.len() < samples.len() / 2 || dt.is_empty() {
+        return None;
+    }
+    dt.sort_by(f64::total_cmp);
+    let r = 1.0 / dt[dt.len() / 2];
+    r.is_finite().then_some(r)
 }
 
 #[cfg(test)]

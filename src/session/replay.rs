@@ -38,7 +38,8 @@ impl ReplaySession {
             .name("pdr-replay".into())
             .spawn(move || {
                 let mut link = link;
-                let mut out = Outbox::new(sh, Navigator::new(nav, rate_hz));
+                let mut out = Outbox::new(sh);
+                out.start(Navigator::new(nav, rate_hz));
                 let t0 = samples.first().map_or(0.0, |s| s.t_s);
                 // Wall-clock time corresponding to t0 (moved on while paused).
                 let mut epoch = Instant::now();

@@ -104,7 +104,7 @@ fn sibling(recording: &Path, what: &str) -> PathBuf {
 
 /// Reads a marks file (`t_s,label`, a header line allowed); a missing file is no marks.
 pub fn load_marks(path: &Path) -> Result<Vec<Mark>, WalkError> {
-    let text = match std::fs::read_to_string(path) {
+    let text = match crate::files::read_settings(path) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
         Err(e) => {

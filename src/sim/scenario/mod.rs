@@ -156,7 +156,7 @@ impl SimWalk {
 
 impl Scenario {
     pub fn load(path: &FsPath) -> Result<Self, ScenarioError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+        let text = crate::files::read_settings(path).map_err(|source| ScenarioError::Io {
             what: "scenario",
             path: path.to_path_buf(),
             source,

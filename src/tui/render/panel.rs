@@ -184,6 +184,13 @@ pub(super) fn draw_panel(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
         ),
         level_style(app, if errs > 0 { Level::Warn } else { Level::Ok }),
     )]));
+    // What must be seen: before the extras that a short screen cuts.
+    for a in l.alerts() {
+        lines.push(Line::from(Span::styled(
+            a.to_string(),
+            level_style(app, Level::Alarm),
+        )));
+    }
     if l.source == "serial" {
         lines.push(Line::from(vec![Span::styled(
             format!(
@@ -214,12 +221,6 @@ pub(super) fn draw_panel(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
             "REC {} ({} rows)",
             short_name(&p.display().to_string()),
             l.recorded_rows
-        )));
-    }
-    if let Some(e) = &l.recording_error {
-        lines.push(Line::from(Span::styled(
-            format!("RECORDING FAILED: {e}"),
-            level_style(app, Level::Alarm),
         )));
     }
     let block = Block::default().borders(Borders::ALL).title(" pdr ");

@@ -1,0 +1,125 @@
+//! Signals: SIGINT, SIGTERM and SIGHUP set [`STOP`]; every loop that runs for long
+//! checks it and ends cleanly (a recording flushed, the terminal restored, an export
+//! never left half-written). The process then exits 128 + the signal (130, 143, 129).
+//!
+//! A headless `pdr live` (under `nohup`, a service manager, or a terminal that closed)
+//! ignores SIGHUP and keeps recording. A command that does not stop by itself within
+//! [`GRACE`] of the signal is ended by a watchdog, after removing its temporary files
+//! and restoring the terminal; a second signal ends it at once the same way.
+
+use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
+use std::time::Duration;
+
+use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+
+/// Set by a signal: stop what you are doing.
+pub(crate) static STOP: AtomicBool = AtomicBool::new(false);
+/// The signal that set [`STOP`] (0: none).
+static SIGNAL: AtomicI32 = AtomicI32::new(0);
+/// A headless live session keeps running on SIGHUP.
+static KEEP_ON_HUP: AtomicBool = AtomicBool::new(false);
+/// The command checks [`STOP`] itself (a live session, a paced replay, the feeder, the
+/// screen): it gets [`GRACE`] to flush and close. Batch commands get [`BATCH_GRACE`]:
+/// their outputs are written whole or not at all, so ending them loses nothing.
+static GRACEFUL: AtomicBool = AtomicBool::new(false);
+/// The screen is open (the watchdog restores the terminal).
+pub(crate) static SCREEN_OPEN: AtomicBool = AtomicBool::new(false);
+
+/// How long a command that stops by itself has to do so after a signal.
+pub(crate) const GRACE: Duration = Duration::from_millis(1500);
+/// How long a batch command runs on after a signal.
+pub(crate) const BATCH_GRACE: Duration = Duration::from_millis(300);
+
+/// This command watches [`STOP`] and stops by itself (see [`GRACEFUL`]).
+pub(crate) fn stops_by_itself() {
+    GRACEFUL.store(true, Ordering::Relaxed);
+}
+
+/// Installs the handler thread.
+pub(crate) fn install() {
+    let mut signals = match signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP]) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("pdr: cannot install the signal handler: {e}");
+            return;
+        }
+    };
+    let spawned = std::thread::Builder::new()
+        .name("pdr-signals".into())
+        .spawn(move || {
+            for sig in signals.forever() {
+                if sig == SIGHUP && KEEP_ON_HUP.load(Ordering::Relaxed) {
+                    tracing::warn!("hangup: the terminal is gone; recording on, headless");
+                    continue;
+                }
+                tracing::info!("signal {sig}: stopping");
+                if STOP.swap(true, Ordering::SeqCst) {
+                    // The second signal: now.
+                    end_now(sig);
+                }
+                SIGNAL.store(sig, Ordering::SeqCst);
+                std::thread::spawn(move || {
+                    let grace = if GRACEFUL.load(Ordering::Relaxed) {
+                        GRACE
+                    } else {
+                        BATCH_GRACE
+                    };
+                    std::thread::sleep(grace);
+                    tracing::info!("still running {grace:?} after signal {sig}: ending now");
+                    end_now(sig);
+                });
+            }
+        });
+    if let Err(e) = spawned {
+        eprintln!("pdr: cannot start the signal handler: {e}");
+    }
+}
+
+fn end_now(sig: i32) -> ! {
+    if SCREEN_OPEN.load(Ordering::SeqCst) {
+        let _ = ratatui::try_restore();
+    }
+    pdr::files::remove_temporaries();
+    std::process::exit(128 + sig)
+}
+
+/// From now on SIGHUP does not stop the process (a headless live session).
+pub(crate) fn keep_running_on_hangup() {
+    KEEP_ON_HUP.store(true, Ordering::Relaxed);
+}
+
+/// The exit status a signal asks for, if one came.
+pub(crate) fn exit_code() -> Option<u8> {
+    match SIGNAL.load(Ordering::SeqCst) {
+        0 => None,
+        s => u8::try_from(128 + s).ok(),
+    }
+}
+
+/// Whether a signal asked to stop.
+pub(crate) fn stopping() -> bool {
+    STOP.load(Ordering::Relaxed)
+}
+
+/// Sleeps until `due_s` seconds after `start` (in short naps, so a signal is seen within
+/// 50 ms); an error if a signal asked to stop.
+pub(crate) fn wait_until(start: std::time::Instant, due_s: f64) -> anyhow::Result<()> {
+    loop {
+        if stopping() {
+            anyhow::bail!("stopped by a signal");
+        }
+        let left = due_s - start.elapsed().as_secs_f64();
+        if left.is_nan() || left <= 0.0 {
+            return Ok(());
+        }
+        std::thread::sleep(Duration::from_secs_f64(left.min(0.05)));
+    }
+}
+
+/// An error if a signal asked to stop (for loops that do not sleep).
+pub(crate) fn check() -> anyhow::Result<()> {
+    if stopping() {
+        anyhow::bail!("stopped by a signal");
+    }
+    Ok(())
+}
