@@ -69,40 +69,21 @@ fn missing_recording_file() {
     assert!(err.contains("walk.csv"), "{err}");
 }
 
-/// A recording that reads but cannot be navigated is scored as failed, with the reason
-/// naming the file; the command still succeeds (only an unreadable manifest or file is
-/// a failed command), so the other recordings of a manifest are scored.
+/// An accelerometer unit that cannot be right (gravity written in g while the manifest
+/// says m/s^2) is refused when the recording is read, naming the file and the unit.
 #[test]
 fn wrong_unit_is_reported() {
     let d = tmp("unit");
-    // Gravity written in g while the manifest says m/s^2.
     let rows = rest_rows("1.0");
     write_walk(&d, &rows);
     let m = d.join("manifest.toml");
-    let out = Command::new(env!("CARGO_BIN_EXE_pdr"))
-        .args(["eval", m.to_str().unwrap(), "--json"])
-        .output()
-        .expect("run pdr");
-    assert!(out.status.success());
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
-    let e = v["recordings"][0]["error"]
-        .as_str()
-        .expect("an error entry");
-    assert!(e.contains("walk.csv") && e.contains("unit"), "{e}");
-    assert_eq!(v["summary"]["failed"], 1);
-    assert_eq!(v["summary"]["scored"], 0);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("walk.csv") && err.contains("unit"), "{err}");
-    // The table says so too.
-    let out = Command::new(env!("CARGO_BIN_EXE_pdr"))
-        .args(["eval", m.to_str().unwrap()])
-        .output()
-        .expect("run pdr");
-    assert!(out.status.success());
-    let table = String::from_utf8_lossy(&out.stdout);
+    let (ok, err) = pdr(&["eval", m.to_str().unwrap()]);
+    assert!(!ok, "{err}");
     assert!(
-        table.contains("FAILED") && table.contains("1 failed"),
-        "{table}"
+        err.contains("walk.csv")
+            && err.contains("0.10 g")
+            && err.contains("unit g rather than m/s^2"),
+        "{err}"
     );
 }
 

@@ -435,14 +435,19 @@ fn every_protocol_carries_the_demo_walk_from_feed_to_live() {
     };
     let replay_steps = steps(&text, "done: ");
     assert!(replay_steps > 50, "{text}");
-    let dir = tmp("every-protocol");
-    // The demo walk's nIMU is the paper's +-1200 deg/s, +-10 g unit.
-    let cfg = dir.join("pdr.toml");
-    std::fs::write(
-        &cfg,
-        "[live.memsense]\ngyro_deg_s_per_count = 0.03662109375\naccel_g_per_count = 0.00030517578125\n",
-    )
-    .unwrap();
+    // The distance in a summary line: the number before " m".
+    let distance = |text: &str, prefix: &str| -> f64 {
+        let line = text.lines().find(|l| l.starts_with(prefix)).unwrap_or("");
+        line.split(", ")
+            .find_map(|p| {
+                let p = p.strip_suffix(" walked").unwrap_or(p);
+                p.strip_suffix(" m").and_then(|n| n.trim().parse().ok())
+            })
+            .unwrap_or_else(|| panic!("no distance in {line:?}"))
+    };
+    let replay_m = distance(&text, "done: ");
+    // Default config throughout: the default [live.memsense] scales are the demo walk's
+    // nIMU (the seed paper's +-1200 deg/s, +-10 g unit).
     for protocol in ["memsense", "csv", "mip", "xsens"] {
         let (mut feed_master, feed_slave) = TTYPort::pair().unwrap();
         let (mut live_master, live_slave) = TTYPort::pair().unwrap();
@@ -450,8 +455,7 @@ fn every_protocol_carries_the_demo_walk_from_feed_to_live() {
         let (feed_port, live_port) = (feed_slave.name().unwrap(), live_slave.name().unwrap());
         let live = std::process::Command::new(env!("CARGO_BIN_EXE_pdr"))
             .args(["live", "--no-tui", "--no-record", "--duration", "11"])
-            .args(["--port", &live_port, "--protocol", protocol, "--config"])
-            .arg(&cfg)
+            .args(["--port", &live_port, "--protocol", protocol])
             .stdout(std::process::Stdio::piped())
             .stderr(std::process::Stdio::piped())
             .spawn()
@@ -467,8 +471,6 @@ fn every_protocol_carries_the_demo_walk_from_feed_to_live() {
                 "--speed",
                 "25",
             ])
-            .arg("--config")
-            .arg(&cfg)
             .arg(&demo)
             .stdout(std::process::Stdio::null())
             .spawn()
@@ -502,7 +504,11 @@ fn every_protocol_carries_the_demo_walk_from_feed_to_live() {
             "{protocol}: {text}\n{}",
             String::from_utf8_lossy(&out.stderr)
         );
+        let live_m = distance(&text, "stopped: ");
+        assert!(
+            (live_m - replay_m).abs() <= 0.01 * replay_m,
+            "{protocol}: {live_m} m live, {replay_m} m replayed"
+        );
         drop((feed_slave, live_slave));
     }
-    std::fs::remove_dir_all(&dir).unwrap();
 }

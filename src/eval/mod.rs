@@ -143,15 +143,35 @@ pub fn load_waypoints(path: &Path) -> Result<Vec<(f64, Vector2<f64>)>, EvalError
             continue;
         }
         let f: Vec<&str> = line.split(',').map(str::trim).collect();
-        let nums: Option<Vec<f64>> = f.iter().map(|x| x.parse::<f64>().ok()).collect();
+        let nums: Option<Vec<f64>> = f
+            .iter()
+            .map(|x| x.parse::<f64>().ok().filter(|v| v.is_finite()))
+            .collect();
         match nums {
-            Some(n) if n.len() >= 3 => out.push((n[0], Vector2::new(n[1], n[2]))),
+            Some(n) if n.len() >= 3 => {
+                if let Some(&(prev, _)) = out.last()
+                    && n[0] < prev
+                {
+                    return Err(EvalError::Waypoints {
+                        path: path.to_path_buf(),
+                        line: i + 1,
+                        message: format!(
+                            "time {} s comes before the waypoint above ({prev} s)",
+                            n[0]
+                        ),
+                    });
+                }
+                out.push((n[0], Vector2::new(n[1], n[2])))
+            }
             _ if i == 0 => continue, // header
             _ => {
                 return Err(EvalError::Waypoints {
                     path: path.to_path_buf(),
                     line: i + 1,
-                    message: format!("expected time_s,x_m,y_m numbers, got {line:?}"),
+                    message: format!(
+                        "expected time_s,x_m,y_m finite numbers, got {}",
+                        crate::files::quote(line)
+                    ),
                 });
             }
         }

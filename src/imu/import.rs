@@ -33,6 +33,134 @@ pub struct ImportStats {
     pub truncated: usize,
     /// Empty lines skipped.
     pub blank: usize,
+    /// Rows whose time repeats the row before (kept: host clocks batch rows).
+    pub frozen: usize,
+    /// Rows whose time goes back: dropped.
+    pub backwards: usize,
+    /// Steps forward of more than 10 sample intervals (the pipeline bridges them).
+    pub jumps: usize,
+}
+
+/// A time step longer than this is a broken clock, not a gap: the file is refused.
+pub const MAX_JUMP_S: f64 = 3600.0;
+/// More than this share of backward rows: the timestamps are refused.
+pub const MAX_BACKWARDS_SHARE: f64 = 0.05;
+/// More than this share of frozen rows: the clock is refused as stopped.
+pub const MAX_FROZEN_SHARE: f64 = 0.5;
+/// A rate that disagrees with the timestamps by more than this share is an error.
+pub const RATE_TOLERANCE: f64 = 0.10;
+
+/// Checks a recording's timeline as its rows arrive. A row whose time repeats the one
+/// before (host-stamped clocks batch rows) is kept and counted; a row whose time goes
+/// back is dropped and counted; a step of more than 10 intervals is counted (the
+/// pipeline bridges it as a gap); a step past [`MAX_JUMP_S`] or a time that is not
+/// finite is an error naming the line. At the end, too many backward or frozen rows,
+/// or a stated rate the timestamps disagree with (their mean interval, gaps left out),
+/// is an error naming both.
+#[derive(Debug, Default)]
+pub struct Timeline {
+    last: Option<f64>,
+    /// Sum and count of the intervals that are not jumps.
+    sum_dt: f64,
+    n_dt: u64,
+    first_bad_line: Option<usize>,
+}
+
+impl Timeline {
+    /// Whether to keep a row at time `t` (relative to the first).
+    pub fn accept(
+        &mut self,
+        t: f64,
+        line: usize,
+        rate_hz: f64,
+        stats: &mut ImportStats,
+        path: &Path,
+    ) -> Result<bool, ImportError> {
+        if !t.is_finite() {
+            return Err(ImportError::Row {
+                path: path.to_path_buf(),
+                line,
+                message: format!("the time is {t}, not a finite number"),
+            });
+        }
+        let Some(last) = self.last else {
+            self.last = Some(t);
+            return Ok(true);
+        };
+        let dt = t - last;
+        if dt < 0.0 {
+            stats.backwards += 1;
+            self.first_bad_line.get_or_insert(line);
+            return Ok(false);
+        }
+        if dt == 0.0 {
+            stats.frozen += 1;
+        }
+        if dt > MAX_JUMP_S {
+            return Err(ImportError::Row {
+                path: path.to_path_buf(),
+                line,
+                message: format!(
+                    "the time jumps {} s ahead (from {last} s to {} s): the clock is broken",
+                    crate::nav::validate::num(dt),
+                    crate::nav::validate::num(t)
+                ),
+            });
+        }
+        if dt > 10.0 / rate_hz {
+            stats.jumps += 1;
+        } else {
+            self.sum_dt += dt;
+            self.n_dt += 1;
+        }
+        self.last = Some(t);
+        Ok(true)
+    }
+
+    /// The whole file read: too many backward or frozen rows, or a rate the timestamps
+    /// disagree with, is an error.
+    pub fn finish(
+        self,
+        rate_hz: f64,
+        stats: &ImportStats,
+        path: &Path,
+        rate_from: &str,
+    ) -> Result<(), ImportError> {
+        let all = (stats.rows + stats.backwards) as f64;
+        if stats.backwards > 0 && stats.backwards as f64 > MAX_BACKWARDS_SHARE * all {
+            return Err(ImportError::File {
+                path: path.to_path_buf(),
+                message: format!(
+                    "the timestamps go back in {} of {} rows (the first at line {}): the clock is broken",
+                    stats.backwards,
+                    all,
+                    self.first_bad_line.unwrap_or(0)
+                ),
+            });
+        }
+        if stats.frozen as f64 > MAX_FROZEN_SHARE * all {
+            return Err(ImportError::File {
+                path: path.to_path_buf(),
+                message: format!(
+                    "the time repeats in {} of {} rows: the clock is stopped",
+                    stats.frozen, all
+                ),
+            });
+        }
+        if self.n_dt >= 10 && self.sum_dt > 0.0 {
+            let measured = self.n_dt as f64 / self.sum_dt;
+            if (measured - rate_hz).abs() > RATE_TOLERANCE * rate_hz {
+                return Err(ImportError::File {
+                    path: path.to_path_buf(),
+                    message: format!(
+                        "the timestamps say {measured:.1} Hz but {rate_from} says {rate_hz} Hz (more than {:.0} % apart): correct the rate, or the time column's unit",
+                        100.0 * RATE_TOLERANCE
+                    ),
+                });
+            }
+        }
+        Ok(())
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -87,6 +215,15 @@ pub fn parse_recording(
         path: path.to_path_buf(),
         message,
     })?;
+    if !(crate::nav::validate::RATE_RANGE_HZ.contains(&spec.rate_hz)) {
+        return Err(ImportError::File {
+            path: path.to_path_buf(),
+            message: format!(
+                "rate_hz {} is outside 1..10000 Hz",
+                crate::nav::validate::num(spec.rate_hz)
+            ),
+        });
+    }
     let need = spec.max_column() + 1;
     let min_fields = spec.min_fields.unwrap_or(need).max(need);
     let gyro_scale = match spec.gyro.unit {
@@ -109,6 +246,7 @@ pub fn parse_recording(
     let mut samples = Vec::with_capacity(n_lines.saturating_sub(spec.skip_lines));
     let mut fields = Vec::with_capacity(min_fields + 4);
     let mut t_first: Option<f64> = None;
+    let mut timeline = Timeline::default();
     for (i, raw) in lines.iter().enumerate().skip(spec.skip_lines) {
         let line_no = i + 1;
         let line = raw.trim_end_matches('\r');
@@ -122,17 +260,27 @@ pub fn parse_recording(
             continue;
         }
         let last_line = i + 1 == n_lines && ends_without_newline;
-        let num = |c: usize, what: &str| -> Result<f64, ImportError> {
+        // `nan_ok`: a magnetometer column may say "no reading" with NaN.
+        let read = |c: usize, what: &str, nan_ok: bool| -> Result<f64, ImportError> {
             let f = fields[c];
             match f.parse::<f64>() {
-                Ok(v) => Ok(v),
+                Ok(v) if v.is_finite() || (nan_ok && v.is_nan()) => Ok(v),
+                Ok(v) => Err(ImportError::Row {
+                    path: path.to_path_buf(),
+                    line: line_no,
+                    message: format!("column {c} ({what}) is {v}, not a finite number"),
+                }),
                 Err(_) => Err(ImportError::Row {
                     path: path.to_path_buf(),
                     line: line_no,
-                    message: format!("column {c} ({what}) is not a number: {f:?}"),
+                    message: format!(
+                        "column {c} ({what}) is not a number: {}",
+                        crate::files::quote(f)
+                    ),
                 }),
             }
         };
+        let num = |c: usize, what: &str| read(c, what, false);
         let parsed = (|| -> Result<ImuSample, ImportError> {
             let g = Vector3::new(
                 num(spec.gyro.columns[0], "gyro x")?,
@@ -151,9 +299,9 @@ pub fn parse_recording(
             let mag_ut = match (&spec.mag, mag_scale) {
                 (Some(m), Some(k)) => Some(
                     Vector3::new(
-                        num(m.columns[0], "mag x")?,
-                        num(m.columns[1], "mag y")?,
-                        num(m.columns[2], "mag z")?,
+                        read(m.columns[0], "mag x", true)?,
+                        read(m.columns[1], "mag y", true)?,
+                        read(m.columns[2], "mag z", true)?,
                     ) * k,
                 ),
                 _ => None,
@@ -175,6 +323,9 @@ pub fn parse_recording(
                 if spec.time.is_some() {
                     let t0 = *t_first.get_or_insert(s.t_s);
                     s.t_s -= t0;
+                    if !timeline.accept(s.t_s, line_no, spec.rate_hz, &mut stats, path)? {
+                        continue;
+                    }
                 }
                 samples.push(s);
                 stats.rows += 1;
@@ -193,10 +344,47 @@ pub fn parse_recording(
             ),
         });
     }
+    if spec.time.is_some() {
+        timeline.finish(spec.rate_hz, &stats, path, "rate_hz")?;
+    }
+    check_accel_unit(&samples, spec, path)?;
     Ok(Recording {
         path: path.to_path_buf(),
         samples,
         stats,
+    })
+}
+
+/// A boot-mounted accelerometer reads about 1 g at its median (the foot rests most of
+/// the time): far from that, the declared unit is wrong (m/s^2 read as g, or g as m/s^2).
+fn check_accel_unit(
+    samples: &[ImuSample],
+    spec: &RecordingSpec,
+    path: &Path,
+) -> Result<(), ImportError> {
+    if samples.len() < 100 {
+        return Ok(());
+    }
+    let step = (samples.len() / 10_000).max(1);
+    let mut m: Vec<f64> = samples
+        .iter()
+        .step_by(step)
+        .map(|s| s.accel_mps2.norm())
+        .collect();
+    let mid = m.len() / 2;
+    let (_, med, _) = m.select_nth_unstable_by(mid, f64::total_cmp);
+    let g = *med / STANDARD_GRAVITY;
+    if (0.3..=3.0).contains(&g) {
+        return Ok(());
+    }
+    let hint = match spec.accel.unit {
+        AccelUnit::G if g > 3.0 => "; is the unit m/s^2 rather than g?",
+        AccelUnit::MPerS2 if g < 0.3 => "; is the unit g rather than m/s^2?",
+        _ => "",
+    };
+    Err(ImportError::File {
+        path: path.to_path_buf(),
+        message: format!("the accelerometer reads {g:.2} g at its median, not about 1 g{hint}"),
     })
 }
 

@@ -4,6 +4,9 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
+/// The highest column index a manifest may name.
+pub const MAX_COLUMN: usize = 1023;
+
 /// A manifest's error: it names the file, and the recording or key.
 pub type ManifestError = crate::error::FileError;
 
@@ -201,10 +204,15 @@ impl Manifest {
             if !seen.insert(r.name.clone()) {
                 return Err(invalid("the name is used twice".into()));
             }
-            if !(r.rate_hz.is_finite() && r.rate_hz > 0.0) {
+            if !crate::nav::validate::RATE_RANGE_HZ.contains(&r.rate_hz) {
                 return Err(invalid(format!(
-                    "rate_hz must be positive, got {}",
-                    r.rate_hz
+                    "rate_hz must be within 1..10000 Hz, got {}",
+                    crate::nav::validate::num(r.rate_hz)
+                )));
+            }
+            if r.max_column() > MAX_COLUMN || r.min_fields.is_some_and(|m| m > MAX_COLUMN + 1) {
+                return Err(invalid(format!(
+                    "a column index (or min_fields) is over {MAX_COLUMN}: no recording is that wide"
                 )));
             }
             r.delimiter().map_err(invalid)?;

@@ -311,13 +311,20 @@ pub fn parse_pdr_recording(
             let (k, v) = (k.trim(), v.trim());
             match k {
                 "rate_hz" => {
-                    rate = Some(v.parse::<f64>().ok().filter(|r| *r > 0.0).ok_or_else(|| {
-                        ImportError::Row {
-                            path: path.to_path_buf(),
-                            line: i + 1,
-                            message: format!("rate_hz {v:?} is not a positive number"),
-                        }
-                    })?)
+                    let range = crate::nav::validate::RATE_RANGE_HZ;
+                    rate = Some(
+                        v.parse::<f64>()
+                            .ok()
+                            .filter(|r| range.contains(r))
+                            .ok_or_else(|| ImportError::Row {
+                                path: path.to_path_buf(),
+                                line: i + 1,
+                                message: format!(
+                                    "rate_hz {} is not a rate within 1..10000 Hz",
+                                    crate::files::quote(v)
+                                ),
+                            })?,
+                    )
                 }
                 "sensor" => header.sensor = v.into(),
                 "source" => header.source = v.into(),

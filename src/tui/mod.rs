@@ -54,25 +54,28 @@ impl Default for TuiConfig {
 impl TuiConfig {
     pub fn validate(&self) -> Result<(), Invalid> {
         check_range("tui.fps", self.fps, FPS_RANGE)?;
-        for (k, w, a) in [
+        for (wk, w, ak, a) in [
             (
-                "heading_sigma",
+                "heading_sigma_warn_deg",
                 self.heading_sigma_warn_deg,
+                "heading_sigma_alarm_deg",
                 self.heading_sigma_alarm_deg,
             ),
             (
-                "position_sigma",
+                "position_sigma_warn_m",
                 self.position_sigma_warn_m,
+                "position_sigma_alarm_m",
                 self.position_sigma_alarm_m,
             ),
-            ("bias_age", self.bias_age_warn_s, self.bias_age_alarm_s),
+            (
+                "bias_age_warn_s",
+                self.bias_age_warn_s,
+                "bias_age_alarm_s",
+                self.bias_age_alarm_s,
+            ),
         ] {
-            if !(w.is_finite() && a.is_finite() && w > 0.0 && a >= w && a <= 1e9) {
-                return Err(Invalid::new(
-                    format!("tui.{k}_alarm"),
-                    format!("thresholds must be positive with warn <= alarm (got {w}, {a})"),
-                ));
-            }
+            check_range(wk, w, 1e-6..=1e9).map_err(|e| e.within("tui"))?;
+            check_range(ak, a, w..=1e9).map_err(|e| e.within("tui"))?;
         }
         Ok(())
     }

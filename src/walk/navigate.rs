@@ -61,13 +61,15 @@ impl Walk {
         let (Some(first), Some(last)) = (tr.first(), tr.last()) else {
             return Vector3::zeros();
         };
-        if t <= first.0 {
+        if t.is_nan() || t <= first.0 {
             return first.1;
         }
         if t >= last.0 {
             return last.1;
         }
-        let i = tr.partition_point(|(ti, _)| *ti <= t);
+        let i = tr
+            .partition_point(|(ti, _)| *ti <= t)
+            .clamp(1, tr.len() - 1);
         let (t0, p0) = tr[i - 1];
         let (t1, p1) = tr[i];
         let a = if t1 > t0 { (t - t0) / (t1 - t0) } else { 0.0 };

@@ -33,8 +33,9 @@ impl Default for MemsenseConfig {
     fn default() -> Self {
         Self {
             timer_s_per_count: 2.1701e-6,
-            gyro_deg_s_per_count: 1.3733e-2,
-            accel_g_per_count: 9.1553e-5,
+            // The seed paper's unit: +-1200 deg/s and +-10 g over the int16 range.
+            gyro_deg_s_per_count: 1200.0 / 32768.0,
+            accel_g_per_count: 10.0 / 32768.0,
             mag_gauss_per_count: 8.6975e-5,
             temp_c_per_count: 1.8165e-2,
             temp_offset_c: 25.0,
@@ -350,11 +351,15 @@ mod tests {
         let (out, c) = decode_all(&stream(300), &[38]);
         assert_eq!(out.len(), 300);
         assert_eq!(c.bad_checksums + c.dropped_packets + c.saturated, 0);
+        // Half a count on each axis.
+        let cfg = MemsenseConfig::default();
+        let gyro_tol = 0.5 * 3f64.sqrt() * cfg.gyro_deg_s_per_count.to_radians() * 1.001;
+        let accel_tol = 0.5 * 3f64.sqrt() * cfg.accel_g_per_count * STANDARD_GRAVITY * 1.001;
         for (k, d) in out.iter().enumerate() {
             let s = sample(k);
             assert!((d.sample.t_s - s.t_s).abs() < 3e-6, "{k}");
-            assert!((d.sample.gyro_rps - s.gyro_rps).norm() < 2e-4);
-            assert!((d.sample.accel_mps2 - s.accel_mps2).norm() < 1e-3);
+            assert!((d.sample.gyro_rps - s.gyro_rps).norm() < gyro_tol);
+            assert!((d.sample.accel_mps2 - s.accel_mps2).norm() < accel_tol);
             assert!((d.sample.temp_c.unwrap() - 26.0).abs() < 0.01);
         }
         // 300 packets at 5 ms span ten timer wraps: unwrapped.

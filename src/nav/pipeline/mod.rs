@@ -160,6 +160,14 @@ impl Pipeline {
     /// threshold are derived from it; each sample still uses its own time step).
     /// The config must have passed [`NavConfig::validate`].
     pub fn new(cfg: NavConfig, rate_hz: f64) -> Self {
+        // The readers refuse rates outside this range with a message; a library caller
+        // that passes one anyway gets the nearest rate, not an allocation failure.
+        let range = crate::nav::validate::RATE_RANGE_HZ;
+        let rate_hz = if rate_hz.is_nan() {
+            200.0
+        } else {
+            rate_hz.clamp(*range.start(), *range.end())
+        };
         let rate_hz = if rate_hz.is_finite() && rate_hz > 0.0 {
             rate_hz
         } else {

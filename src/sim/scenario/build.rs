@@ -9,26 +9,35 @@ pub(super) fn invalid(path: &FsPath, key: &str, message: impl Into<String>) -> S
     ScenarioError::invalid(path, crate::error::Invalid::new(key, message))
 }
 
+/// The largest number a scenario takes (metres, seconds, ...): a walk is not longer.
+pub(super) const MAX_NUMBER: f64 = 1e5;
+
 pub(super) fn positive(path: &FsPath, key: &str, v: f64) -> Result<f64, ScenarioError> {
-    if v.is_finite() && v > 0.0 {
+    if v.is_finite() && v > 0.0 && v <= MAX_NUMBER {
         Ok(v)
     } else {
         Err(invalid(
             path,
             key,
-            format!("must be a positive number, got {v}"),
+            format!(
+                "must be above 0 and at most {MAX_NUMBER}, got {}",
+                crate::nav::validate::num(v)
+            ),
         ))
     }
 }
 
 pub(super) fn nonneg(path: &FsPath, key: &str, v: f64) -> Result<f64, ScenarioError> {
-    if v.is_finite() && v >= 0.0 {
+    if v.is_finite() && (0.0..=MAX_NUMBER).contains(&v) {
         Ok(v)
     } else {
         Err(invalid(
             path,
             key,
-            format!("must be a number >= 0, got {v}"),
+            format!(
+                "must be within 0..{MAX_NUMBER}, got {}",
+                crate::nav::validate::num(v)
+            ),
         ))
     }
 }

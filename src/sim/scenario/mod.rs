@@ -15,6 +15,9 @@ use crate::nav::ImuSample;
 mod build;
 use build::*;
 
+/// The longest walk a scenario may describe, hours.
+pub const MAX_WALK_H: f64 = 48.0;
+
 /// A scenario file's error: it names the file, and the key.
 pub type ScenarioError = crate::error::FileError;
 
@@ -248,6 +251,20 @@ impl Scenario {
         let start_still_s = nonneg(file, "start_still_s", f.start_still_s.unwrap_or(5.0))?;
         let loop_still_s = nonneg(file, "loop_still_s", f.loop_still_s.unwrap_or(3.0))?;
         let path = build_path(file, &f.path, direction)?;
+        // The walk's length in time (standstills included) bounds the samples to make.
+        let hours =
+            (path.length_m() * loops as f64 / speed + start_still_s + loop_still_s * loops as f64)
+                / 3600.0;
+        if hours > MAX_WALK_H {
+            return Err(invalid(
+                file,
+                "loops",
+                format!(
+                    "the walk would last {hours:.0} h ({:.0} m x {loops} loops at {speed} m/s, and the standstills); at most {MAX_WALK_H} h",
+                    path.length_m()
+                ),
+            ));
+        }
         let sensor = build_sensor(file, f.sensor.as_ref())?;
         let name = f.name.unwrap_or_else(|| {
             file.file_stem()
