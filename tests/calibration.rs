@@ -384,3 +384,37 @@ profile = "nimu"
     eprintln!("characterised {good:.3} %, wrong {bad:.3} %");
     assert!(good < 0.5 * bad, "characterised {good} % vs wrong {bad} %");
 }
+
+#[test]
+fn allan_refuses_a_recording_that_moved_and_reports_outliers() {
+    let p = SensorProfile::nimu();
+    let mut s = static_record(&p, 0.1, 20.0, 4);
+    let clean = pdr::calib::characterise(&s, 20.0).unwrap();
+    assert_eq!(clean.outliers, 0);
+    // Two knocks: single samples far outside the noise, replaced and counted; the
+    // estimates hardly move.
+    s[1000].gyro_rps.x += 3.0;
+    s[4000].accel_mps2.z += 30.0;
+    let r = pdr::calib::characterise(&s, 20.0).unwrap();
+    assert_eq!(r.outliers, 2);
+    within(
+        r.gyro[0].arw_deg_per_sqrt_h,
+        clean.gyro[0].arw_deg_per_sqrt_h,
+        0.02,
+        "ARW with knocks",
+    );
+    assert!(pdr::calib::format_report(&r).contains("2 outlying samples"));
+    // Picked up and turned for three seconds at 200 s: refused, saying where.
+    for x in s.iter_mut().skip(4000).take(60) {
+        x.gyro_rps.z += 0.5;
+    }
+    let e = pdr::calib::characterise(&s, 20.0).unwrap_err();
+    assert!(e.contains("moved at 200"), "{e}");
+    // A slow tilt (under the outlier level) is caught by the one-second means.
+    let mut s = static_record(&p, 0.1, 20.0, 5);
+    for x in s.iter_mut().skip(6000) {
+        x.accel_mps2.x += 1.0;
+    }
+    let e = pdr::calib::characterise(&s, 20.0).unwrap_err();
+    assert!(e.contains("moved at"), "{e}");
+}
