@@ -38,14 +38,9 @@ fn walk() -> Vec<ImuSample> {
         .samples
 }
 
-/// The paper's unit: +-1200 deg/s and +-10 g in 16 bits (the spec's default scale
-/// factors are a +-450 deg/s model, which a brisk walk saturates).
+/// The paper's unit: +-1200 deg/s and +-10 g in 16 bits (the default scales).
 fn unit() -> MemsenseConfig {
-    MemsenseConfig {
-        gyro_deg_s_per_count: 1200.0 / 32768.0,
-        accel_g_per_count: 10.0 / 32768.0,
-        ..MemsenseConfig::default()
-    }
+    MemsenseConfig::default()
 }
 
 fn frames(samples: &[ImuSample]) -> Vec<[u8; memsense::PACKET_LEN]> {
@@ -511,4 +506,129 @@ fn every_protocol_carries_the_demo_walk_from_feed_to_live() {
         );
         drop((feed_slave, live_slave));
     }
+}
+
+/// `[live] rate_hz = 400` with a 200 Hz IMU: the session says so, navigates at the
+/// rate the timestamps show, and records that rate (so the recording replays the
+/// track); full-scale readings are SATURATED with their share.
+#[test]
+fn a_stream_at_another_rate_is_said_and_navigated_at_its_own() {
+    let mut samples = walk();
+    let n = samples.len();
+    for s in samples.iter_mut().skip(n / 2).take(20) {
+        s.gyro_rps.x = 100.0; // far past +-1200 deg/s
+    }
+    let bytes: Vec<u8> = frames(&samples).concat();
+    let (expect, _) = offline(&bytes);
+    let dir = tmp("rate");
+    let (mut master, port) = pty();
+    let live = LiveConfig {
+        port,
+        protocol: Protocol::Memsense,
+        rate_hz: 400.0,
+        ..LiveConfig::default()
+    };
+    let s = LiveSession::start(SessionSetup {
+        opener: serial_opener(&live),
+        live,
+        nav: NavConfig::default(),
+        record_dir: Some(dir.clone()),
+    })
+    .unwrap();
+    wait_for(&s, |st| st.link.state != LinkState::Connecting, 5.0);
+    write_chunked(&mut master, &bytes, &mut Xorshift64::new(9));
+    wait_for(&s, |st| st.link.samples as usize >= expect.len(), 30.0);
+    let st = s.stop();
+    let (measured, configured) = st.link.rate_mismatch.expect("a rate mismatch");
+    assert!(
+        (measured - 200.0).abs() < 2.0 && configured == 400.0,
+        "{measured}"
+    );
+    let alerts: Vec<String> = st.link.alerts().iter().map(|a| a.to_string()).collect();
+    assert!(
+        alerts.iter().any(|a| a.starts_with("RATE 200 Hz")),
+        "{alerts:?}"
+    );
+    assert!(
+        alerts.iter().any(|a| a.starts_with("SATURATED")),
+        "{alerts:?}"
+    );
+    let reference = run_walk(&expect, &NavConfig::default(), measured);
+    assert_eq!(st.snapshot.steps, reference.final_state.steps);
+    assert!(st.snapshot.steps > 20);
+    let rec = st.link.recording.clone().unwrap();
+    let (h, r) = pdr::imu::read_recording(&rec).unwrap();
+    assert!((h.rate_hz - 200.0).abs() < 2.0, "{}", h.rate_hz);
+    assert_eq!(r.samples.len(), expect.len());
+    assert_eq!(st.link.recorded_rows as usize, expect.len());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Half the CSV lines garbled: LINK DEGRADED, not "link ok".
+#[test]
+fn a_garbled_link_is_degraded() {
+    use pdr::imu::csvline::{CsvFormat, encode_line};
+    let fmt = CsvFormat::default();
+    let mut text = String::new();
+    for (k, s) in walk().iter().take(3000).enumerate() {
+        let line = encode_line(s, &fmt);
+        if k % 2 == 0 {
+            text.push_str(&line);
+        } else {
+            text.push_str(&line.replace(',', ";x"));
+        }
+    }
+    let (mut master, port) = pty();
+    let live = LiveConfig {
+        port,
+        protocol: Protocol::Csv,
+        csv: fmt,
+        ..LiveConfig::default()
+    };
+    let s = LiveSession::start(SessionSetup {
+        opener: serial_opener(&live),
+        live,
+        nav: NavConfig::default(),
+        record_dir: None,
+    })
+    .unwrap();
+    wait_for(&s, |st| st.link.state != LinkState::Connecting, 5.0);
+    master.write_all(text.as_bytes()).unwrap();
+    let st = wait_for(&s, |st| st.link.samples >= 1500, 20.0);
+    let alerts: Vec<String> = st.link.alerts().iter().map(|a| a.to_string()).collect();
+    assert!(
+        alerts.iter().any(|a| a.starts_with("LINK DEGRADED: 50")),
+        "{alerts:?} {:?}",
+        st.link
+    );
+    drop(s);
+}
+
+/// `pdr feed` whose port goes away fails (exit 1), saying so.
+#[test]
+fn feed_fails_when_its_port_goes_away() {
+    let (master, slave) = TTYPort::pair().unwrap();
+    let name = slave.name().unwrap();
+    let demo = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/demo/walk.csv");
+    let mut feed = std::process::Command::new(env!("CARGO_BIN_EXE_pdr"))
+        .args(["feed", "--port", &name, "--protocol", "csv", "--speed", "1"])
+        .arg(&demo)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(700));
+    drop((master, slave));
+    let t0 = Instant::now();
+    let st = loop {
+        if let Some(st) = feed.try_wait().unwrap() {
+            break st;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(5), "feed still running");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let mut err = String::new();
+    std::io::Read::read_to_string(feed.stderr.as_mut().unwrap(), &mut err).unwrap();
+    assert_eq!(st.code(), Some(1), "{err}");
+    assert!(err.contains(&name), "{err}");
 }

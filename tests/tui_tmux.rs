@@ -160,3 +160,63 @@ fn the_screen_shows_the_walk_and_q_leaves_the_terminal_clean() {
     );
     let _ = std::fs::remove_dir_all(&data);
 }
+
+/// A screen whose terminal goes away (the tmux session killed, like an ssh drop or a
+/// closed window) ends within 2 s: no invisible process left spinning.
+#[test]
+fn a_screen_whose_terminal_goes_away_ends() {
+    if !tmux_available() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI needs tmux (.ci/run installs it)"
+        );
+        common::skipped("terminal gone in tmux", "tmux not installed");
+        return;
+    }
+    let t = Tmux {
+        socket: format!("pdr-gone-{}", std::process::id()),
+    };
+    // A copy of the walk under a unique name, to find the process by.
+    let data = std::env::temp_dir().join(format!("pdr-gone-{}", std::process::id()));
+    std::fs::create_dir_all(&data).unwrap();
+    let walk = data.join("gone-walk.csv");
+    std::fs::copy(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/demo/walk.csv"),
+        &walk,
+    )
+    .unwrap();
+    let bin = env!("CARGO_BIN_EXE_pdr");
+    t.cmd(&[
+        "new-session",
+        "-d",
+        "-s",
+        "pdr",
+        "-x",
+        "100",
+        "-y",
+        "30",
+        &format!(
+            "XDG_DATA_HOME={} {bin} replay {}",
+            data.display(),
+            walk.display()
+        ),
+    ]);
+    let on = t.wait_for("DISTANCE", 10.0);
+    assert!(on.contains("STEPS"), "{on}");
+    let running = || {
+        Command::new("pgrep")
+            .args(["-f", walk.to_str().unwrap()])
+            .output()
+            .map(|o| !o.stdout.is_empty())
+            .unwrap_or(false)
+    };
+    assert!(running(), "pdr is running");
+    t.cmd(&["kill-session", "-t", "pdr"]);
+    let t0 = std::time::Instant::now();
+    while running() && t0.elapsed() < Duration::from_secs(4) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(!running(), "pdr still running after its terminal went away");
+    assert!(t0.elapsed() < Duration::from_secs(2), "{:?}", t0.elapsed());
+    let _ = std::fs::remove_dir_all(&data);
+}
