@@ -632,3 +632,53 @@ fn feed_fails_when_its_port_goes_away() {
     assert_eq!(st.code(), Some(1), "{err}");
     assert!(err.contains(&name), "{err}");
 }
+
+/// A full disk: RECORDING FAILED, with the rows that are really in the file (never
+/// more than the file holds); navigation goes on. Needs a small tmpfs (root).
+#[test]
+fn a_full_disk_is_recording_failed_with_the_rows_on_disk() {
+    let dir = tmp("full");
+    let mounted = std::process::Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=96k", "tmpfs"])
+        .arg(&dir)
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !mounted {
+        common_skip("full disk", "cannot mount a small tmpfs (needs root)");
+        return;
+    }
+    let samples = walk();
+    let bytes: Vec<u8> = frames(&samples).concat();
+    let (expect, _) = offline(&bytes);
+    let (mut master, port) = pty();
+    let s = session(&port, Some(dir.clone()));
+    write_chunked(&mut master, &bytes, &mut Xorshift64::new(5));
+    wait_for(&s, |st| st.link.samples as usize >= expect.len(), 30.0);
+    let st = s.stop();
+    let rec = st.link.recording.clone().expect("a recording");
+    let text = std::fs::read_to_string(&rec).unwrap_or_default();
+    let on_disk = text
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.starts_with("t_s") && l.matches(',').count() >= 6)
+        .count() as u64;
+    let _ = std::process::Command::new("umount").arg(&dir).status();
+    let alerts: Vec<String> = st.link.alerts().iter().map(|a| a.to_string()).collect();
+    assert!(
+        alerts.iter().any(|a| a.starts_with("RECORDING FAILED")),
+        "{alerts:?}"
+    );
+    assert!(
+        st.link.recorded_rows > 0 && st.link.recorded_rows <= on_disk,
+        "claimed {} rows, {on_disk} on disk",
+        st.link.recorded_rows
+    );
+    assert!((on_disk as usize) < expect.len());
+    // Navigation did not stop with the recording.
+    assert_eq!(st.link.samples as usize, expect.len());
+    assert!(st.snapshot.steps > 20);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn common_skip(test: &str, why: &str) {
+    let _ = writeln!(std::io::stderr(), "SKIPPED {test}: {why}");
+}

@@ -14,10 +14,28 @@ pub const FLUSH_EVERY: Duration = Duration::from_millis(500);
 
 pub struct SessionRecorder {
     path: PathBuf,
-    w: RecordingWriter<BufWriter<File>>,
+    w: RecordingWriter<BufWriter<LineCounter>>,
     last_flush: Instant,
-    /// Rows known to be in the file (written before the last successful flush).
-    durable: u64,
+    /// Lines of the header (not rows).
+    header_lines: u64,
+}
+
+/// The file, counting the lines it has accepted (so a full disk is told with the rows
+/// really in the file, not those handed to the buffer).
+struct LineCounter {
+    file: File,
+    lines: u64,
+}
+
+impl std::io::Write for LineCounter {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.file.write(buf)?;
+        self.lines += buf[..n].iter().filter(|b| **b == b'\n').count() as u64;
+        Ok(n)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.file.flush()
+    }
 }
 
 /// The user's data directory for recordings: `$XDG_DATA_HOME/pdr`, else
@@ -73,13 +91,18 @@ impl ReservedRecording {
 
     /// Writes the header: the recording starts.
     pub fn start(self, header: RecordingHeader) -> std::io::Result<SessionRecorder> {
-        let mut w = RecordingWriter::new(BufWriter::with_capacity(64 * 1024, self.file), header)?;
+        let out = LineCounter {
+            file: self.file,
+            lines: 0,
+        };
+        let mut w = RecordingWriter::new(BufWriter::with_capacity(64 * 1024, out), header)?;
         w.flush()?;
+        let header_lines = w.get_ref().get_ref().lines;
         Ok(SessionRecorder {
             path: self.path,
             w,
             last_flush: Instant::now(),
-            durable: 0,
+            header_lines,
         })
     }
 }
@@ -116,15 +139,17 @@ impl SessionRecorder {
     }
 
     pub fn flush(&mut self) -> std::io::Result<()> {
-        self.w.flush()?;
-        self.durable = self.w.rows();
-        Ok(())
+        self.w.flush()
     }
 
-    /// Rows known to be on disk: those before the last flush that succeeded (after a
-    /// failed write, the rows written since are not claimed).
+    /// Rows the file has accepted (whole lines; a row cut by a full disk is not
+    /// counted, and a reader drops it as a cut last line).
     pub fn durable_rows(&self) -> u64 {
-        self.durable
+        self.w
+            .get_ref()
+            .get_ref()
+            .lines
+            .saturating_sub(self.header_lines)
     }
 }
 

@@ -243,6 +243,11 @@ impl<W: Write> RecordingWriter<W> {
         self.out.flush()
     }
 
+    /// The writer underneath.
+    pub fn get_ref(&self) -> &W {
+        &self.out
+    }
+
     pub fn into_inner(self) -> W {
         self.out
     }

@@ -89,6 +89,7 @@ fn record(recorder: &mut Option<SessionRecorder>, link: &mut LinkStatus, s: &Imu
         && let Err(e) = r.write(s)
     {
         recording_failed(link, &e);
+        link.recorded_rows = r.durable_rows();
     }
 }
 
@@ -301,10 +302,12 @@ impl LiveSession {
                         }
                         out.update_rate(&mut link);
                         if let Some(r) = recorder.as_mut() {
-                            match r.maybe_flush(Instant::now()) {
-                                Ok(()) => link.recorded_rows = r.durable_rows(),
-                                Err(e) => recording_failed(&mut link, &e),
+                            if link.recording_error.is_none()
+                                && let Err(e) = r.maybe_flush(Instant::now())
+                            {
+                                recording_failed(&mut link, &e);
                             }
+                            link.recorded_rows = r.durable_rows();
                         }
                         let c = decoder.counters();
                         link.frames = c.frames;
@@ -317,10 +320,12 @@ impl LiveSession {
                     start(&mut probe, &mut out, &mut link, &mut recorder);
                 }
                 if let Some(r) = recorder.as_mut() {
-                    match r.flush() {
-                        Ok(()) => link.recorded_rows = r.durable_rows(),
-                        Err(e) => recording_failed(&mut link, &e),
+                    if link.recording_error.is_none()
+                        && let Err(e) = r.flush()
+                    {
+                        recording_failed(&mut link, &e);
                     }
+                    link.recorded_rows = r.durable_rows();
                 }
                 drop(recorder);
                 // No sample ever came: no empty recording left behind.
