@@ -354,7 +354,8 @@ pub fn parse_pdr_recording(
             path: path.to_path_buf(),
             line: col_line + 1,
             message: format!(
-                "unexpected columns {cols:?}; a pdr recording has {}[,mx_ut,my_ut,mz_ut][,temp_c]",
+                "unexpected columns {}; a pdr recording has {}[,mx_ut,my_ut,mz_ut][,temp_c]",
+                crate::files::quote(&cols),
                 base.join(",")
             ),
         });

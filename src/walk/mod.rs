@@ -130,7 +130,7 @@ pub fn load_marks(path: &Path) -> Result<Vec<Mark>, WalkError> {
             _ => {
                 return Err(WalkError::File {
                     path: path.to_path_buf(),
-                    message: format!("line {}: expected t_s,label, got {line:?}", i + 1),
+                    message: format!("line {}: expected t_s,label, got {}", i + 1, crate::files::quote(line)),
                 });
             }
         }
