@@ -139,12 +139,10 @@ pub fn write_atomic(
     };
     temporaries().push(tmp.clone());
     let result = (|| -> std::io::Result<()> {
-        // Keep the permissions of the file being replaced.
+        // Keep the permissions of the file being replaced (the file is open for
+        // writing already, so a read-only mode replaced with --force stays read-only).
         if let Ok(m) = std::fs::metadata(path) {
-            let mut p = m.permissions();
-            #[allow(clippy::permissions_set_readonly_false)]
-            p.set_readonly(false);
-            file.set_permissions(p)?;
+            file.set_permissions(m.permissions())?;
         }
         let mut w = std::io::BufWriter::new(file);
         write(&mut w)?;
@@ -328,6 +326,15 @@ mod tests {
         let e = write_atomic(&ro, |w| w.write_all(b"new")).unwrap_err();
         assert!(e.to_string().contains("read-only"), "{e}");
         assert_eq!(std::fs::read_to_string(&ro).unwrap(), "old");
+        // A replaced file keeps its mode.
+        use std::os::unix::fs::PermissionsExt;
+        let rw = d.join("rw.txt");
+        std::fs::write(&rw, "old").unwrap();
+        std::fs::set_permissions(&rw, std::fs::Permissions::from_mode(0o640)).unwrap();
+        write_atomic(&rw, |w| w.write_all(b"new")).unwrap();
+        let mode = std::fs::metadata(&rw).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode, 0o640);
+        std::fs::remove_file(&rw).unwrap();
         let e = write_atomic(&d, |w| w.write_all(b"x")).unwrap_err();
         assert!(e.to_string().contains("directory"), "{e}");
         if Path::new("/dev/null").exists() {
