@@ -1,7 +1,7 @@
 //! The application config file (TOML). Every field is optional; unknown keys are errors
 //! that name the file and the key.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
@@ -74,6 +74,133 @@ impl AppConfig {
         self.live.validate().map_err(invalid)?;
         self.tui.validate().map_err(invalid)?;
         self.export.validate().map_err(invalid)
+    }
+}
+
+/// Where the config was found.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ConfigOrigin {
+    /// `--config FILE`.
+    Flag(PathBuf),
+    /// `$PDR_CONFIG`.
+    Env(PathBuf),
+    /// The user's config file (`$XDG_CONFIG_HOME/pdr/pdr.toml`).
+    User(PathBuf),
+    /// None: the built-in defaults.
+    Defaults,
+}
+
+impl ConfigOrigin {
+    pub fn path(&self) -> Option<&Path> {
+        match self {
+            ConfigOrigin::Flag(p) | ConfigOrigin::Env(p) | ConfigOrigin::User(p) => Some(p),
+            ConfigOrigin::Defaults => None,
+        }
+    }
+
+    /// In words: "/home/x/.config/pdr/pdr.toml ($XDG_CONFIG_HOME)".
+    pub fn describe(&self) -> String {
+        match self {
+            ConfigOrigin::Flag(p) => format!("{} (--config)", p.display()),
+            ConfigOrigin::Env(p) => format!("{} ($PDR_CONFIG)", p.display()),
+            ConfigOrigin::User(p) => format!("{} (the user's config file)", p.display()),
+            ConfigOrigin::Defaults => "the built-in defaults (no config file)".into(),
+        }
+    }
+}
+
+/// The user's config file: `$XDG_CONFIG_HOME/pdr/pdr.toml`, else `~/.config/pdr/pdr.toml`.
+pub fn user_config_path() -> Option<PathBuf> {
+    let non_empty = |k: &str| std::env::var_os(k).filter(|v| !v.is_empty());
+    if let Some(x) = non_empty("XDG_CONFIG_HOME") {
+        return Some(PathBuf::from(x).join("pdr/pdr.toml"));
+    }
+    non_empty("HOME").map(|h| PathBuf::from(h).join(".config/pdr/pdr.toml"))
+}
+
+/// Which config applies: `--config`, else `$PDR_CONFIG`, else the user's config file if
+/// it exists, else the defaults.
+pub fn locate(explicit: Option<&Path>) -> ConfigOrigin {
+    if let Some(p) = explicit {
+        return ConfigOrigin::Flag(p.to_path_buf());
+    }
+    if let Some(p) = std::env::var_os("PDR_CONFIG").filter(|v| !v.is_empty()) {
+        return ConfigOrigin::Env(PathBuf::from(p));
+    }
+    match user_config_path() {
+        Some(p) if p.exists() => ConfigOrigin::User(p),
+        _ => ConfigOrigin::Defaults,
+    }
+}
+
+impl AppConfig {
+    /// The config `origin` names (the defaults for none).
+    pub fn load_from(origin: &ConfigOrigin) -> Result<Self, ConfigError> {
+        match origin.path() {
+            Some(p) => Self::load(p),
+            None => Ok(Self::default()),
+        }
+    }
+
+    /// The effective config as TOML, each section preceded by where it came from.
+    pub fn explain(&self, origin: &ConfigOrigin) -> Result<String, ConfigError> {
+        let set: Option<toml::Table> = origin.path().map(|p| {
+            crate::files::read_settings(p)
+                .ok()
+                .and_then(|t| toml::from_str(&t).ok())
+                .unwrap_or_default()
+        });
+        let table = toml::Table::try_from(self).map_err(|e| ConfigError::Parse {
+            path: origin.path().map(Path::to_path_buf).unwrap_or_default(),
+            message: e.to_string(),
+        })?;
+        let mut out = format!("# The effective config, read from {}.\n", origin.describe());
+        fn sections(
+            t: &toml::Table,
+            set: Option<&toml::Table>,
+            prefix: &str,
+            origin: &ConfigOrigin,
+            out: &mut String,
+        ) {
+            let leaves: toml::Table = t
+                .iter()
+                .filter(|(_, v)| !v.is_table())
+                .map(|(k, v)| (k.clone(), v.clone()))
+                .collect();
+            if !prefix.is_empty() && !leaves.is_empty() {
+                let given: Vec<&String> = leaves
+                    .keys()
+                    .filter(|k| set.is_some_and(|s| s.contains_key(*k)))
+                    .collect();
+                let from = match (origin.path(), given.is_empty()) {
+                    (Some(p), false) => format!(
+                        "{} ({}); the rest defaults",
+                        p.display(),
+                        given
+                            .iter()
+                            .map(|k| k.as_str())
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
+                    _ => "defaults".into(),
+                };
+                out.push_str(&format!("\n# [{prefix}]: {from}\n[{prefix}]\n"));
+                out.push_str(&toml::to_string(&leaves).unwrap_or_default());
+            }
+            for (k, v) in t {
+                if let toml::Value::Table(sub) = v {
+                    let key = if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
+                    let sub_set = set.and_then(|s| s.get(k)).and_then(|v| v.as_table());
+                    sections(sub, sub_set, &key, origin, out);
+                }
+            }
+        }
+        sections(&table, set.as_ref(), "", origin, &mut out);
+        Ok(out)
     }
 }
 

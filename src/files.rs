@@ -106,6 +106,25 @@ pub fn refuse_input_as_output(output: &Path, inputs: &[&Path]) -> std::io::Resul
     }
 }
 
+/// Whether an output path means standard output (`-o -`).
+pub fn is_stdout(path: &Path) -> bool {
+    path.as_os_str() == "-"
+}
+
+/// Writes `path` whole or not at all (see the module); `-` is standard output.
+pub fn write_output(
+    path: &Path,
+    write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+) -> std::io::Result<()> {
+    if is_stdout(path) {
+        let out = std::io::stdout();
+        let mut w = std::io::BufWriter::new(out.lock());
+        write(&mut w)?;
+        return w.flush();
+    }
+    write_atomic(path, write)
+}
+
 /// Writes `path` whole or not at all (see the module).
 pub fn write_atomic(
     path: &Path,

@@ -328,12 +328,8 @@ fn sweep_fit_recovers_the_cubic_and_the_snippet_compensates() {
         let mut st = at_rest(0.0, UnitQuaternion::identity());
         st.gyro_rps = Vector3::new(3.0, -2.0, 4.0);
         let y = m.measure_at(&st, temp);
-        // The bias is the filter's to estimate; take the truth's out here.
-        let (w, _) = comp.apply(
-            &(y.gyro_rps - truth.gyro_bias_rps),
-            &y.accel_mps2,
-            Some(temp),
-        );
+        // The snippet carries the sweep's bias too: the raw reading goes in.
+        let (w, _) = comp.apply(&y.gyro_rps, &y.accel_mps2, Some(temp));
         assert!(
             (w - st.gyro_rps).norm() < 2e-3,
             "{temp}: {w} vs {}",
@@ -342,6 +338,9 @@ fn sweep_fit_recovers_the_cubic_and_the_snippet_compensates() {
     }
     let e = fit_sweep(&rows[..5], 25.0).unwrap_err();
     assert!(e.contains("at least 8 rows"), "{e}");
+    // A header that is not the sweep's columns is an error naming the line.
+    let e = parse_sweep(&text.replacen("axis,", "axle,", 1)).unwrap_err();
+    assert!(e.contains("line 1") && e.contains("reference_dps"), "{e}");
 }
 
 #[test]

@@ -233,9 +233,18 @@ fn gpx_is_gpx_1_1_with_the_local_frame_in_extensions() {
     .unwrap();
     let pts = attrs(&pt, &text);
     let w = Walk::load(&rec, &NavConfig::default()).unwrap();
+    // One track: the thinned path with every footfall among its points (a track point
+    // at a footfall's very time is that footfall).
+    assert_eq!(text.matches("<trk>").count(), 1);
+    assert_eq!(text.matches(" step=\"").count(), w.footfalls.len());
+    let dup = w
+        .thinned(10.0)
+        .iter()
+        .filter(|(t, _)| w.footfalls.iter().any(|f| f.t_s == *t))
+        .count();
     assert_eq!(
         pts.len(),
-        w.thinned(10.0).len() + w.footfalls.len() + w.marks.len()
+        w.thinned(10.0).len() + w.footfalls.len() + w.marks.len() - dup
     );
     let o = Origin::parse(origin).unwrap();
     for p in &pts {
@@ -255,6 +264,15 @@ fn gpx_is_gpx_1_1_with_the_local_frame_in_extensions() {
             .filter(|l| !l.trim().is_empty())
             .count();
         assert_eq!(rows, pts.len(), "gpsbabel reads every point");
+        // The track's times never overlap (the footfalls are not a second track).
+        let b = Command::new("gpsbabel")
+            .args(["-t", "-i", "gpx", "-f"])
+            .arg(&out)
+            .args(["-x", "track,pack", "-o", "unicsv", "-F", "-"])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&b.stderr);
+        assert!(b.status.success() && !err.contains("overlap"), "{err}");
     }
     std::fs::remove_dir_all(&d).unwrap();
 }

@@ -199,6 +199,9 @@ pub struct SweepRow {
 
 /// Reads `axis,reference_dps,measured_dps,temp_c` (axis x/y/z or 0/1/2; a header line
 /// allowed); errors name the line.
+/// The columns of a sweep file, in order.
+pub const SWEEP_COLUMNS: [&str; 4] = ["axis", "reference_dps", "measured_dps", "temp_c"];
+
 pub fn parse_sweep(text: &str) -> Result<Vec<SweepRow>, String> {
     let mut rows = Vec::new();
     for (i, line) in text.lines().enumerate() {
@@ -207,11 +210,25 @@ pub fn parse_sweep(text: &str) -> Result<Vec<SweepRow>, String> {
             continue;
         }
         let f: Vec<&str> = line.split(',').map(str::trim).collect();
+        if rows.is_empty()
+            && f.first()
+                .is_some_and(|a| !matches!(*a, "x" | "y" | "z" | "0" | "1" | "2"))
+        {
+            // The header: it must name the columns this reader takes, in order.
+            if f != SWEEP_COLUMNS {
+                return Err(format!(
+                    "line {}: the header is {}, not {}",
+                    i + 1,
+                    crate::files::quote(line),
+                    SWEEP_COLUMNS.join(",")
+                ));
+            }
+            continue;
+        }
         let axis = match f.first().copied() {
             Some("x" | "0") => 0,
             Some("y" | "1") => 1,
             Some("z" | "2") => 2,
-            _ if i == 0 => continue,
             other => return Err(format!("line {}: axis {other:?} is not x, y or z", i + 1)),
         };
         let num = |k: usize, what: &str| -> Result<f64, String> {
@@ -338,6 +355,7 @@ pub fn pose_toml(f: &PoseFit) -> String {
 pub fn sweep_toml(f: &SweepFit) -> String {
     let mut temp = [[0.0; 3]; 3];
     let mut mis = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    let mut bias = [0.0; 3];
     let mut notes = String::new();
     for a in &f.axes {
         let i = match a.axis.as_str() {
@@ -347,6 +365,7 @@ pub fn sweep_toml(f: &SweepFit) -> String {
         };
         temp[i] = a.k.map(|k| k / a.k0);
         mis[i][i] = 1.0 / a.k0;
+        bias[i] = a.bias_dps.to_radians();
         notes.push_str(&format!(
             "# axis {}: {} rows, scale {:.6} at {} degC, residual {:.4} deg/s, bias {:.4} deg/s\n",
             a.axis, a.rows, a.k0, f.temp_ref_c, a.residual_dps, a.bias_dps
@@ -354,9 +373,13 @@ pub fn sweep_toml(f: &SweepFit) -> String {
     }
     format!(
         "{notes}[nav.compensation.gyro]\n\
+         bias_rps = [{:.8}, {:.8}, {:.8}]\n\
          temp_ref_c = {}\n\
          scale_temp = {}     # per degC, degC^2, degC^3\n\
          misalignment = {}   # the diagonal takes out the constant scale\n",
+        bias[0],
+        bias[1],
+        bias[2],
         f.temp_ref_c,
         rows3(&temp),
         rows3(&mis)

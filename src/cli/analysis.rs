@@ -22,6 +22,20 @@ pub(crate) fn eval(a: EvalArgs) -> Result<()> {
     let re = filter_regex(filter.as_deref())?;
     let mut m = Manifest::load(&manifest)?;
     m.allow_outside = allow_outside;
+    if let Some(r) = &re
+        && !m.recordings.iter().any(|s| r.is_match(&s.name))
+    {
+        anyhow::bail!(
+            "--filter {:?} matches no recording of {} (they are: {})",
+            r.as_str(),
+            manifest.display(),
+            m.recordings
+                .iter()
+                .map(|s| s.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
     let rep = evaluate_manifest(&m, &cfg.nav, re.as_ref())?;
     for r in &rep.recordings {
         if let Some(e) = &r.error {
@@ -94,6 +108,17 @@ pub(crate) fn paper(a: PaperArgs) -> Result<()> {
         .filter(|t| re.as_ref().is_none_or(|r| r.is_match(t.name)))
         .cloned()
         .collect();
+    if tables.is_empty() {
+        anyhow::bail!(
+            "--filter {:?} matches no table (they are: {})",
+            filter.unwrap_or_default(),
+            pdr::sim::paper::TABLES
+                .iter()
+                .map(|t| t.name)
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
     let rep = pdr::sim::paper::run_paper(&tables, &cfg.nav, profile.as_ref())?;
     emit(json, &rep, pdr::sim::paper::format_paper)
 }
@@ -140,6 +165,8 @@ pub(crate) fn allan(a: AllanArgs) -> Result<()> {
             "Allan deviation",
             p,
         )?;
+        // Said where it does not mix with the report (which may be JSON on stdout).
+        eprintln!("pdr: plotted the Allan curves to {}", p.display());
     }
     emit(json, &r, |r| {
         format!(

@@ -4,11 +4,23 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
 
+/// Where the config file comes from, said in `--help`.
+pub const CONFIG_HELP: &str = "Config file (TOML). Without it: $PDR_CONFIG, else \
+$XDG_CONFIG_HOME/pdr/pdr.toml (~/.config/pdr/pdr.toml), else the built-in defaults \
+(`pdr config` shows which, and every value)";
+
 #[derive(Parser)]
 #[command(
     name = "pdr",
-    version,
-    about = "Personal dead reckoning from a boot-mounted IMU"
+    version = concat!(env!("CARGO_PKG_VERSION"), " (commit ", env!("PDR_COMMIT"), ")"),
+    about = "Personal dead reckoning from a boot-mounted IMU",
+    long_about = "Personal dead reckoning from a boot-mounted IMU: steps, distance and a \
+live track from a foot-mounted gyro and accelerometer, with no GPS. With no command, \
+plays the bundled demo walk (on the screen in a terminal).",
+    after_help = "Examples:\n  pdr                                 the demo walk on the screen\n  \
+pdr live --port /dev/ttyUSB0 --protocol mip\n  pdr replay walk.csv\n  \
+pdr export walk.csv -f gpx -o walk.gpx --origin 45.07,7.68,240,0\n\n\
+Config: --config FILE, else $PDR_CONFIG, else $XDG_CONFIG_HOME/pdr/pdr.toml, else defaults."
 )]
 pub struct Cli {
     /// More log detail (-v info, -vv debug, -vvv trace; RUST_LOG overrides). Logs go
@@ -25,35 +37,82 @@ pub struct Cli {
 
 #[derive(Subcommand)]
 pub enum Command {
-    /// Play the bundled demo walk through the navigation pipeline and print its status
-    /// (what `pdr` with no arguments does).
+    /// Play the bundled demo walk through the navigation pipeline (what `pdr` with no
+    /// arguments does): on the screen in a terminal, else status lines.
+    #[command(after_help = "Examples:\n  pdr demo\n  pdr demo --no-tui --speed 0")]
     Demo(DemoArgs),
     /// Score recordings with ground truth (the accuracy yardstick).
+    #[command(
+        after_help = "Examples:\n  pdr eval datasets/manifest.toml\n  pdr eval manifest.toml --json --filter 'run'\n\n\
+The manifest format and the metrics are in the README (\"Manifest schema\")."
+    )]
     Eval(EvalArgs),
-    /// Replay a recording in the project's format (headless: status lines and a summary).
+    /// Replay a recording in the project's format: on the screen in a terminal (with
+    /// pause), else status lines and a summary.
+    #[command(
+        after_help = "Examples:\n  pdr replay walk.csv\n  pdr replay walk.csv --no-tui --speed 0"
+    )]
     Replay(ReplayArgs),
     /// Navigate live from the IMU on a serial port, recording the session.
+    #[command(
+        after_help = "Examples:\n  pdr live --port /dev/ttyUSB0 --protocol memsense\n  \
+pdr live --port /dev/ttyACM0 --protocol csv --no-tui --duration 60"
+    )]
     Live(LiveArgs),
     /// Export a recording's walk: local-frame GPX-like XML, GPX 1.1, CSV or GeoJSON.
+    #[command(
+        after_help = "Examples:\n  pdr export walk.csv -f local -o walk.xml\n  \
+pdr export walk.csv -f gpx -o walk.gpx --origin 45.07,7.68,240,0\n  pdr export walk.csv -f csv -o -"
+    )]
     Export(ExportArgs),
     /// The closed-loop calibration table of recordings (marked loops, or walks that end
     /// where they started), in the seed paper's layout.
+    #[command(after_help = "Examples:\n  pdr loops cw.csv ccw.csv\n  pdr loops walk.csv --json")]
     Loops(LoopsArgs),
     /// Plot a recording's walk for a debrief report (.svg or .png).
+    #[command(
+        after_help = "Examples:\n  pdr plot walk.csv -o walk.png\n  pdr plot walk.csv -o walk.svg --origin 45.07,7.68,240,0"
+    )]
     Plot(PlotArgs),
     /// Characterise an IMU from a static recording: Allan deviation per axis, angle and
     /// velocity random walk, bias instability, and a config snippet.
+    #[command(
+        after_help = "Examples:\n  pdr allan still-2h.csv\n  pdr allan still-2h.csv --plot allan.png --json"
+    )]
     Allan(AllanArgs),
     /// Calibration fits, written as config snippets.
+    #[command(
+        after_help = "Examples:\n  pdr calibrate poses poses.csv\n  pdr calibrate sweep sweep.csv --temp-ref 25"
+    )]
     Calibrate(CalibrateArgs),
     /// Stream a recording out of a serial port at its real rate (demos and training
     /// without hardware).
+    #[command(
+        after_help = "Examples:\n  pdr feed --port /dev/pts/3 --protocol memsense walk.csv\n  pdr feed --port /dev/ttyUSB1 --protocol xsens --speed 2 walk.csv"
+    )]
     Feed(FeedArgs),
     /// Simulate a walk from a scenario file: writes DIR/walk.csv (a pdr recording),
     /// DIR/manifest.toml with its truth, DIR/footprints.csv and DIR/truth.csv.
+    #[command(
+        after_help = "Examples:\n  pdr simulate config/scenarios/demo.toml -o sim\n  pdr simulate my.toml -o sim --seed 4"
+    )]
     Simulate(SimulateArgs),
     /// Regenerate the seed paper's closed-loop experiments (Tables 2-6) on simulated walks.
+    #[command(
+        after_help = "Examples:\n  pdr paper\n  pdr paper --filter 'table-6' --sensor siimu01 --json"
+    )]
     Paper(PaperArgs),
+    /// Print the effective config (TOML) and where each section came from.
+    #[command(after_help = "Examples:\n  pdr config\n  pdr config --config field.toml > mine.toml")]
+    Config(ConfigArgs),
+    /// Print a shell completion script.
+    #[command(
+        after_help = "Examples:\n  pdr completions bash > ~/.local/share/bash-completion/completions/pdr\n  pdr completions zsh > ~/.zfunc/_pdr"
+    )]
+    Completions(CompletionsArgs),
+    /// Print the manual page (roff).
+    #[command(after_help = "Examples:\n  pdr man > pdr.1 && man ./pdr.1")]
+    Man,
 }
 
 #[derive(Subcommand)]
@@ -61,23 +120,25 @@ pub enum CalibrateCmd {
     /// A static multi-pose recording (each face up and down, 5 s each): accelerometer
     /// bias and scale, gyro g-sensitivity.
     Poses {
+        /// The multi-pose recording (pdr format).
         recording: PathBuf,
+        /// Print exactly one JSON object on stdout.
         #[arg(long)]
         json: bool,
     },
     /// A rate-table or temperature-sweep CSV (axis,reference_dps,measured_dps,temp_c):
     /// per-axis cubic scale factor in temperature.
     Sweep {
+        /// The sweep CSV: a header line `axis,reference_dps,measured_dps,temp_c`, then rows.
         file: PathBuf,
         /// Temperature the polynomials are about, degC.
         #[arg(long, default_value_t = 25.0, value_parser = temperature)]
         temp_ref: f64,
+        /// Print exactly one JSON object on stdout.
         #[arg(long)]
         json: bool,
     },
 }
-
-/// Prints one JSON object, or the text form.
 
 #[derive(Args)]
 pub struct DemoArgs {
@@ -92,19 +153,18 @@ pub struct DemoArgs {
 
 #[derive(Args)]
 pub struct EvalArgs {
-    /// Manifest TOML describing the recordings (see shared/datasets/README.md).
+    /// Manifest (TOML) describing the recordings and their ground truth.
     pub manifest: PathBuf,
     /// Print exactly one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
     /// Only recordings whose name matches this regular expression.
-    #[arg(long)]
+    #[arg(long, value_name = "REGEX")]
     pub filter: Option<String>,
     /// Let the manifest name files outside its own folder.
     #[arg(long)]
     pub allow_outside: bool,
-    /// Config file (TOML) with the navigation settings.
-    #[arg(long)]
+    #[arg(long, help = CONFIG_HELP)]
     pub config: Option<PathBuf>,
     /// Heading aid for buildings (HDE): `[nav.heading] mode = "building"`.
     #[arg(long)]
@@ -113,6 +173,7 @@ pub struct EvalArgs {
 
 #[derive(Args)]
 pub struct ReplayArgs {
+    /// The recording (the project's format, e.g. from `pdr live` or `pdr simulate`).
     pub file: PathBuf,
     /// Playback speed relative to real time, 0.001-100000 (0 = as fast as possible;
     /// default 1 on the screen, 0 with status lines).
@@ -121,8 +182,7 @@ pub struct ReplayArgs {
     /// Status lines instead of the screen.
     #[arg(long)]
     pub no_tui: bool,
-    /// Config file (TOML) with the navigation settings.
-    #[arg(long)]
+    #[arg(long, help = CONFIG_HELP)]
     pub config: Option<PathBuf>,
     /// Heading aid for buildings (HDE): `[nav.heading] mode = "building"`.
     #[arg(long)]
@@ -132,15 +192,16 @@ pub struct ReplayArgs {
 #[derive(Args)]
 pub struct LiveArgs {
     /// Serial port (overrides `live.port`).
-    #[arg(long)]
+    #[arg(long, value_name = "PATH")]
     pub port: Option<String>,
+    /// Baud rate (overrides `live.baud`).
     #[arg(long)]
     pub baud: Option<u32>,
     /// The IMU's protocol (overrides `live.protocol`).
     #[arg(long, value_enum)]
     pub protocol: Option<pdr::imu::Protocol>,
     /// Record into this folder (overrides `live.data_dir`).
-    #[arg(long)]
+    #[arg(long, value_name = "DIR")]
     pub record: Option<PathBuf>,
     /// Do not record this session.
     #[arg(long)]
@@ -149,60 +210,84 @@ pub struct LiveArgs {
     #[arg(long)]
     pub no_tui: bool,
     /// Stop after this many seconds (default: until Ctrl-C).
-    #[arg(long, value_parser = duration_s)]
+    #[arg(long, value_parser = duration_s, value_name = "S")]
     pub duration: Option<f64>,
-    /// Config file (TOML).
-    #[arg(long)]
+    #[arg(long, help = CONFIG_HELP)]
     pub config: Option<PathBuf>,
     /// Heading aid for buildings (HDE): `[nav.heading] mode = "building"`.
     #[arg(long)]
     pub building: bool,
 }
 
+/// What `pdr export` writes.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum ExportFormat {
+    /// The local-frame GPX-like XML (x, y, z in metres from the start).
+    Local,
+    /// GPX 1.1 (needs an origin).
+    Gpx,
+    /// A row per footfall (or per sample with --samples).
+    Csv,
+    /// GeoJSON (needs an origin).
+    Geojson,
+}
+
 #[derive(Args)]
 pub struct ExportArgs {
+    /// The recording (the project's format).
     pub recording: PathBuf,
-    /// local, gpx, csv or geojson.
-    #[arg(short, long)]
-    pub format: String,
-    #[arg(short, long)]
+    /// The format to write.
+    #[arg(short, long, value_enum)]
+    pub format: ExportFormat,
+    /// The file to write (`-`: standard output).
+    #[arg(short, long, value_name = "FILE")]
     pub output: PathBuf,
-    /// LAT,LON,ALT_M,HEADING_DEG of the start (GPX and GeoJSON need one).
+    /// LAT,LON,ALT_M,HEADING_DEG of the start (GPX and GeoJSON need one; default
+    /// `export.origin`).
     #[arg(long, allow_hyphen_values = true)]
     pub origin: Option<String>,
     /// CSV: a row per sample instead of per footfall.
     #[arg(long)]
     pub samples: bool,
-    #[arg(long)]
+    #[arg(long, help = CONFIG_HELP)]
     pub config: Option<PathBuf>,
 }
 
 #[derive(Args)]
 pub struct LoopsArgs {
+    /// Recordings (the project's format); their marks files are read beside them.
     #[arg(required = true)]
     pub recordings: Vec<PathBuf>,
+    /// Print exactly one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
-    #[arg(long)]
+    #[arg(long, help = CONFIG_HELP)]
     pub config: Option<PathBuf>,
 }
 
 #[derive(Args)]
 pub struct PlotArgs {
+    /// The recording (the project's format).
     pub recording: PathBuf,
-    #[arg(short, long)]
+    /// The picture to write: .svg or .png (`-`: SVG on standard output).
+    #[arg(short, long, value_name = "FILE")]
     pub output: PathBuf,
-    #[arg(long)]
+    /// LAT,LON,ALT_M,HEADING_DEG of the start: draws north (default `export.origin`).
+    #[arg(long, allow_hyphen_values = true)]
+    pub origin: Option<String>,
+    #[arg(long, help = CONFIG_HELP)]
     pub config: Option<PathBuf>,
 }
 
 #[derive(Args)]
 pub struct AllanArgs {
+    /// A static recording (the project's format): minutes to hours of the IMU lying still.
     pub recording: PathBuf,
+    /// Print exactly one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
     /// Log-log plot of the curves (.svg or .png).
-    #[arg(long)]
+    #[arg(long, value_name = "FILE")]
     pub plot: Option<PathBuf>,
 }
 
@@ -214,28 +299,30 @@ pub struct CalibrateArgs {
 
 #[derive(Args)]
 pub struct FeedArgs {
-    #[arg(long)]
+    /// The serial port to write to (e.g. one end of a pseudo-terminal pair).
+    #[arg(long, value_name = "PATH")]
     pub port: String,
     /// The protocol to send in.
     #[arg(long, value_enum)]
     pub protocol: pdr::imu::Protocol,
+    /// Baud rate.
     #[arg(long, default_value_t = 115_200)]
     pub baud: u32,
     /// Playback speed relative to real time, 0.001-100000.
     #[arg(long, default_value_t = 1.0, value_parser = feed_speed)]
     pub speed: f64,
+    /// The recording to send (the project's format).
     pub file: PathBuf,
-    /// Config file (TOML): the memsense scale factors and the csv format.
-    #[arg(long)]
+    #[arg(long, help = CONFIG_HELP)]
     pub config: Option<PathBuf>,
 }
 
 #[derive(Args)]
 pub struct SimulateArgs {
-    /// Scenario TOML (see config/scenarios/).
+    /// Scenario (TOML; examples in config/scenarios/).
     pub scenario: PathBuf,
     /// Output folder (created if needed).
-    #[arg(short, long)]
+    #[arg(short, long, value_name = "DIR")]
     pub output: PathBuf,
     /// Seed (overrides the scenario's): the same seed gives the same walk, bit for bit.
     #[arg(long)]
@@ -247,18 +334,30 @@ pub struct PaperArgs {
     /// Print exactly one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
-    /// Config file (TOML) with the navigation settings.
-    #[arg(long)]
+    #[arg(long, help = CONFIG_HELP)]
     pub config: Option<PathBuf>,
-    /// Run every walk with this sensor profile instead (ideal, nimu, siimu01).
-    #[arg(long)]
+    /// Run every walk with this sensor profile instead.
+    #[arg(long, value_parser = ["ideal", "nimu", "siimu01"])]
     pub sensor: Option<String>,
     /// Only the tables whose name matches (e.g. "table-[23]").
-    #[arg(long)]
+    #[arg(long, value_name = "REGEX")]
     pub filter: Option<String>,
     /// Heading aid for buildings (HDE): `[nav.heading] mode = "building"`.
     #[arg(long)]
     pub building: bool,
+}
+
+#[derive(Args)]
+pub struct ConfigArgs {
+    #[arg(long, help = CONFIG_HELP)]
+    pub config: Option<PathBuf>,
+}
+
+#[derive(Args)]
+pub struct CompletionsArgs {
+    /// The shell.
+    #[arg(value_enum)]
+    pub shell: clap_complete::Shell,
 }
 
 /// A number within a range, for clap (a NaN, an infinity or a huge value is an error
@@ -297,4 +396,36 @@ fn duration_s(s: &str) -> Result<f64, String> {
 /// A temperature, degC.
 fn temperature(s: &str) -> Result<f64, String> {
     number_in(s, -100.0, 200.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    /// Every argument of every subcommand says what it is.
+    #[test]
+    fn every_argument_has_help() {
+        fn walk(c: &clap::Command, path: &str, missing: &mut Vec<String>) {
+            for a in c.get_arguments() {
+                let id = a.get_id().as_str();
+                if id == "help" || id == "version" {
+                    continue;
+                }
+                if a.get_help().is_none() && a.get_long_help().is_none() {
+                    missing.push(format!("{path} {id}"));
+                }
+            }
+            for s in c.get_subcommands() {
+                if s.get_about().is_none() {
+                    missing.push(format!("{path} {} (no about)", s.get_name()));
+                }
+                walk(s, &format!("{path} {}", s.get_name()), missing);
+            }
+        }
+        let mut missing = Vec::new();
+        walk(&Cli::command(), "pdr", &mut missing);
+        assert!(missing.is_empty(), "no help: {missing:?}");
+        Cli::command().debug_assert();
+    }
 }

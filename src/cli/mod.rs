@@ -52,6 +52,27 @@ pub fn run(cli: Cli) -> Result<()> {
         Some(Command::Allan(a)) => analysis::allan(a),
         Some(Command::Calibrate(a)) => analysis::calibrate(a),
         Some(Command::Feed(a)) => session::feed(a),
+        Some(Command::Config(a)) => {
+            let origin = pdr::config::locate(a.config.as_deref());
+            let cfg = AppConfig::load_from(&origin)?;
+            say_raw!("{}", cfg.explain(&origin)?);
+            Ok(())
+        }
+        Some(Command::Completions(a)) => {
+            use clap::CommandFactory;
+            let mut cmd = Cli::command();
+            let mut out = Vec::new();
+            clap_complete::generate(a.shell, &mut cmd, "pdr", &mut out);
+            std::io::Write::write_all(&mut std::io::stdout(), &out)?;
+            Ok(())
+        }
+        Some(Command::Man) => {
+            use clap::CommandFactory;
+            let mut out = Vec::new();
+            clap_mangen::Man::new(Cli::command()).render(&mut out)?;
+            std::io::Write::write_all(&mut std::io::stdout(), &out)?;
+            Ok(())
+        }
         None => play_demo(None, screen(false)),
     }
 }
@@ -70,9 +91,10 @@ pub(crate) fn load_config_building(path: Option<&PathBuf>, building: bool) -> Re
     Ok(cfg)
 }
 
+/// The config: `--config`, else `$PDR_CONFIG`, else the user's config file, else the
+/// defaults.
 pub(crate) fn load_config(path: Option<&PathBuf>) -> Result<AppConfig> {
-    match path {
-        Some(p) => Ok(AppConfig::load(p)?),
-        None => Ok(AppConfig::default()),
-    }
+    let origin = pdr::config::locate(path.map(PathBuf::as_path));
+    tracing::info!("config: {}", origin.describe());
+    Ok(AppConfig::load_from(&origin)?)
 }

@@ -17,7 +17,12 @@ pub(crate) fn export(a: ExportArgs) -> Result<()> {
     } = a;
     use pdr::walk::export::{Format, Options, export};
     let cfg = load_config(config.as_ref())?;
-    let fmt = Format::parse(&format).map_err(anyhow::Error::msg)?;
+    let fmt = match format {
+        ExportFormat::Local => Format::Local,
+        ExportFormat::Gpx => Format::Gpx,
+        ExportFormat::Csv => Format::Csv,
+        ExportFormat::Geojson => Format::GeoJson,
+    };
     let origin = match origin {
         Some(o) => {
             Some(pdr::walk::geo::Origin::parse(&o).map_err(|m| anyhow::anyhow!("--origin {m}"))?)
@@ -32,13 +37,19 @@ pub(crate) fn export(a: ExportArgs) -> Result<()> {
         samples,
     };
     export(&walk, fmt, &opt, &output)?;
-    say!(
-        "exported {} ({} footfalls, {} marks) to {}",
+    let what = format!(
+        "exported {} ({}, {}) to {}",
         recording.display(),
-        walk.footfalls.len(),
-        walk.marks.len(),
+        count(walk.footfalls.len(), "footfall"),
+        count(walk.marks.len(), "mark"),
         output.display()
     );
+    // With `-o -` the export is the standard output: the note goes to standard error.
+    if pdr::files::is_stdout(&output) {
+        eprintln!("pdr: {what}");
+    } else {
+        say!("{what}");
+    }
     Ok(())
 }
 
@@ -54,13 +65,21 @@ pub(crate) fn loops(a: LoopsArgs) -> Result<()> {
     let mut rows = Vec::new();
     for r in &recordings {
         let walk = pdr::walk::Walk::load(r, &cfg.nav)?;
-        let loops = walk_loops(&walk, 1.0);
-        if loops.is_empty() {
+        let found = walk_loops(&walk, 1.0);
+        if let Some(t) = found.unpaired_mark_s {
             eprintln!(
-                "pdr: {}: no loop (no marks, and it does not end where it started)",
+                "note: {}: the mark at {t:.1} s has no partner: ignored",
                 r.display()
             );
         }
+        if found.loops.is_empty() {
+            eprintln!(
+                "note: {}: no loop: {}",
+                r.display(),
+                found.why_none(walk.marks.len())
+            );
+        }
+        let loops = found.loops;
         let name = r.file_name().map_or_else(
             || r.display().to_string(),
             |n| n.to_string_lossy().into_owned(),
@@ -98,13 +117,18 @@ pub(crate) fn plot(a: PlotArgs) -> Result<()> {
     let PlotArgs {
         recording,
         output,
+        origin: _origin,
         config,
     } = a;
     let cfg = load_config(config.as_ref())?;
     refuse_overwriting_inputs(&output, &recording)?;
     let walk = pdr::walk::Walk::load(&recording, &cfg.nav)?;
     pdr::walk::plot::plot(&walk, &output)?;
-    say!("plotted {} to {}", recording.display(), output.display());
+    if pdr::files::is_stdout(&output) {
+        eprintln!("pdr: plotted {} to standard output", recording.display());
+    } else {
+        say!("plotted {} to {}", recording.display(), output.display());
+    }
     Ok(())
 }
 
@@ -115,4 +139,13 @@ fn refuse_overwriting_inputs(output: &std::path::Path, recording: &std::path::Pa
     let loops = pdr::walk::loops_path(recording);
     pdr::files::refuse_input_as_output(output, &[recording, &marks, &loops])?;
     Ok(())
+}
+
+/// "1 loop", "2 loops".
+pub(crate) fn count(n: usize, what: &str) -> String {
+    if n == 1 {
+        format!("1 {what}")
+    } else {
+        format!("{n} {what}s")
+    }
 }

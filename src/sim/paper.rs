@@ -267,8 +267,14 @@ pub fn format_paper(rep: &PaperReport) -> String {
                 w.true_steps
             ));
         }
+        // The paper's figure is its own unit's (a MemSense nIMU).
+        let paper = if t.sensor.to_ascii_lowercase().contains("nimu") {
+            "paper"
+        } else {
+            "the paper, with its nIMU"
+        };
         s.push_str(&format!(
-            "  average                                    {:>9.2} {:>9.2}   (paper: {:.2} %)\n\n",
+            "  average                                    {:>9.2} {:>9.2}   ({paper}: {:.2} %)\n\n",
             t.average_e_a_m, t.average_e_r_pct, t.paper_average_e_r_pct
         ));
     }

@@ -274,8 +274,16 @@ fn write_gpx(w: &Walk, opt: &Options, o: &Origin, out: &mut dyn Write) -> std::i
         w.final_state.steps,
         w.final_state.distance_m
     );
-    if let Some(t) = w.started_utc() {
-        let _ = writeln!(s, "    <time>{}</time>", esc(t));
+    match w.started_utc() {
+        Some(t) => {
+            let _ = writeln!(s, "    <time>{}</time>", esc(t));
+        }
+        None => {
+            let _ = writeln!(
+                s,
+                "    <keywords>no start time: the points carry the recording's clock as pdr:local t_s (seconds from its start), not a time</keywords>"
+            );
+        }
     }
     let _ = writeln!(s, "  </metadata>");
     let point = |s: &mut String,
@@ -292,12 +300,19 @@ fn write_gpx(w: &Walk, opt: &Options, o: &Origin, out: &mut dyn Write) -> std::i
         if let Some(ts) = c.time(t_s) {
             let _ = write!(s, "<time>{ts}</time>");
         }
-        if let Some(n) = name {
-            let _ = write!(s, "<name>{}</name>", esc(n));
-        }
+        // A waypoint's name is its label; a track point's "name" is its step number,
+        // kept in the extension (a footfall).
+        let step = match name {
+            Some(n) if tag == "wpt" => {
+                let _ = write!(s, "<name>{}</name>", esc(n));
+                String::new()
+            }
+            Some(n) => format!(" step=\"{}\"", esc(n)),
+            None => String::new(),
+        };
         let _ = writeln!(
             s,
-            "<extensions><pdr:local x=\"{:.4}\" y=\"{:.4}\" z=\"{:.4}\" t_s=\"{t_s:.3}\"/></extensions></{tag}>",
+            "<extensions><pdr:local x=\"{:.4}\" y=\"{:.4}\" z=\"{:.4}\" t_s=\"{t_s:.3}\"{step}/></extensions></{tag}>",
             p.x, p.y, p.z
         );
     };
@@ -305,27 +320,42 @@ fn write_gpx(w: &Walk, opt: &Options, o: &Origin, out: &mut dyn Write) -> std::i
         let p = c.rel(&w.position_at(m.t_s));
         point(&mut s, "wpt", "  ", m.t_s, &p, Some(&format!("M{}", k + 1)));
     }
+    // One track: the thinned path with the footfalls in time order among its points
+    // (a footfall point carries its step number), so viewers draw the walk once.
     let _ = writeln!(s, "  <trk>\n    <name>track</name>\n    <trkseg>");
-    for (t, p) in w.thinned(opt.track_rate_hz) {
-        point(&mut s, "trkpt", "      ", t, &c.rel(&p), None);
+    let thinned = w.thinned(opt.track_rate_hz);
+    let (mut i, mut j) = (0, 0);
+    while i < thinned.len() || j < w.footfalls.len() {
+        let take_fall = match (thinned.get(i), w.footfalls.get(j)) {
+            (Some((t, _)), Some(f)) => f.t_s <= *t,
+            (None, Some(_)) => true,
+            _ => false,
+        };
+        if take_fall {
+            let f = &w.footfalls[j];
+            // A track point at the footfall's very time is the footfall.
+            if thinned.get(i).is_some_and(|(t, _)| *t == f.t_s) {
+                i += 1;
+            }
+            let step = f.step.to_string();
+            point(
+                &mut s,
+                "trkpt",
+                "      ",
+                f.t_s,
+                &c.rel(&f.position_n),
+                Some(&step),
+            );
+            j += 1;
+        } else {
+            let (t, p) = thinned[i];
+            point(&mut s, "trkpt", "      ", t, &c.rel(&p), None);
+            i += 1;
+        }
         if s.len() > 48 * 1024 {
             out.write_all(s.as_bytes())?;
             s.clear();
         }
-    }
-    let _ = writeln!(
-        s,
-        "    </trkseg>\n  </trk>\n  <trk>\n    <name>footfalls</name>\n    <trkseg>"
-    );
-    for f in &w.footfalls {
-        point(
-            &mut s,
-            "trkpt",
-            "      ",
-            f.t_s,
-            &c.rel(&f.position_n),
-            None,
-        );
     }
     let _ = writeln!(s, "    </trkseg>\n  </trk>\n</gpx>");
     out.write_all(s.as_bytes())

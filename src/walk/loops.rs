@@ -74,27 +74,58 @@ pub fn loop_result(
     }
 }
 
-/// The loops of a walk: marks in pairs (start, back at the start), or without marks
-/// the whole walk when it ends where it started (within `closure_m`, or 5 % of the
-/// distance walked).
-pub fn walk_loops(w: &Walk, closure_m: f64) -> Vec<LoopResult> {
+/// A walk's closed loops, and what did not make one.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WalkLoops {
+    pub loops: Vec<LoopResult>,
+    /// The time of a last mark without a partner (a stray press): ignored.
+    pub unpaired_mark_s: Option<f64>,
+    /// How far the walk ends from where it started, m (horizontal).
+    pub end_gap_m: f64,
+    /// The largest end gap that still closes the walk as a loop, m.
+    pub closure_m: f64,
+}
+
+impl WalkLoops {
+    /// Why there is no loop, in words (for a walk with none).
+    pub fn why_none(&self, marks: usize) -> String {
+        let marks = match (marks, self.unpaired_mark_s) {
+            (0, _) => "no marks".to_string(),
+            (1, Some(t)) => format!("one mark, at {t:.1} s, unpaired"),
+            (n, _) => format!("{n} marks, none closing a loop"),
+        };
+        format!(
+            "{marks}, and the walk ends {:.2} m from where it started (a closed loop ends within {:.2} m)",
+            self.end_gap_m, self.closure_m
+        )
+    }
+}
+
+/// The closed loops of a walk: each pair of marks (start, end) in order; a last mark
+/// without a partner is reported and ignored. Without a pair, the whole walk is one
+/// loop if it ends within `closure_m` (or 5 % of its distance) of where it started.
+pub fn walk_loops(w: &Walk, closure_m: f64) -> WalkLoops {
     let mut spans: Vec<(f64, f64)> = w
         .marks
         .chunks_exact(2)
         .map(|p| (p[0].t_s, p[1].t_s))
         .filter(|(a, b)| b > a)
         .collect();
-    if w.marks.is_empty() {
-        let (Some(first), Some(last)) = (w.track.first(), w.track.last()) else {
-            return Vec::new();
-        };
-        let gap = (last.1 - first.1).xy().norm();
-        let d = w.final_state.distance_m;
-        if d > 0.0 && gap <= closure_m.max(0.05 * d) {
-            spans.push((first.0, last.0));
-        }
+    let unpaired_mark_s = (w.marks.len() % 2 == 1).then(|| w.marks[w.marks.len() - 1].t_s);
+    let d = w.final_state.distance_m;
+    let closure = closure_m.max(0.05 * d);
+    let end_gap_m = match (w.track.first(), w.track.last()) {
+        (Some(first), Some(last)) => (last.1 - first.1).xy().norm(),
+        _ => f64::INFINITY,
+    };
+    if spans.is_empty()
+        && d > 0.0
+        && end_gap_m <= closure
+        && let (Some(first), Some(last)) = (w.track.first(), w.track.last())
+    {
+        spans.push((first.0, last.0));
     }
-    spans
+    let loops = spans
         .into_iter()
         .map(|(a, b)| {
             let path: Vec<Vector2<f64>> = w
@@ -112,7 +143,13 @@ pub fn walk_loops(w: &Walk, closure_m: f64) -> Vec<LoopResult> {
                 w.distance_at(b) - w.distance_at(a),
             )
         })
-        .collect()
+        .collect();
+    WalkLoops {
+        loops,
+        unpaired_mark_s,
+        end_gap_m,
+        closure_m: closure,
+    }
 }
 
 /// Averages of E_a and E_r.
@@ -169,12 +206,12 @@ pub fn format_loops(rows: &[(String, LoopResult)]) -> String {
     }
     let loops: Vec<LoopResult> = rows.iter().map(|(_, l)| l.clone()).collect();
     let (ea, er) = averages(&loops);
-    s.push_str(&format!(
-        "average ({} loops)                                          {:>9.2} {:>9.2}\n",
-        loops.len(),
-        ea,
-        er
-    ));
+    let label = if loops.len() == 1 {
+        "average (1 loop)".to_string()
+    } else {
+        format!("average ({} loops)", loops.len())
+    };
+    s.push_str(&format!("{label:<59}{ea:>9.2} {er:>9.2}\n"));
     s
 }
 

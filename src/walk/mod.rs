@@ -130,7 +130,11 @@ pub fn load_marks(path: &Path) -> Result<Vec<Mark>, WalkError> {
             _ => {
                 return Err(WalkError::File {
                     path: path.to_path_buf(),
-                    message: format!("line {}: expected t_s,label, got {}", i + 1, crate::files::quote(line)),
+                    message: format!(
+                        "line {}: expected t_s,label, got {}",
+                        i + 1,
+                        crate::files::quote(line)
+                    ),
                 });
             }
         }
@@ -202,12 +206,13 @@ impl Walk {
     }
 }
 
-/// [`crate::imu::recording::write_atomic`], with the file named in the error.
+/// [`crate::files::write_output`] (`-` is standard output), with the file named in the
+/// error.
 pub fn write_atomic(
     path: &Path,
     write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
 ) -> Result<(), WalkError> {
-    crate::imu::recording::write_atomic(path, write).map_err(|err| WalkError::Write {
+    crate::files::write_output(path, write).map_err(|err| WalkError::Write {
         path: path.to_path_buf(),
         err,
     })

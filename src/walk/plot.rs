@@ -396,10 +396,14 @@ fn write_png(prims: Vec<Prim>, out: &mut dyn Write) -> std::io::Result<()> {
 
 /// Writes primitives as .svg or .png by the file's extension.
 fn write_by_extension(prims: Vec<Prim>, path: &Path) -> Result<(), WalkError> {
-    let ext = path
-        .extension()
-        .map(|e| e.to_string_lossy().to_ascii_lowercase())
-        .unwrap_or_default();
+    // `-`: SVG on standard output.
+    let ext = if crate::files::is_stdout(path) {
+        "svg".to_string()
+    } else {
+        path.extension()
+            .map(|e| e.to_string_lossy().to_ascii_lowercase())
+            .unwrap_or_default()
+    };
     match ext.as_str() {
         "svg" => write_atomic(path, |o| write_svg(prims, o)),
         "png" => write_atomic(path, |o| write_png(prims, o)),
