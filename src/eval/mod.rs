@@ -1,5 +1,5 @@
 //! The accuracy yardstick: run recordings through the pipeline and score them against
-//! their ground truth (metrics defined in shared/datasets/README.md).
+//! their ground truth (the metrics: the README, "Manifest schema").
 
 use std::path::{Path, PathBuf};
 

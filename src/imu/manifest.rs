@@ -1,4 +1,4 @@
-//! The recording manifest (schema: shared/datasets/README.md).
+//! The recording manifest (its schema: the README, "Manifest schema").
 
 use std::path::{Path, PathBuf};
 

@@ -86,7 +86,7 @@ impl RecordingHeader {
         5 + self.extra.len()
     }
 
-    /// The manifest entry (shared/datasets schema) that reads this recording.
+    /// The manifest entry (the README's schema) that reads this recording.
     pub fn manifest_entry(&self, name: &str, file: &str) -> String {
         let mut s = format!(
             "[[recording]]\nname = {}\nfile = {}\nsource = {}\nsensor = {}\nrate_hz = {}\n\
