@@ -41,6 +41,7 @@ fn link(source: &str, state: LinkState) -> LinkStatus {
         recorded_rows: 12000,
         recording_error: None,
         frames: 12000,
+        session_s: 61.0,
         rate_mismatch: None,
     }
 }
@@ -77,6 +78,21 @@ fn start() -> LiveState {
         footfalls: Vec::new(),
         gaps: 0,
     }
+}
+
+/// Connected to a port that has sent nothing (yet), 5 s into the session.
+fn waiting() -> LiveState {
+    let mut st = start();
+    st.link.state = LinkState::NoData;
+    st.link.session_s = 5.0;
+    st
+}
+
+/// Aligned and standing still, replaying (the screen's REPLAY mode).
+fn replaying() -> LiveState {
+    let mut st = walked(30.0);
+    st.link = link("replay", LinkState::Connected);
+    st
 }
 
 fn lost() -> LiveState {
@@ -123,8 +139,10 @@ fn dashboard_snapshots() {
         ("link_lost", lost()),
         ("drift_warning", drifting()),
         ("track_unreliable", unreliable()),
+        ("waiting_for_data", waiting()),
+        ("replaying", replaying()),
     ] {
-        for (w, h) in [(80, 24), (120, 40)] {
+        for (w, h) in [(80, 24), (120, 40), (160, 50)] {
             let t = render(&st, w, h, true);
             insta::assert_snapshot!(format!("{name}_{w}x{h}"), t.backend());
         }
@@ -176,6 +194,51 @@ fn cell_colors(t: &Terminal<TestBackend>, needle: &str) -> Vec<Color> {
         }
     }
     out
+}
+
+/// The screen never looks healthy when it is not: no sample yet is WAITING FOR DATA
+/// (not ALIGNING); a lost link ages its last sample, shows no rate, marks the drift
+/// word stale and keeps the clock running; no line is cut; each mode its keys; a
+/// terminal under 80x24 says so.
+#[test]
+fn link_states_never_contradict_the_figures() {
+    for (w, h) in [(80, 24), (120, 40), (160, 50)] {
+        let s = text(&render(&waiting(), w, h, true));
+        assert!(
+            s.contains("WAITING FOR DATA") && !s.contains("ALIGNING"),
+            "{s}"
+        );
+        assert!(s.contains("00:00:05"), "the clock runs: {s}");
+        let lost_now = lost();
+        let mut later = lost();
+        later.link.last_sample_age_s = 9.7;
+        later.link.session_s = 70.0;
+        let (a, b) = (
+            text(&render(&lost_now, w, h, true)),
+            text(&render(&later, w, h, true)),
+        );
+        assert!(a.contains("4.2 s ago") && b.contains("9.7 s ago"), "{b}");
+        assert!(
+            b.contains("00:01:10") && b.contains("LINK LOST  0/s"),
+            "{b}"
+        );
+        assert!(b.contains("STALE: DRIFT OK"), "{b}");
+        // Whole lines: the error, the recording, the units.
+        assert!(
+            b.contains("Broken pipe") && b.contains("pdr-20261214-120000.csv"),
+            "{b}"
+        );
+        assert!(b.contains("°/s") && b.contains("reconn 1"), "{b}");
+        // Each mode its keys.
+        assert!(!b.contains("space pause") && b.contains("m mark"), "{b}");
+        let r = text(&render(&replaying(), w, h, true));
+        assert!(r.contains("space pause"), "{r}");
+    }
+    let tiny = text(&render(&lost(), 60, 20, true));
+    assert!(tiny.contains("terminal 60x20: pdr needs 80x24"), "{tiny}");
+    // On a tall screen the figures are the tall digits.
+    let tall = text(&render(&walked(60.0), 160, 50, true));
+    assert!(tall.contains("██████"), "{tall}");
 }
 
 #[test]

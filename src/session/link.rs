@@ -59,6 +59,9 @@ pub struct LinkStatus {
     pub recording_error: Option<String>,
     /// Frames decoded (checksums good).
     pub frames: u64,
+    /// Wall-clock seconds since the session started (the screen's clock runs on it
+    /// while no data comes).
+    pub session_s: f64,
     /// The rate the stream's timestamps show, and `live.rate_hz`, when they disagree
     /// by more than 10 % (navigation then runs at the measured rate).
     pub rate_mismatch: Option<(f64, f64)>,
@@ -87,6 +90,7 @@ impl LinkStatus {
             recorded_rows: 0,
             recording_error: None,
             frames: 0,
+            session_s: 0.0,
             rate_mismatch: None,
         }
     }

@@ -186,6 +186,7 @@ impl LiveSession {
                 let mut decoded = Vec::new();
                 let mut buf = vec![0u8; 4096];
                 let mut backoff = live.reconnect_min_s;
+                let started = Instant::now();
                 let mut last_sample_host: Option<Instant> = None;
                 let mut last_t_out: Option<f64> = None;
                 // After a reconnection: the first sample's time continues from here.
@@ -203,11 +204,20 @@ impl LiveSession {
                                 LinkState::Connecting
                             };
                             link.last_error = Some(format!("{}: {e}", live.port));
-                            out.publish(&link);
                             let until = Instant::now() + Duration::from_secs_f64(backoff);
-                            while Instant::now() < until {
+                            loop {
+                                // While away: the clock runs, the last sample ages, the
+                                // rate is nothing.
+                                link.session_s = started.elapsed().as_secs_f64();
+                                link.last_sample_age_s = last_sample_host
+                                    .map_or(f64::INFINITY, |h| h.elapsed().as_secs_f64());
+                                link.rate_hz = 0.0;
+                                out.maybe_publish(&link);
                                 if st.load(Ordering::Relaxed) {
                                     break 'session;
+                                }
+                                if Instant::now() >= until {
+                                    break;
                                 }
                                 std::thread::sleep(Duration::from_millis(20));
                             }
@@ -301,6 +311,7 @@ impl LiveSession {
                             link.state = LinkState::NoData;
                         }
                         out.update_rate(&mut link);
+                        link.session_s = started.elapsed().as_secs_f64();
                         if let Some(r) = recorder.as_mut() {
                             if link.recording_error.is_none()
                                 && let Err(e) = r.maybe_flush(Instant::now())

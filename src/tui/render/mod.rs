@@ -31,8 +31,15 @@ fn clock(t: f64) -> String {
     format!("{:02}:{:02}:{:02}", s / 3600, (s / 60) % 60, s % 60)
 }
 
+/// The smallest terminal the screen is laid out for.
+pub const MIN_SIZE: (u16, u16) = (80, 24);
+
 pub fn draw(f: &mut Frame, app: &App, st: &LiveState) {
     let area = f.area();
+    if area.width < MIN_SIZE.0 || area.height < MIN_SIZE.1 {
+        draw_too_small(f, app, st, area);
+        return;
+    }
     let rows = Layout::default()
         .direction(Direction::Vertical)
         .constraints([
@@ -42,14 +49,14 @@ pub fn draw(f: &mut Frame, app: &App, st: &LiveState) {
         ])
         .split(area);
     draw_title(f, app, st, rows[0]);
-    let left_w = if area.width >= 110 { 40 } else { 32 }.min(area.width / 2);
+    let left_w = if area.width >= 110 { 40 } else { 34 }.min(area.width / 2);
     let body = Layout::default()
         .direction(Direction::Horizontal)
         .constraints([Constraint::Length(left_w), Constraint::Min(10)])
         .split(rows[1]);
     draw_panel(f, app, st, body[0]);
     draw_track(f, app, st, body[1]);
-    draw_footer(f, app, rows[2]);
+    draw_footer(f, app, st.link.source == "serial", rows[2]);
     if app.show_loops && !app.loops.is_empty() {
         draw_loops(f, app, area);
     }
@@ -73,9 +80,13 @@ fn draw_title(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
         Span::raw(" "),
         Span::styled(src, bold()),
         Span::raw("  "),
-        Span::raw(clock(
-            st.snapshot.t_s - st.snapshot.start_t_s.min(st.snapshot.t_s),
-        )),
+        // A live session's clock is the wall clock's (it runs while no data comes); a
+        // replay's is the recording's.
+        Span::raw(clock(if l.source == "serial" {
+            l.session_s
+        } else {
+            st.snapshot.t_s - st.snapshot.start_t_s.min(st.snapshot.t_s)
+        })),
     ];
     if app.paused {
         spans.push(Span::styled("  PAUSED", level_style(app, Level::Warn)));
@@ -92,13 +103,63 @@ fn draw_title(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
     f.render_widget(Paragraph::new(Line::from(spans)), r);
 }
 
-fn draw_footer(f: &mut Frame, app: &App, r: Rect) {
+/// The keys of this mode, as many as the width holds (`? help` always).
+fn key_bar(live: bool, width: usize) -> String {
+    let mut keys: Vec<&str> = vec!["q quit"];
+    if !live {
+        keys.push("space pause");
+    }
+    keys.extend([
+        "m mark",
+        "l loops",
+        "e export",
+        "+/- zoom",
+        "arrows pan",
+        "f fit",
+        "c centre",
+        "r origin",
+    ]);
+    let mut s = String::new();
+    for k in keys {
+        if s.chars().count() + k.len() + 2 + "  ? help".len() > width {
+            break;
+        }
+        if !s.is_empty() {
+            s.push_str("  ");
+        }
+        s.push_str(k);
+    }
+    s.push_str("  ? help");
+    s
+}
+
+/// Below the smallest size: what the terminal needs, and the two figures.
+fn draw_too_small(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
+    let w = r.width as usize;
+    let lines: Vec<Line<'static>> = vec![
+        Line::from(Span::styled(
+            format!(
+                "terminal {}x{}: pdr needs {}x{}",
+                r.width, r.height, MIN_SIZE.0, MIN_SIZE.1
+            ),
+            level_style(app, Level::Warn),
+        )),
+        Line::from(Span::styled(
+            format!(
+                "{} steps  {:.1} m",
+                st.snapshot.steps, st.snapshot.distance_m
+            ),
+            bold(),
+        )),
+        Line::from("q quit"),
+    ];
+    f.render_widget(Paragraph::new(fit_lines(lines, w)), r);
+}
+
+fn draw_footer(f: &mut Frame, app: &App, live: bool, r: Rect) {
     let text = match &app.message {
         Some(m) => m.clone(),
-        None => {
-            "q quit  space pause  +/- zoom  arrows pan  f fit  c centre  m mark  r origin  ? help"
-                .to_string()
-        }
+        None => key_bar(live, r.width as usize),
     };
     f.render_widget(
         Paragraph::new(Line::from(Span::styled(text, fg(app, Color::Gray)))),

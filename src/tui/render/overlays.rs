@@ -81,11 +81,12 @@ pub(super) fn draw_loops(f: &mut Frame, app: &App, area: Rect) {
         bold(),
     )));
     let h = lines.len() as u16 + 2;
+    // Inside the track's border: clear of the right edge and of the key bar.
     let r = Rect::new(
-        area.x + area.width.saturating_sub(50),
-        area.y + area.height.saturating_sub(h + 1),
-        50.min(area.width),
-        h.min(area.height),
+        area.x + area.width.saturating_sub(52),
+        area.y + area.height.saturating_sub(h + 2),
+        50.min(area.width.saturating_sub(2)),
+        h.min(area.height.saturating_sub(3)),
     );
     f.render_widget(Clear, r);
     f.render_widget(

@@ -49,12 +49,19 @@ pub(super) fn draw_panel(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
     let c = &app.cfg;
     let inner_w = r.width.saturating_sub(2) as usize;
     let mut lines: Vec<Line> = Vec::new();
+    // The figures as large as the panel allows: 5-row digits when it is tall enough
+    // for both figures and the status below them, else 3-row ones.
+    let tall = r.height >= 36;
     let figure = |label: &str, value: String, lines: &mut Vec<Line>| {
         lines.push(Line::from(Span::styled(
             label.to_string(),
             fg(app, Color::Cyan),
         )));
-        if big_width(&value) <= inner_w {
+        if tall && tall_width(&value) <= inner_w {
+            for row in tall_digits(&value) {
+                lines.push(Line::from(Span::styled(row, bold())));
+            }
+        } else if big_width(&value) <= inner_w {
             for row in big(&value) {
                 lines.push(Line::from(Span::styled(row, bold())));
             }
@@ -86,20 +93,31 @@ pub(super) fn draw_panel(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
     let lp = level(p_sig, c.position_sigma_warn_m, c.position_sigma_alarm_m);
     let la = level(age, c.bias_age_warn_s, c.bias_age_alarm_s);
     let unreliable = sn.drift.unreliable.filter(|_| sn.aligned);
-    let worst = if unreliable.is_some() {
+    let l = &st.link;
+    let serial = l.source == "serial";
+    // The link decides first: nothing heard yet is not aligning, and a link that went
+    // quiet makes the drift word stale.
+    let never_heard = serial && l.samples == 0;
+    let quiet = serial && matches!(l.state, LinkState::Lost | LinkState::NoData);
+    let mut worst = if unreliable.is_some() {
         Level::Alarm
     } else if sn.aligned {
         lh.max(lp).max(la)
     } else {
         Level::Warn
     };
-    let word = match (sn.aligned, unreliable, worst) {
+    let mut word = match (sn.aligned, unreliable, worst) {
+        _ if never_heard => format!("WAITING FOR DATA on {}", l.port),
         (false, _, _) => "ALIGNING: STAND STILL".to_string(),
         (true, Some(u), _) => format!("TRACK UNRELIABLE: {u}"),
         (true, None, Level::Ok) => "DRIFT OK".to_string(),
         (true, None, Level::Warn) => "DRIFT: CHECK".to_string(),
         (true, None, Level::Alarm) => "DRIFT: POOR".to_string(),
     };
+    if quiet && !never_heard {
+        word = format!("STALE: {word}");
+        worst = worst.max(Level::Warn);
+    }
     // The word never runs off the panel: a long reason goes on as many lines as it
     // needs.
     for chunk in wrap_words(&word, inner_w.max(1)) {
@@ -124,7 +142,7 @@ pub(super) fn draw_panel(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
     ]));
     let b = sn.drift.gyro_bias_rps;
     lines.push(Line::from(format!(
-        "gyro bias {:+.3} {:+.3} {:+.3}°/s",
+        "bias {:+.3} {:+.3} {:+.3}°/s",
         b[0].to_degrees(),
         b[1].to_degrees(),
         b[2].to_degrees()
@@ -172,9 +190,18 @@ pub(super) fn draw_panel(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
     } else {
         l.state.label().to_string()
     };
+    // No samples arriving: no rate, whatever the last second's was.
+    let rate = if matches!(
+        l.state,
+        LinkState::Lost | LinkState::NoData | LinkState::Connecting
+    ) {
+        0.0
+    } else {
+        l.rate_hz
+    };
     lines.push(Line::from(vec![
         Span::styled(format!("LINK {state}"), level_style(app, ll)),
-        Span::raw(format!("  {:.0}/s  n {}", l.rate_hz, l.samples)),
+        Span::raw(format!("  {rate:.0}/s  n {}", l.samples)),
     ]));
     let errs = l.bad_checksums + l.dropped_packets + l.garbled_lines;
     lines.push(Line::from(vec![Span::styled(
@@ -194,12 +221,8 @@ pub(super) fn draw_panel(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
     if l.source == "serial" {
         lines.push(Line::from(vec![Span::styled(
             format!(
-                "last sample {}  reconn {}",
-                if l.last_sample_age_s.is_finite() {
-                    format!("{:.1} s ago", l.last_sample_age_s)
-                } else {
-                    "never".into()
-                },
+                "last {}  reconn {}",
+                age_text(l.last_sample_age_s),
                 l.reconnects
             ),
             level_style(app, ll),
@@ -207,6 +230,13 @@ pub(super) fn draw_panel(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
         if let Some(e) = l.last_error.as_ref().filter(|_| ll != Level::Ok) {
             lines.push(Line::from(Span::styled(e.clone(), level_style(app, ll))));
         }
+    }
+    if let Some(p) = &l.recording {
+        lines.push(Line::from(format!(
+            "REC {} ({} rows)",
+            short_name(&p.display().to_string()),
+            l.recorded_rows
+        )));
     }
     // Extras, for taller screens.
     lines.push(Line::from(format!(
@@ -216,13 +246,58 @@ pub(super) fn draw_panel(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
     if !app.marks.is_empty() {
         lines.push(Line::from(format!("marks {}", app.marks.len())));
     }
-    if let Some(p) = &l.recording {
-        lines.push(Line::from(format!(
-            "REC {} ({} rows)",
-            short_name(&p.display().to_string()),
-            l.recorded_rows
-        )));
-    }
     let block = Block::default().borders(Borders::ALL).title(" pdr ");
-    f.render_widget(Paragraph::new(lines).block(block), r);
+    f.render_widget(Paragraph::new(fit_lines(lines, inner_w)).block(block), r);
+}
+
+/// "12.3 s ago", "never".
+fn age_text(age_s: f64) -> String {
+    if age_s.is_finite() {
+        format!("{age_s:.1} s ago")
+    } else {
+        "never".into()
+    }
+}
+
+/// No line is ever cut: a line wider than the panel goes on as many lines as it needs
+/// (between its spans where it can, inside a span at spaces where it must).
+pub(super) fn fit_lines(lines: Vec<Line<'static>>, w: usize) -> Vec<Line<'static>> {
+    let w = w.max(1);
+    let mut out = Vec::new();
+    for line in lines {
+        if line.width() <= w {
+            out.push(line);
+            continue;
+        }
+        let mut cur: Vec<Span<'static>> = Vec::new();
+        let mut cur_w = 0;
+        for span in line.spans {
+            let sw = span.width();
+            if cur_w + sw <= w {
+                cur_w += sw;
+                cur.push(span);
+                continue;
+            }
+            if !cur.is_empty() {
+                out.push(Line::from(std::mem::take(&mut cur)));
+            }
+            let text = span.content.trim_start().to_string();
+            if text.chars().count() <= w {
+                cur_w = text.chars().count();
+                cur.push(Span::styled(text, span.style));
+            } else {
+                let mut parts = wrap_words(&text, w);
+                let last = parts.pop().unwrap_or_default();
+                for p in parts {
+                    out.push(Line::from(Span::styled(p, span.style)));
+                }
+                cur_w = last.chars().count();
+                cur.push(Span::styled(last, span.style));
+            }
+        }
+        if !cur.is_empty() {
+            out.push(Line::from(cur));
+        }
+    }
+    out
 }

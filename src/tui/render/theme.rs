@@ -36,6 +36,45 @@ pub fn big(text: &str) -> [String; 3] {
     rows
 }
 
+/// The 5-row digits, each pixel two cells wide (for a tall panel).
+const TALL: [[&str; 5]; 10] = [
+    ["███", "█ █", "█ █", "█ █", "███"],
+    [" █ ", "██ ", " █ ", " █ ", "███"],
+    ["███", "  █", "███", "█  ", "███"],
+    ["███", "  █", "███", "  █", "███"],
+    ["█ █", "█ █", "███", "  █", "  █"],
+    ["███", "█  ", "███", "  █", "███"],
+    ["███", "█  ", "███", "█ █", "███"],
+    ["███", "  █", "  █", "  █", "  █"],
+    ["███", "█ █", "███", "█ █", "███"],
+    ["███", "█ █", "███", "  █", "███"],
+];
+
+/// A number in 5-row block digits, twice as wide as tall pixels (digits, '.', '-').
+pub fn tall_digits(text: &str) -> [String; 5] {
+    let mut rows: [String; 5] = Default::default();
+    for ch in text.chars() {
+        let glyph: [&str; 5] = match ch {
+            '0'..='9' => TALL[(ch as u8 - b'0') as usize],
+            '.' => [" ", " ", " ", " ", "█"],
+            '-' => ["   ", "   ", "███", "   ", "   "],
+            _ => [" ", " ", " ", " ", " "],
+        };
+        for (r, g) in rows.iter_mut().zip(glyph) {
+            for c in g.chars() {
+                r.push(c);
+                r.push(c);
+            }
+            r.push(' ');
+        }
+    }
+    rows
+}
+
+pub(super) fn tall_width(text: &str) -> usize {
+    tall_digits(text)[0].chars().count()
+}
+
 pub(super) fn big_width(text: &str) -> usize {
     big(text)[0].chars().count()
 }

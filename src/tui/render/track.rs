@@ -167,8 +167,10 @@ pub(super) fn draw_track(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
             ctx.draw(&CLine::new(bx, by, bx + step, by, Color::Reset));
             ctx.print(bx, by + (yb[1] - yb[0]) * 0.04, format!("{step} m"));
             ctx.print(start.x, start.y, "S");
+            // Mark labels sit above their point, clear of the position marker.
+            let up = (yb[1] - yb[0]) * 0.05;
             for (k, m) in marks.iter().enumerate() {
-                ctx.print(m.x, m.y, format!("M{}", k + 1));
+                ctx.print(m.x, m.y + up, format!("M{}", k + 1));
             }
             if aligned {
                 ctx.print(here.x, here.y, "●");
