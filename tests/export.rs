@@ -392,13 +392,75 @@ fn plots_are_written_as_svg_and_png() {
         s.starts_with("<?xml")
             && s.contains("<polyline")
             && s.contains("<ellipse")
-            && s.contains("START")
+            && s.contains(">start<")
     );
     assert!(s.matches("<circle").count() > 50, "footfalls drawn");
+    // A legend, the date and the duration; the frame's axes without an origin, north
+    // with one.
+    for want in [
+        ">track<",
+        ">footfalls<",
+        ">1-sigma at the end<",
+        "2026-12-14 12:00:00 UTC",
+        " min ",
+        ">x<",
+        ">y<",
+    ] {
+        assert!(s.contains(want), "{want} in the plot");
+    }
+    assert!(!s.contains(">N<"));
+    assert!(
+        pdr(&[
+            "plot",
+            r,
+            "-o",
+            svg.to_str().unwrap(),
+            "--origin",
+            "45,7,0,90"
+        ])
+        .0
+    );
+    let north = std::fs::read_to_string(&svg).unwrap();
+    assert!(north.contains(">N<") && !north.contains(">x<"));
+    // Labels never overlap: start, end and the marks each have their own spot.
+    let re = regex::Regex::new(
+        r#"<text x="([\d.]+)" y="([\d.]+)"[^>]*font-size="(1[34])"[^>]*>(start|end|M\d+)<"#,
+    )
+    .unwrap();
+    let boxes: Vec<(f64, f64, f64, f64)> = re
+        .captures_iter(&s)
+        .map(|c| {
+            let (x, y, size): (f64, f64, f64) = (
+                c[1].parse().unwrap(),
+                c[2].parse().unwrap(),
+                c[3].parse().unwrap(),
+            );
+            (x, y - size, x + 0.62 * size * c[4].len() as f64, y)
+        })
+        .collect();
+    assert!(boxes.len() >= 4, "{boxes:?}");
+    for (i, a) in boxes.iter().enumerate() {
+        for b in &boxes[i + 1..] {
+            let apart = a.2 < b.0 || a.0 > b.2 || a.3 < b.1 || a.1 > b.3;
+            assert!(apart, "labels overlap: {a:?} {b:?}");
+        }
+    }
+    // The PNG is the same picture, rendered with the bundled font.
     let png = d.join("walk.png");
     assert!(pdr(&["plot", r, "-o", png.to_str().unwrap()]).0);
     let b = std::fs::read(&png).unwrap();
     assert_eq!(&b[..8], &[0x89, b'P', b'N', b'G', 0x0D, 0x0A, 0x1A, 0x0A]);
+    let dec = png::Decoder::new(std::io::Cursor::new(&b));
+    let mut reader = dec.read_info().unwrap();
+    let mut px = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut px).unwrap();
+    assert_eq!((info.width, info.height), (1000, 800));
+    // Text is drawn: the header band holds dark pixels.
+    let dark = px[..info.line_size * 60]
+        .chunks(3)
+        .filter(|p| p.iter().all(|c| *c < 80))
+        .count();
+    assert!(dark > 500, "{dark} dark pixels in the header");
     let (ok, _, err) = pdr(&["plot", r, "-o", d.join("walk.bmp").to_str().unwrap()]);
     assert!(!ok && err.contains(".svg or .png"), "{err}");
     std::fs::remove_dir_all(&d).unwrap();

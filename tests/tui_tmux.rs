@@ -220,3 +220,74 @@ fn a_screen_whose_terminal_goes_away_ends() {
     assert!(t0.elapsed() < Duration::from_secs(2), "{:?}", t0.elapsed());
     let _ = std::fs::remove_dir_all(&data);
 }
+
+/// `pdr live` on a pseudo-terminal that sends nothing: WAITING FOR DATA, never
+/// ALIGNING; after a burst of samples stops, the last sample's age visibly grows.
+#[test]
+fn a_silent_port_waits_and_a_stopped_feed_ages() {
+    use serialport::SerialPort;
+    use std::io::Write;
+    if !tmux_available() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI needs tmux (.ci/run installs it)"
+        );
+        common::skipped("silent port in tmux", "tmux not installed");
+        return;
+    }
+    let (mut master, slave) = serialport::TTYPort::pair().expect("pty pair");
+    master
+        .set_timeout(std::time::Duration::from_secs(5))
+        .unwrap();
+    let port = slave.name().unwrap();
+    let t = Tmux {
+        socket: format!("pdr-silent-{}", std::process::id()),
+    };
+    let data = std::env::temp_dir().join(format!("pdr-silent-{}", std::process::id()));
+    let bin = env!("CARGO_BIN_EXE_pdr");
+    t.cmd(&[
+        "new-session",
+        "-d",
+        "-s",
+        "pdr",
+        "-x",
+        "120",
+        "-y",
+        "40",
+        &format!(
+            "XDG_DATA_HOME={} {bin} live --port {port} --protocol csv --no-record",
+            data.display()
+        ),
+    ]);
+    let p = t.wait_for("WAITING FOR DATA", 10.0);
+    assert!(
+        p.contains("WAITING FOR DATA") && !p.contains("ALIGNING"),
+        "{p}"
+    );
+    std::thread::sleep(Duration::from_millis(1500));
+    let p = t.pane();
+    assert!(!p.contains("ALIGNING"), "{p}");
+    // A second of samples (t in ms, deg/s, g), then silence.
+    let mut burst = String::new();
+    for k in 0..200 {
+        burst.push_str(&format!("{},0.1,0.2,0.1,0.0,0.0,1.0\n", k * 5));
+    }
+    master.write_all(burst.as_bytes()).unwrap();
+    let seen = t.wait_for("s ago", 5.0);
+    assert!(seen.contains("s ago"), "{seen}");
+    let age = |p: &str| -> f64 {
+        p.lines()
+            .find_map(|l| {
+                let i = l.find("last ")?;
+                l[i + 5..].split_whitespace().next()?.parse().ok()
+            })
+            .unwrap_or(f64::NAN)
+    };
+    std::thread::sleep(Duration::from_millis(1000));
+    let a = age(&t.pane());
+    std::thread::sleep(Duration::from_millis(1500));
+    let b = age(&t.pane());
+    assert!(b > a + 1.0, "the age grows: {a} then {b}");
+    drop(slave);
+    let _ = std::fs::remove_dir_all(&data);
+}

@@ -162,7 +162,7 @@ pub(crate) fn allan(a: AllanArgs) -> Result<()> {
             &series,
             &format!("Allan deviation: {}", recording.display()),
             "cluster time tau [s]",
-            "Allan deviation",
+            "Allan deviation: gyro [deg/h], accel [mg]",
             p,
         )?;
         // Said where it does not mix with the report (which may be JSON on stdout).

@@ -117,13 +117,19 @@ pub(crate) fn plot(a: PlotArgs) -> Result<()> {
     let PlotArgs {
         recording,
         output,
-        origin: _origin,
+        origin,
         config,
     } = a;
     let cfg = load_config(config.as_ref())?;
     refuse_overwriting_inputs(&output, &recording)?;
     let walk = pdr::walk::Walk::load(&recording, &cfg.nav)?;
-    pdr::walk::plot::plot(&walk, &output)?;
+    let origin = match origin {
+        Some(o) => {
+            Some(pdr::walk::geo::Origin::parse(&o).map_err(|m| anyhow::anyhow!("--origin {m}"))?)
+        }
+        None => cfg.export.origin(),
+    };
+    pdr::walk::plot::plot(&walk, origin.as_ref(), &output)?;
     if pdr::files::is_stdout(&output) {
         eprintln!("pdr: plotted {} to standard output", recording.display());
     } else {

@@ -1,6 +1,8 @@
 //! Debrief plots: the track with start and end, footfalls, marks, the 1-sigma
-//! uncertainty ellipse at the end, a metre grid and a scale bar; SVG or PNG.
-//! One scene of primitives, drawn by an SVG writer or a small rasteriser.
+//! uncertainty ellipse at the end, a metre grid, a scale bar, a legend, the date and
+//! duration, and north (with an origin) or the frame's axes (without). One scene of
+//! primitives, written as SVG; the PNG is that SVG rendered by resvg with the bundled
+//! DejaVu Sans (`assets/fonts/`), so both formats show the same picture and text.
 
 use std::io::Write;
 use std::path::Path;
@@ -32,6 +34,71 @@ enum Prim {
     /// Ellipse: centre, semi-axes, rotation (rad, counter-clockwise on the page).
     Ellipse((f64, f64), f64, f64, f64, Rgb),
     Text((f64, f64), String, f64, Rgb),
+    /// A filled polygon (an arrow head).
+    Poly(Vec<(f64, f64)>, Rgb),
+    /// A white box with a border (the legend's).
+    Boxed((f64, f64), (f64, f64)),
+}
+
+/// The font the plots are drawn in (bundled: the PNG needs no system fonts).
+const FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+const FONT_FAMILY: &str = "DejaVu Sans";
+
+/// Labels placed so that they do not overlap: each tries four spots around its point
+/// and takes the first clear one.
+struct Labels {
+    placed: Vec<(f64, f64, f64, f64)>,
+}
+
+impl Labels {
+    fn new() -> Self {
+        Self { placed: Vec::new() }
+    }
+
+    /// Reserves a box (a point's marker, the title) so labels avoid it.
+    fn reserve(&mut self, x: f64, y: f64, w: f64, h: f64) {
+        self.placed.push((x, y, x + w, y + h));
+    }
+
+    /// Where to put `text` (baseline left) near `(x, y)`.
+    fn place(&mut self, (x, y): (f64, f64), text: &str, size: f64) -> (f64, f64) {
+        let w = 0.62 * size * text.chars().count() as f64;
+        let h = size;
+        // Around the point on rings further and further out, eight spots each.
+        let mut spots = Vec::with_capacity(40);
+        for ring in 1..=5 {
+            let r = 10.0 + 14.0 * (ring - 1) as f64;
+            for k in 0..8 {
+                let a = std::f64::consts::FRAC_PI_4 * k as f64 - std::f64::consts::FRAC_PI_4;
+                let (dx, dy) = (a.cos(), -a.sin());
+                // The label's box sits on the side the spot is on.
+                let bx = if dx >= 0.0 {
+                    x + dx * r
+                } else {
+                    x + dx * r - w
+                };
+                let by = if dy <= 0.0 {
+                    y + dy * r
+                } else {
+                    y + dy * r + h
+                };
+                spots.push((bx, by));
+            }
+        }
+        let clear = |(bx, by): (f64, f64), placed: &[(f64, f64, f64, f64)]| {
+            let r = (bx, by - h, bx + w, by);
+            placed
+                .iter()
+                .all(|p| r.2 < p.0 || r.0 > p.2 || r.3 < p.1 || r.1 > p.3)
+        };
+        let at = spots
+            .iter()
+            .copied()
+            .find(|s| clear(*s, &self.placed))
+            .unwrap_or(spots[0]);
+        self.placed.push((at.0, at.1 - h, at.0 + w, at.1));
+        at
+    }
 }
 
 /// The 1-sigma ellipse of a 2x2 covariance: semi-axes and the major axis' angle.
@@ -51,7 +118,7 @@ pub fn sigma_ellipse(cov: [f64; 3]) -> (f64, f64, f64) {
     )
 }
 
-fn scene(w: &Walk) -> Vec<Prim> {
+fn scene(w: &Walk, origin: Option<&super::geo::Origin>) -> Vec<Prim> {
     let o = w.start().xy();
     let track: Vec<Vector2<f64>> = w.thinned(5.0).iter().map(|(_, p)| p.xy() - o).collect();
     let falls: Vec<Vector2<f64>> = w.footfalls.iter().map(|f| f.position_n.xy() - o).collect();
@@ -105,38 +172,36 @@ fn scene(w: &Walk) -> Vec<Prim> {
     if a > 0.0 {
         v.push(Prim::Ellipse(px(&end), a * scale, b * scale, ang, SIGMA));
     }
-    v.push(Prim::Ring(px(&Vector2::zeros()), 8.0, START, 3.0));
-    v.push(Prim::Text(
-        {
-            let (x, y) = px(&Vector2::zeros());
-            (x + 12.0, y - 10.0)
-        },
-        "START".into(),
-        14.0,
-        START,
-    ));
-    v.push(Prim::Dot(px(&end), 6.0, END));
-    v.push(Prim::Text(
-        {
-            let (x, y) = px(&end);
-            (x + 12.0, y + 18.0)
-        },
-        "END".into(),
-        14.0,
-        END,
-    ));
-    for (k, m) in w.marks.iter().enumerate() {
-        let p = w.position_at(m.t_s).xy() - o;
-        v.push(Prim::Dot(px(&p), 5.0, MARK));
-        let (x, y) = px(&p);
-        v.push(Prim::Text(
-            (x + 8.0, y - 8.0),
-            format!("M{}", k + 1),
-            14.0,
-            MARK,
-        ));
+    let mut labels = Labels::new();
+    // The header band and the legend are no place for labels.
+    labels.reserve(0.0, 0.0, W, 64.0);
+    labels.reserve(W - 230.0, 70.0, 230.0, 150.0);
+    let (sx, sy) = px(&Vector2::zeros());
+    let (ex, ey) = px(&end);
+    labels.reserve(sx - 8.0, sy - 8.0, 16.0, 16.0);
+    labels.reserve(ex - 6.0, ey - 6.0, 12.0, 12.0);
+    v.push(Prim::Ring((sx, sy), 8.0, START, 3.0));
+    v.push(Prim::Dot((ex, ey), 6.0, END));
+    let marks: Vec<(f64, f64)> = w
+        .marks
+        .iter()
+        .map(|m| px(&(w.position_at(m.t_s).xy() - o)))
+        .collect();
+    for p in &marks {
+        v.push(Prim::Dot(*p, 5.0, MARK));
+        labels.reserve(p.0 - 5.0, p.1 - 5.0, 10.0, 10.0);
     }
-    // Scale bar.
+    // Labels last, on top, each where it overlaps no other label or marker.
+    let at = labels.place((sx, sy), "start", 14.0);
+    v.push(Prim::Text(at, "start".into(), 14.0, START));
+    let at = labels.place((ex, ey), "end", 14.0);
+    v.push(Prim::Text(at, "end".into(), 14.0, END));
+    for (k, p) in marks.iter().enumerate() {
+        let label = format!("M{}", k + 1);
+        let at = labels.place(*p, &label, 13.0);
+        v.push(Prim::Text(at, label, 13.0, MARK));
+    }
+    // Scale bar, bottom left.
     let bar = step * scale;
     v.push(Prim::Line(
         vec![(MARGIN, H - 25.0), (MARGIN + bar, H - 25.0)],
@@ -145,21 +210,85 @@ fn scene(w: &Walk) -> Vec<Prim> {
     ));
     v.push(Prim::Text(
         (MARGIN, H - 35.0),
-        format!("{step} M"),
+        format!("{step} m"),
         14.0,
         INK,
     ));
+    // North (with an origin) or the frame's axes, bottom right.
+    let (cx, cy) = (W - 70.0, H - 70.0);
+    match origin {
+        Some(org) => {
+            // The local x axis points at bearing `heading`: north is `heading` degrees
+            // counter-clockwise from it.
+            let a = org.heading_deg.to_radians();
+            let (dx, dy) = (a.cos(), -a.sin());
+            arrow(&mut v, (cx, cy), (dx, dy), 36.0, INK);
+            v.push(Prim::Text(
+                (cx + dx * 50.0 - 5.0, cy + dy * 50.0 + 5.0),
+                "N".into(),
+                16.0,
+                INK,
+            ));
+        }
+        None => {
+            arrow(&mut v, (cx - 20.0, cy + 20.0), (1.0, 0.0), 40.0, INK);
+            arrow(&mut v, (cx - 20.0, cy + 20.0), (0.0, -1.0), 40.0, INK);
+            v.push(Prim::Text((cx + 26.0, cy + 25.0), "x".into(), 14.0, INK));
+            v.push(Prim::Text((cx - 25.0, cy - 26.0), "y".into(), 14.0, INK));
+            v.push(Prim::Text(
+                (W - 330.0, H - 12.0),
+                "local frame: x = the heading at the start (no origin given)".into(),
+                11.0,
+                INK,
+            ));
+        }
+    }
+    // Legend, top right.
+    let (lx, ly) = (W - 220.0, 80.0);
+    v.push(Prim::Boxed((lx - 10.0, ly - 8.0), (210.0, 134.0)));
+    let entries: [(&str, Rgb); 5] = [
+        ("track", TRACK),
+        ("footfalls", INK),
+        ("start / end", START),
+        ("1-sigma at the end", SIGMA),
+        ("marks", MARK),
+    ];
+    for (k, (name, c)) in entries.iter().enumerate() {
+        let y = ly + 10.0 + 24.0 * k as f64;
+        match k {
+            0 => v.push(Prim::Line(vec![(lx, y), (lx + 28.0, y)], *c, 3.0)),
+            1 => v.push(Prim::Dot((lx + 14.0, y), 3.0, *c)),
+            2 => {
+                v.push(Prim::Ring((lx + 7.0, y), 6.0, START, 2.5));
+                v.push(Prim::Dot((lx + 22.0, y), 5.0, END));
+            }
+            3 => v.push(Prim::Ellipse((lx + 14.0, y), 13.0, 6.0, 0.0, *c)),
+            _ => v.push(Prim::Dot((lx + 14.0, y), 5.0, *c)),
+        }
+        v.push(Prim::Text((lx + 40.0, y + 5.0), (*name).into(), 13.0, INK));
+    }
+    // Header: the recording, its date and duration, the figures.
     let back = end.norm();
     let d = w.final_state.distance_m;
     let name = w
         .recording
         .file_name()
         .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
-    v.push(Prim::Text((MARGIN, 24.0), name.to_uppercase(), 14.0, INK));
+    let dur = w.track.last().map_or(0.0, |l| l.0) - w.track.first().map_or(0.0, |f| f.0);
+    let when = match w.started_utc() {
+        Some(t) => t.replace('T', " ").replace('Z', " UTC"),
+        None => "no start time recorded".into(),
+    };
     v.push(Prim::Text(
-        (MARGIN, 46.0),
+        (MARGIN, 26.0),
+        format!("{name}  ·  {when}  ·  {}", duration_text(dur)),
+        17.0,
+        INK,
+    ));
+    v.push(Prim::Text(
+        (MARGIN, 50.0),
         format!(
-            "{} STEPS, {:.1} M, END {:.2} M FROM START ({:.2} %), 1-SIGMA {:.2} M, GRID {} M",
+            "{} steps, {:.1} m walked; ends {:.2} m from the start ({:.2} % of the distance); 1-sigma {:.2} m; grid {} m",
             w.final_state.steps,
             d,
             back,
@@ -171,6 +300,33 @@ fn scene(w: &Walk) -> Vec<Prim> {
         INK,
     ));
     v
+}
+
+/// "1 h 02 min", "3 min 05 s", "42 s".
+fn duration_text(s: f64) -> String {
+    let t = s.max(0.0).round() as u64;
+    if t >= 3600 {
+        format!("{} h {:02} min", t / 3600, (t / 60) % 60)
+    } else if t >= 60 {
+        format!("{} min {:02} s", t / 60, t % 60)
+    } else {
+        format!("{t} s")
+    }
+}
+
+/// An arrow from `from` along the unit page direction `d`, `len` long.
+fn arrow(v: &mut Vec<Prim>, from: (f64, f64), d: (f64, f64), len: f64, c: Rgb) {
+    let tip = (from.0 + d.0 * len, from.1 + d.1 * len);
+    v.push(Prim::Line(vec![from, tip], c, 2.5));
+    let (nx, ny) = (-d.1, d.0);
+    v.push(Prim::Poly(
+        vec![
+            tip,
+            (tip.0 - d.0 * 12.0 + nx * 6.0, tip.1 - d.1 * 12.0 + ny * 6.0),
+            (tip.0 - d.0 * 12.0 - nx * 6.0, tip.1 - d.1 * 12.0 - ny * 6.0),
+        ],
+        c,
+    ));
 }
 
 fn hex(c: Rgb) -> String {
@@ -211,9 +367,20 @@ fn write_svg(prims: Vec<Prim>, out: &mut dyn Write) -> std::io::Result<()> {
                 hex(c)
             )),
             Prim::Text((x, y), t, size, c) => s.push_str(&format!(
-                "<text x=\"{x:.1}\" y=\"{y:.1}\" font-family=\"sans-serif\" font-size=\"{size}\" fill=\"{}\">{}</text>\n",
+                "<text x=\"{x:.1}\" y=\"{y:.1}\" font-family=\"{FONT_FAMILY}, sans-serif\" font-size=\"{size}\" fill=\"{}\" stroke=\"#ffffff\" stroke-width=\"3\" paint-order=\"stroke\">{}</text>\n",
                 hex(c),
                 esc(&t)
+            )),
+            Prim::Poly(pts, c) => {
+                let d: Vec<String> = pts.iter().map(|(x, y)| format!("{x:.1},{y:.1}")).collect();
+                s.push_str(&format!(
+                    "<polygon fill=\"{}\" points=\"{}\"/>\n",
+                    hex(c),
+                    d.join(" ")
+                ));
+            }
+            Prim::Boxed((x, y), (bw, bh)) => s.push_str(&format!(
+                "<rect x=\"{x:.1}\" y=\"{y:.1}\" width=\"{bw:.1}\" height=\"{bh:.1}\" fill=\"#ffffff\" fill-opacity=\"0.9\" stroke=\"#999999\"/>\n"
             )),
         }
     }
@@ -221,176 +388,34 @@ fn write_svg(prims: Vec<Prim>, out: &mut dyn Write) -> std::io::Result<()> {
     out.write_all(s.as_bytes())
 }
 
-/// 5x7 glyphs (rows top to bottom, 5 bits each, MSB left) for the PNG's labels.
-fn glyph(c: char) -> [u8; 7] {
-    match c.to_ascii_uppercase() {
-        '0' => [14, 17, 19, 21, 25, 17, 14],
-        '1' => [4, 12, 4, 4, 4, 4, 14],
-        '2' => [14, 17, 1, 2, 4, 8, 31],
-        '3' => [31, 2, 4, 2, 1, 17, 14],
-        '4' => [2, 6, 10, 18, 31, 2, 2],
-        '5' => [31, 16, 30, 1, 1, 17, 14],
-        '6' => [6, 8, 16, 30, 17, 17, 14],
-        '7' => [31, 1, 2, 4, 8, 8, 8],
-        '8' => [14, 17, 17, 14, 17, 17, 14],
-        '9' => [14, 17, 17, 15, 1, 2, 12],
-        'A' => [14, 17, 17, 31, 17, 17, 17],
-        'B' => [30, 17, 17, 30, 17, 17, 30],
-        'C' => [14, 17, 16, 16, 16, 17, 14],
-        'D' => [28, 18, 17, 17, 17, 18, 28],
-        'E' => [31, 16, 16, 30, 16, 16, 31],
-        'F' => [31, 16, 16, 30, 16, 16, 16],
-        'G' => [14, 17, 16, 23, 17, 17, 15],
-        'H' => [17, 17, 17, 31, 17, 17, 17],
-        'I' => [14, 4, 4, 4, 4, 4, 14],
-        'J' => [7, 2, 2, 2, 2, 18, 12],
-        'K' => [17, 18, 20, 24, 20, 18, 17],
-        'L' => [16, 16, 16, 16, 16, 16, 31],
-        'M' => [17, 27, 21, 21, 17, 17, 17],
-        'N' => [17, 17, 25, 21, 19, 17, 17],
-        'O' => [14, 17, 17, 17, 17, 17, 14],
-        'P' => [30, 17, 17, 30, 16, 16, 16],
-        'Q' => [14, 17, 17, 17, 21, 18, 13],
-        'R' => [30, 17, 17, 30, 20, 18, 17],
-        'S' => [15, 16, 16, 14, 1, 1, 30],
-        'T' => [31, 4, 4, 4, 4, 4, 4],
-        'U' => [17, 17, 17, 17, 17, 17, 14],
-        'V' => [17, 17, 17, 17, 17, 10, 4],
-        'W' => [17, 17, 17, 21, 21, 21, 10],
-        'X' => [17, 17, 10, 4, 10, 17, 17],
-        'Y' => [17, 17, 17, 10, 4, 4, 4],
-        'Z' => [31, 1, 2, 4, 8, 16, 31],
-        '.' => [0, 0, 0, 0, 0, 12, 12],
-        ',' => [0, 0, 0, 0, 12, 4, 8],
-        ':' => [0, 12, 12, 0, 12, 12, 0],
-        '-' => [0, 0, 0, 31, 0, 0, 0],
-        '%' => [24, 25, 2, 4, 8, 19, 3],
-        '(' => [2, 4, 8, 8, 8, 4, 2],
-        ')' => [8, 4, 2, 2, 2, 4, 8],
-        '_' => [0, 0, 0, 0, 0, 0, 31],
-        _ => [0; 7],
-    }
-}
-
-struct Raster {
-    w: usize,
-    h: usize,
-    px: Vec<u8>,
-}
-
-impl Raster {
-    fn new(w: usize, h: usize) -> Self {
-        Self {
-            w,
-            h,
-            px: vec![255; w * h * 3],
-        }
-    }
-
-    fn set(&mut self, x: i64, y: i64, c: Rgb) {
-        if x >= 0 && y >= 0 && (x as usize) < self.w && (y as usize) < self.h {
-            let i = (y as usize * self.w + x as usize) * 3;
-            self.px[i] = c.0;
-            self.px[i + 1] = c.1;
-            self.px[i + 2] = c.2;
-        }
-    }
-
-    fn disc(&mut self, (cx, cy): (f64, f64), r: f64, c: Rgb) {
-        let ri = r.ceil() as i64;
-        for dy in -ri..=ri {
-            for dx in -ri..=ri {
-                if ((dx * dx + dy * dy) as f64) <= r * r {
-                    self.set(cx as i64 + dx, cy as i64 + dy, c);
-                }
-            }
-        }
-    }
-
-    fn line(&mut self, a: (f64, f64), b: (f64, f64), c: Rgb, width: f64) {
-        let n = ((b.0 - a.0).hypot(b.1 - a.1)).ceil().max(1.0) as usize;
-        for k in 0..=n {
-            let t = k as f64 / n as f64;
-            let p = (a.0 + (b.0 - a.0) * t, a.1 + (b.1 - a.1) * t);
-            if width <= 1.0 {
-                self.set(p.0 as i64, p.1 as i64, c);
-            } else {
-                self.disc(p, width / 2.0, c);
-            }
-        }
-    }
-
-    fn text(&mut self, (x, y): (f64, f64), s: &str, size: f64, c: Rgb) {
-        let k = (size / 8.0).round().max(1.0) as i64;
-        let (mut cx, cy) = (x as i64, y as i64 - 7 * k);
-        for ch in s.chars() {
-            let g = glyph(ch);
-            for (row, bits) in g.iter().enumerate() {
-                for col in 0..5 {
-                    if bits & (16 >> col) != 0 {
-                        for sy in 0..k {
-                            for sx in 0..k {
-                                self.set(cx + col * k + sx, cy + row as i64 * k + sy, c);
-                            }
-                        }
-                    }
-                }
-            }
-            cx += 6 * k;
-        }
-    }
-}
-
+/// The SVG rendered to PNG (resvg, the bundled font).
 fn write_png(prims: Vec<Prim>, out: &mut dyn Write) -> std::io::Result<()> {
-    let mut r = Raster::new(W as usize, H as usize);
-    for p in prims {
-        match p {
-            Prim::Line(pts, c, wd) => {
-                for s in pts.windows(2) {
-                    r.line(s[0], s[1], c, wd);
-                }
-            }
-            Prim::Dot(p, rad, c) => r.disc(p, rad, c),
-            Prim::Ring((x, y), rad, c, wd) => {
-                let n = (rad * 8.0) as usize + 8;
-                for k in 0..n {
-                    let (a0, a1) = (
-                        std::f64::consts::TAU * k as f64 / n as f64,
-                        std::f64::consts::TAU * (k + 1) as f64 / n as f64,
-                    );
-                    r.line(
-                        (x + rad * a0.cos(), y + rad * a0.sin()),
-                        (x + rad * a1.cos(), y + rad * a1.sin()),
-                        c,
-                        wd,
-                    );
-                }
-            }
-            Prim::Ellipse((x, y), a, b, ang, c) => {
-                let n = 180;
-                let pt = |k: usize| {
-                    let t = std::f64::consts::TAU * k as f64 / n as f64;
-                    let (u, v) = (a * t.cos(), b * t.sin());
-                    // Page y points down: rotate by -angle.
-                    (
-                        x + u * ang.cos() - v * ang.sin(),
-                        y - (u * ang.sin() + v * ang.cos()),
-                    )
-                };
-                for k in 0..n {
-                    if k % 4 < 3 {
-                        r.line(pt(k), pt(k + 1), c, 2.0);
-                    }
-                }
-            }
-            Prim::Text(p, t, size, c) => r.text(p, &t, size, c),
-        }
-    }
-    let mut enc = png::Encoder::new(out, r.w as u32, r.h as u32);
+    let mut svg = Vec::new();
+    write_svg(prims, &mut svg)?;
+    let mut opt = resvg::usvg::Options::default();
+    opt.fontdb_mut().load_font_data(FONT.to_vec());
+    opt.font_family = FONT_FAMILY.into();
+    let tree = resvg::usvg::Tree::from_data(&svg, &opt).map_err(std::io::Error::other)?;
+    let size = tree.size().to_int_size();
+    let mut pixmap = resvg::tiny_skia::Pixmap::new(size.width(), size.height())
+        .ok_or_else(|| std::io::Error::other("the plot has no size"))?;
+    resvg::render(
+        &tree,
+        resvg::tiny_skia::Transform::default(),
+        &mut pixmap.as_mut(),
+    );
+    // Opaque (the SVG paints a white background), so the premultiplied pixels are the
+    // plain ones; RGB is enough.
+    let rgb: Vec<u8> = pixmap
+        .data()
+        .chunks_exact(4)
+        .flat_map(|p| [p[0], p[1], p[2]])
+        .collect();
+    let mut enc = png::Encoder::new(out, size.width(), size.height());
     enc.set_color(png::ColorType::Rgb);
     enc.set_depth(png::BitDepth::Eight);
     let mut wr = enc.write_header().map_err(std::io::Error::other)?;
-    wr.write_image_data(&r.px).map_err(std::io::Error::other)?;
+    wr.write_image_data(&rgb).map_err(std::io::Error::other)?;
     wr.finish().map_err(std::io::Error::other)
 }
 
@@ -414,9 +439,10 @@ fn write_by_extension(prims: Vec<Prim>, path: &Path) -> Result<(), WalkError> {
     }
 }
 
-/// Writes the walk's plot; the format follows the extension (.svg or .png).
-pub fn plot(w: &Walk, path: &Path) -> Result<(), WalkError> {
-    write_by_extension(scene(w), path)
+/// Writes the walk's plot; the format follows the extension (.svg or .png). With an
+/// origin, north is drawn; without, the local frame's axes.
+pub fn plot(w: &Walk, origin: Option<&super::geo::Origin>, path: &Path) -> Result<(), WalkError> {
+    write_by_extension(scene(w, origin), path)
 }
 
 /// One curve of a log-log plot: a label, its points, and a colour index.
@@ -434,6 +460,14 @@ const PALETTE: [Rgb; 6] = [
     Rgb(120, 40, 160),
     Rgb(0, 150, 160),
 ];
+
+/// A decade's tick label: 0.01, 0.1, 1, 10, 100, else 1e-5 style.
+fn decade(d: f64) -> String {
+    match d.round() as i32 {
+        k @ -2..=3 => format!("{}", 10f64.powi(k)),
+        k => format!("1e{k}"),
+    }
+}
 
 /// A log-log plot with decade grid lines (Allan deviation curves).
 pub fn plot_loglog(
@@ -487,12 +521,7 @@ pub fn plot_loglog(
             1.0,
         ));
         let (gx, _) = px(x, 1.0);
-        v.push(Prim::Text(
-            (gx - 14.0, b + 22.0),
-            format!("1E{d:.0}"),
-            12.0,
-            INK,
-        ));
+        v.push(Prim::Text((gx - 14.0, b + 22.0), decade(d), 12.0, INK));
         d += 1.0;
     }
     let mut d = y0;
@@ -504,7 +533,7 @@ pub fn plot_loglog(
             1.0,
         ));
         let (_, gy) = px(1.0, y);
-        v.push(Prim::Text((20.0, gy + 5.0), format!("1E{d:.0}"), 12.0, INK));
+        v.push(Prim::Text((30.0, gy + 5.0), decade(d), 12.0, INK));
         d += 1.0;
     }
     for (k, s) in series.iter().enumerate() {
@@ -521,26 +550,16 @@ pub fn plot_loglog(
         v.push(Prim::Line(pts, c, 2.0));
         let ly = t + 20.0 * k as f64;
         v.push(Prim::Line(vec![(r + 15.0, ly), (r + 40.0, ly)], c, 3.0));
-        v.push(Prim::Text(
-            (r + 48.0, ly + 5.0),
-            s.label.to_uppercase(),
-            12.0,
-            c,
-        ));
+        v.push(Prim::Text((r + 48.0, ly + 5.0), s.label.clone(), 12.0, c));
     }
-    v.push(Prim::Text((l, 35.0), title.to_uppercase(), 14.0, INK));
+    v.push(Prim::Text((l, 35.0), title.to_string(), 16.0, INK));
     v.push(Prim::Text(
         ((l + r) / 2.0 - 60.0, H - 20.0),
-        x_label.to_uppercase(),
+        x_label.to_string(),
         14.0,
         INK,
     ));
-    v.push(Prim::Text(
-        (10.0, t - 20.0),
-        y_label.to_uppercase(),
-        14.0,
-        INK,
-    ));
+    v.push(Prim::Text((10.0, t - 20.0), y_label.to_string(), 14.0, INK));
     write_by_extension(v, path)
 }
 
