@@ -237,19 +237,25 @@ pub fn read_regular(path: &Path, max: u64) -> std::io::Result<Vec<u8>> {
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
             Err(e) => return Err(e),
         };
-        for &b in &chunk[..n] {
-            if b == b'\n' {
-                line += 1;
-                since_newline = 0;
-            } else {
-                since_newline += 1;
-                if since_newline > MAX_LINE {
-                    return Err(err(
-                        std::io::ErrorKind::InvalidData,
-                        format!("line {line} is longer than {} KiB", MAX_LINE / 1024),
-                    ));
-                }
+        // The stretches between newlines (memchr: this runs at memory speed).
+        let mut start = 0;
+        for nl in memchr::memchr_iter(b'\n', &chunk[..n]) {
+            if since_newline + (nl - start) > MAX_LINE {
+                return Err(err(
+                    std::io::ErrorKind::InvalidData,
+                    format!("line {line} is longer than {} KiB", MAX_LINE / 1024),
+                ));
             }
+            line += 1;
+            since_newline = 0;
+            start = nl + 1;
+        }
+        since_newline += n - start;
+        if since_newline > MAX_LINE {
+            return Err(err(
+                std::io::ErrorKind::InvalidData,
+                format!("line {line} is longer than {} KiB", MAX_LINE / 1024),
+            ));
         }
         buf.extend_from_slice(&chunk[..n]);
         if buf.len() as u64 > max {

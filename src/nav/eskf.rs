@@ -95,43 +95,42 @@ impl Cov15 {
 
     /// P <- F P F^T + Q, with Q block-diagonal (isotropic per block, variances per step).
     pub fn propagate(&mut self, t: &Transition, q: &[f64; 5]) {
-        let b = &self.b;
+        // In place (no copy of the 1.8 KB covariance): the same sums, in the same
+        // order, as G = F P then P' = G F^T, so the result is bit for bit the same.
+        let b = &mut self.b;
         let dt = t.dt;
-        // G = F P: only rows p, v, th change.
-        let mut g = *b;
+        // G = F P: only rows p, v, th change. Row p reads the old row v, row v the old
+        // row th, row th the (unchanged) row bg: updated in that order.
         for j in 0..5 {
-            g[P][j] = b[P][j] + b[V][j] * dt;
-            g[V][j] = b[V][j] + t.v_th * b[TH][j] + t.neg_c_dt * b[BA][j];
-            g[TH][j] = b[TH][j] + t.neg_c_dt * b[BG][j];
+            b[P][j] += b[V][j] * dt;
+            b[V][j] = b[V][j] + t.v_th * b[TH][j] + t.neg_c_dt * b[BA][j];
+            b[TH][j] += t.neg_c_dt * b[BG][j];
         }
-        // P' = G F^T: only columns p, v, th change; compute the upper triangle, mirror.
+        // P' = G F^T: only columns p, v, th change; the upper triangle, in the order
+        // p (reads the old column v), v (the old column th), th; then mirrored.
         let v_th_t = t.v_th.transpose();
         let nc_t = t.neg_c_dt.transpose();
-        let mut out = g;
         for i in 0..5 {
-            // column th (i <= TH), column v (i <= V), column p (i <= P)
-            if i <= TH {
-                out[i][TH] = g[i][TH] + g[i][BG] * nc_t;
+            if i == P {
+                b[i][P] += b[i][V] * dt;
             }
             if i <= V {
-                out[i][V] = g[i][V] + g[i][TH] * v_th_t + g[i][BA] * nc_t;
+                b[i][V] = b[i][V] + b[i][TH] * v_th_t + b[i][BA] * nc_t;
             }
-            if i == P {
-                out[i][P] = g[i][P] + g[i][V] * dt;
+            if i <= TH {
+                b[i][TH] += b[i][BG] * nc_t;
             }
         }
-        // Mirror from the upper triangle: the lower blocks of columns p, v, th.
         for i in 0..5 {
             for j in 0..i {
-                out[i][j] = out[j][i].transpose();
+                b[i][j] = b[j][i].transpose();
             }
         }
         for (i, qi) in q.iter().enumerate() {
-            out[i][i][(0, 0)] += qi;
-            out[i][i][(1, 1)] += qi;
-            out[i][i][(2, 2)] += qi;
+            b[i][i][(0, 0)] += qi;
+            b[i][i][(1, 1)] += qi;
+            b[i][i][(2, 2)] += qi;
         }
-        self.b = out;
     }
 
     /// Plain dense reference of [`Cov15::propagate`].
