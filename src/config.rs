@@ -25,12 +25,7 @@ pub struct AppConfig {
 
 impl AppConfig {
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = crate::files::read_settings(path).map_err(|source| ConfigError::Io {
-            what: "config",
-            path: path.to_path_buf(),
-            source,
-        })?;
-        Self::parse(&text, path)
+        Self::parse(&read_config(path)?, path)
     }
 
     pub fn parse(text: &str, path: &Path) -> Result<Self, ConfigError> {
@@ -75,6 +70,15 @@ impl AppConfig {
         self.tui.validate().map_err(invalid)?;
         self.export.validate().map_err(invalid)
     }
+}
+
+/// A config file's text.
+fn read_config(path: &Path) -> Result<String, ConfigError> {
+    crate::files::read_settings(path).map_err(|source| ConfigError::Io {
+        what: "config",
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// Where the config was found.
@@ -142,15 +146,20 @@ impl AppConfig {
         }
     }
 
-    /// The effective config as TOML, each section preceded by where it came from.
-    pub fn explain(&self, origin: &ConfigOrigin) -> Result<String, ConfigError> {
-        let set: Option<toml::Table> = origin.path().map(|p| {
-            crate::files::read_settings(p)
-                .ok()
-                .and_then(|t| toml::from_str(&t).ok())
-                .unwrap_or_default()
-        });
-        let table = toml::Table::try_from(self).map_err(|e| ConfigError::Parse {
+    /// The config `origin` names, as TOML, each section preceded by where it came from
+    /// (the file is read once: its keys say which values it set).
+    pub fn explain(origin: &ConfigOrigin) -> Result<String, ConfigError> {
+        let (cfg, set) = match origin.path() {
+            Some(p) => {
+                let text = read_config(p)?;
+                let cfg = Self::parse(&text, p)?;
+                // `parse` has read it as TOML already: this cannot fail.
+                let set: toml::Table = toml::from_str(&text).unwrap_or_default();
+                (cfg, Some(set))
+            }
+            None => (Self::default(), None),
+        };
+        let table = toml::Table::try_from(&cfg).map_err(|e| ConfigError::Parse {
             path: origin.path().map(Path::to_path_buf).unwrap_or_default(),
             message: e.to_string(),
         })?;

@@ -237,14 +237,17 @@ pub fn read_regular(path: &Path, max: u64) -> std::io::Result<Vec<u8>> {
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
             Err(e) => return Err(e),
         };
+        let too_long = |line: u64| {
+            err(
+                std::io::ErrorKind::InvalidData,
+                format!("line {line} is longer than {} KiB", MAX_LINE / 1024),
+            )
+        };
         // The stretches between newlines (memchr: this runs at memory speed).
         let mut start = 0;
         for nl in memchr::memchr_iter(b'\n', &chunk[..n]) {
             if since_newline + (nl - start) > MAX_LINE {
-                return Err(err(
-                    std::io::ErrorKind::InvalidData,
-                    format!("line {line} is longer than {} KiB", MAX_LINE / 1024),
-                ));
+                return Err(too_long(line));
             }
             line += 1;
             since_newline = 0;
@@ -252,10 +255,7 @@ pub fn read_regular(path: &Path, max: u64) -> std::io::Result<Vec<u8>> {
         }
         since_newline += n - start;
         if since_newline > MAX_LINE {
-            return Err(err(
-                std::io::ErrorKind::InvalidData,
-                format!("line {line} is longer than {} KiB", MAX_LINE / 1024),
-            ));
+            return Err(too_long(line));
         }
         buf.extend_from_slice(&chunk[..n]);
         if buf.len() as u64 > max {

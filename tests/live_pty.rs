@@ -75,6 +75,11 @@ fn session(port: &str, record: Option<PathBuf>) -> LiveSession {
         memsense: unit(),
         ..LiveConfig::default()
     };
+    session_with(live, record)
+}
+
+/// A session with these settings, once it has its port open.
+fn session_with(live: LiveConfig, record: Option<PathBuf>) -> LiveSession {
     let s = LiveSession::start(SessionSetup {
         opener: serial_opener(&live),
         live,
@@ -383,14 +388,7 @@ fn csv_board_lines_with_garbage_navigate_like_offline() {
         csv: fmt,
         ..LiveConfig::default()
     };
-    let s = LiveSession::start(SessionSetup {
-        opener: serial_opener(&live),
-        live,
-        nav: NavConfig::default(),
-        record_dir: None,
-    })
-    .unwrap();
-    wait_for(&s, |st| st.link.state != LinkState::Connecting, 5.0);
+    let s = session_with(live, None);
     write_chunked(&mut master, text.as_bytes(), &mut Xorshift64::new(4));
     let st = wait_for(&s, |st| st.link.samples as usize >= expect.len(), 30.0);
     assert_eq!(st.link.samples as usize, expect.len());
@@ -528,14 +526,7 @@ fn a_stream_at_another_rate_is_said_and_navigated_at_its_own() {
         rate_hz: 400.0,
         ..LiveConfig::default()
     };
-    let s = LiveSession::start(SessionSetup {
-        opener: serial_opener(&live),
-        live,
-        nav: NavConfig::default(),
-        record_dir: Some(dir.clone()),
-    })
-    .unwrap();
-    wait_for(&s, |st| st.link.state != LinkState::Connecting, 5.0);
+    let s = session_with(live, Some(dir.clone()));
     write_chunked(&mut master, &bytes, &mut Xorshift64::new(9));
     wait_for(&s, |st| st.link.samples as usize >= expect.len(), 30.0);
     let st = s.stop();
@@ -585,14 +576,7 @@ fn a_garbled_link_is_degraded() {
         csv: fmt,
         ..LiveConfig::default()
     };
-    let s = LiveSession::start(SessionSetup {
-        opener: serial_opener(&live),
-        live,
-        nav: NavConfig::default(),
-        record_dir: None,
-    })
-    .unwrap();
-    wait_for(&s, |st| st.link.state != LinkState::Connecting, 5.0);
+    let s = session_with(live, None);
     master.write_all(text.as_bytes()).unwrap();
     let st = wait_for(&s, |st| st.link.samples >= 1500, 20.0);
     let alerts: Vec<String> = st.link.alerts().iter().map(|a| a.to_string()).collect();

@@ -58,18 +58,26 @@ fn tmux_available() -> bool {
         .is_ok_and(|o| o.status.success())
 }
 
-#[test]
-fn the_screen_shows_the_walk_and_q_leaves_the_terminal_clean() {
+/// A tmux server of this test's own (`name` in its socket), or None when tmux is not
+/// installed: said as SKIPPED, and a failure in CI.
+fn tmux(test: &str, name: &str) -> Option<Tmux> {
     if !tmux_available() {
         assert!(
             std::env::var_os("CI").is_none(),
             "CI needs tmux (.ci/run installs it)"
         );
-        common::skipped("screen in tmux", "tmux not installed");
-        return;
+        common::skipped(test, "tmux not installed");
+        return None;
     }
-    let t = Tmux {
-        socket: format!("pdr-test-{}", std::process::id()),
+    Some(Tmux {
+        socket: format!("pdr-{name}-{}", std::process::id()),
+    })
+}
+
+#[test]
+fn the_screen_shows_the_walk_and_q_leaves_the_terminal_clean() {
+    let Some(t) = tmux("screen in tmux", "test") else {
+        return;
     };
     t.cmd(&[
         "new-session",
@@ -165,16 +173,8 @@ fn the_screen_shows_the_walk_and_q_leaves_the_terminal_clean() {
 /// closed window) ends within 2 s: no invisible process left spinning.
 #[test]
 fn a_screen_whose_terminal_goes_away_ends() {
-    if !tmux_available() {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI needs tmux (.ci/run installs it)"
-        );
-        common::skipped("terminal gone in tmux", "tmux not installed");
+    let Some(t) = tmux("terminal gone in tmux", "gone") else {
         return;
-    }
-    let t = Tmux {
-        socket: format!("pdr-gone-{}", std::process::id()),
     };
     // A copy of the walk under a unique name, to find the process by.
     let data = std::env::temp_dir().join(format!("pdr-gone-{}", std::process::id()));
@@ -227,22 +227,14 @@ fn a_screen_whose_terminal_goes_away_ends() {
 fn a_silent_port_waits_and_a_stopped_feed_ages() {
     use serialport::SerialPort;
     use std::io::Write;
-    if !tmux_available() {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI needs tmux (.ci/run installs it)"
-        );
-        common::skipped("silent port in tmux", "tmux not installed");
+    let Some(t) = tmux("silent port in tmux", "silent") else {
         return;
-    }
+    };
     let (mut master, slave) = serialport::TTYPort::pair().expect("pty pair");
     master
         .set_timeout(std::time::Duration::from_secs(5))
         .unwrap();
     let port = slave.name().unwrap();
-    let t = Tmux {
-        socket: format!("pdr-silent-{}", std::process::id()),
-    };
     let data = std::env::temp_dir().join(format!("pdr-silent-{}", std::process::id()));
     let bin = env!("CARGO_BIN_EXE_pdr");
     t.cmd(&[

@@ -219,26 +219,13 @@ pub struct LiveArgs {
     pub building: bool,
 }
 
-/// What `pdr export` writes.
-#[derive(Clone, Copy, Debug, clap::ValueEnum)]
-pub enum ExportFormat {
-    /// The local-frame GPX-like XML (x, y, z in metres from the start).
-    Local,
-    /// GPX 1.1 (needs an origin).
-    Gpx,
-    /// A row per footfall (or per sample with --samples).
-    Csv,
-    /// GeoJSON (needs an origin).
-    Geojson,
-}
-
 #[derive(Args)]
 pub struct ExportArgs {
     /// The recording (the project's format).
     pub recording: PathBuf,
     /// The format to write.
     #[arg(short, long, value_enum)]
-    pub format: ExportFormat,
+    pub format: pdr::walk::export::Format,
     /// The file to write (`-`: standard output).
     #[arg(short, long, value_name = "FILE")]
     pub output: PathBuf,

@@ -54,8 +54,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Some(Command::Feed(a)) => session::feed(a),
         Some(Command::Config(a)) => {
             let origin = pdr::config::locate(a.config.as_deref());
-            let cfg = AppConfig::load_from(&origin)?;
-            say_raw!("{}", cfg.explain(&origin)?);
+            say_raw!("{}", AppConfig::explain(&origin)?);
             Ok(())
         }
         Some(Command::Completions(a)) => {

@@ -105,9 +105,7 @@ pub(crate) fn stopping() -> bool {
 /// 50 ms); an error if a signal asked to stop.
 pub(crate) fn wait_until(start: std::time::Instant, due_s: f64) -> anyhow::Result<()> {
     loop {
-        if stopping() {
-            anyhow::bail!("stopped by a signal");
-        }
+        check()?;
         let left = due_s - start.elapsed().as_secs_f64();
         if left.is_nan() || left <= 0.0 {
             return Ok(());

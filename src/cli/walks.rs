@@ -15,20 +15,9 @@ pub(crate) fn export(a: ExportArgs) -> Result<()> {
         samples,
         config,
     } = a;
-    use pdr::walk::export::{Format, Options, export};
+    use pdr::walk::export::{Options, export};
     let cfg = load_config(config.as_ref())?;
-    let fmt = match format {
-        ExportFormat::Local => Format::Local,
-        ExportFormat::Gpx => Format::Gpx,
-        ExportFormat::Csv => Format::Csv,
-        ExportFormat::Geojson => Format::GeoJson,
-    };
-    let origin = match origin {
-        Some(o) => {
-            Some(pdr::walk::geo::Origin::parse(&o).map_err(|m| anyhow::anyhow!("--origin {m}"))?)
-        }
-        None => cfg.export.origin(),
-    };
+    let origin = origin_or_config(origin.as_deref(), &cfg)?;
     refuse_overwriting_inputs(&output, &recording)?;
     let walk = pdr::walk::Walk::load(&recording, &cfg.nav)?;
     let opt = Options {
@@ -36,7 +25,7 @@ pub(crate) fn export(a: ExportArgs) -> Result<()> {
         track_rate_hz: cfg.export.track_rate_hz,
         samples,
     };
-    export(&walk, fmt, &opt, &output)?;
+    export(&walk, format, &opt, &output)?;
     let what = format!(
         "exported {} ({}, {}) to {}",
         recording.display(),
@@ -123,12 +112,7 @@ pub(crate) fn plot(a: PlotArgs) -> Result<()> {
     let cfg = load_config(config.as_ref())?;
     refuse_overwriting_inputs(&output, &recording)?;
     let walk = pdr::walk::Walk::load(&recording, &cfg.nav)?;
-    let origin = match origin {
-        Some(o) => {
-            Some(pdr::walk::geo::Origin::parse(&o).map_err(|m| anyhow::anyhow!("--origin {m}"))?)
-        }
-        None => cfg.export.origin(),
-    };
+    let origin = origin_or_config(origin.as_deref(), &cfg)?;
     pdr::walk::plot::plot(&walk, origin.as_ref(), &output)?;
     if pdr::files::is_stdout(&output) {
         eprintln!("pdr: plotted {} to standard output", recording.display());
@@ -153,5 +137,18 @@ pub(crate) fn count(n: usize, what: &str) -> String {
         format!("1 {what}")
     } else {
         format!("{n} {what}s")
+    }
+}
+
+/// `--origin` when given, else `export.origin` of the config.
+fn origin_or_config(
+    origin: Option<&str>,
+    cfg: &AppConfig,
+) -> Result<Option<pdr::walk::geo::Origin>> {
+    match origin {
+        Some(o) => Ok(Some(
+            pdr::walk::geo::Origin::parse(o).map_err(|m| anyhow::anyhow!("--origin {m}"))?,
+        )),
+        None => Ok(cfg.export.origin()),
     }
 }

@@ -50,6 +50,33 @@ pub const MAX_FROZEN_SHARE: f64 = 0.5;
 /// A rate that disagrees with the timestamps by more than this share is an error.
 pub const RATE_TOLERANCE: f64 = 0.10;
 
+/// The rate a stream's timestamps show: the mean of its intervals, steps of more than
+/// 10 nominal intervals (gaps) left out. Host-stamped clocks batch rows (repeated times
+/// beside double intervals), which fools a median; the mean is not fooled. Recordings
+/// (through [`Timeline`]) and live sessions (their first samples) measure it this way.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct IntervalRate {
+    sum_dt: f64,
+    n: u64,
+}
+
+impl IntervalRate {
+    /// One interval (`dt >= 0`); true if it was a gap, left out.
+    pub fn add(&mut self, dt: f64, nominal_hz: f64) -> bool {
+        if dt > 10.0 / nominal_hz {
+            return true;
+        }
+        self.sum_dt += dt;
+        self.n += 1;
+        false
+    }
+
+    /// The rate, once at least `min_intervals` intervals (not all zero) were added.
+    pub fn rate_hz(&self, min_intervals: u64) -> Option<f64> {
+        (self.n >= min_intervals && self.sum_dt > 0.0).then(|| self.n as f64 / self.sum_dt)
+    }
+}
+
 /// Checks a recording's timeline as its rows arrive. A row whose time repeats the one
 /// before (host-stamped clocks batch rows) is kept and counted; a row whose time goes
 /// back is dropped and counted; a step of more than 10 intervals is counted (the
@@ -60,9 +87,8 @@ pub const RATE_TOLERANCE: f64 = 0.10;
 #[derive(Debug, Default)]
 pub struct Timeline {
     last: Option<f64>,
-    /// Sum and count of the intervals that are not jumps.
-    sum_dt: f64,
-    n_dt: u64,
+    /// The intervals that are not jumps.
+    rate: IntervalRate,
     first_bad_line: Option<usize>,
 }
 
@@ -107,11 +133,8 @@ impl Timeline {
                 ),
             });
         }
-        if dt > 10.0 / rate_hz {
+        if self.rate.add(dt, rate_hz) {
             stats.jumps += 1;
-        } else {
-            self.sum_dt += dt;
-            self.n_dt += 1;
         }
         self.last = Some(t);
         Ok(true)
@@ -147,17 +170,16 @@ impl Timeline {
                 ),
             });
         }
-        if self.n_dt >= 10 && self.sum_dt > 0.0 {
-            let measured = self.n_dt as f64 / self.sum_dt;
-            if (measured - rate_hz).abs() > RATE_TOLERANCE * rate_hz {
-                return Err(ImportError::File {
-                    path: path.to_path_buf(),
-                    message: format!(
-                        "the timestamps say {measured:.1} Hz but {rate_from} says {rate_hz} Hz (more than {:.0} % apart): correct the rate, or the time column's unit",
-                        100.0 * RATE_TOLERANCE
-                    ),
-                });
-            }
+        if let Some(measured) = self.rate.rate_hz(10)
+            && (measured - rate_hz).abs() > RATE_TOLERANCE * rate_hz
+        {
+            return Err(ImportError::File {
+                path: path.to_path_buf(),
+                message: format!(
+                    "the timestamps say {measured:.1} Hz but {rate_from} says {rate_hz} Hz (more than {:.0} % apart): correct the rate, or the time column's unit",
+                    100.0 * RATE_TOLERANCE
+                ),
+            });
         }
         Ok(())
     }

@@ -93,6 +93,26 @@ fn record(recorder: &mut Option<SessionRecorder>, link: &mut LinkStatus, s: &Imu
     }
 }
 
+/// Flushes the recording (at `Some(now)` if its last flush is `FLUSH_EVERY` old, at
+/// once for `None`) and counts the rows the file holds.
+fn flush_recording(
+    recorder: &mut Option<SessionRecorder>,
+    link: &mut LinkStatus,
+    now: Option<Instant>,
+) {
+    let Some(r) = recorder.as_mut() else { return };
+    if link.recording_error.is_none() {
+        let flushed = match now {
+            Some(t) => r.maybe_flush(t),
+            None => r.flush(),
+        };
+        if let Err(e) = flushed {
+            recording_failed(link, &e);
+        }
+    }
+    link.recorded_rows = r.durable_rows();
+}
+
 /// The recording failed: said once in the log, shown until the end; the rows already
 /// on disk stay counted.
 fn recording_failed(link: &mut LinkStatus, e: &std::io::Error) {
@@ -159,7 +179,7 @@ impl LiveSession {
                                  out: &mut Outbox,
                                  link: &mut LinkStatus,
                                  recorder: &mut Option<SessionRecorder>| {
-                    let rate = match rate_from_timestamps(probe) {
+                    let rate = match rate_from_timestamps(probe, live.rate_hz) {
                         Some(m) if (m - live.rate_hz).abs() > 0.1 * live.rate_hz => {
                             tracing::warn!(
                                 "the stream runs at {m:.1} Hz, not live.rate_hz = {} Hz: navigating at {m:.1} Hz",
@@ -298,6 +318,7 @@ impl LiveSession {
                             }
                         }
                         let c = decoder.counters();
+                        link.frames = c.frames;
                         link.bad_checksums = c.bad_checksums;
                         link.resyncs = c.resyncs;
                         link.dropped_packets = c.dropped;
@@ -312,16 +333,7 @@ impl LiveSession {
                         }
                         out.update_rate(&mut link);
                         link.session_s = started.elapsed().as_secs_f64();
-                        if let Some(r) = recorder.as_mut() {
-                            if link.recording_error.is_none()
-                                && let Err(e) = r.maybe_flush(Instant::now())
-                            {
-                                recording_failed(&mut link, &e);
-                            }
-                            link.recorded_rows = r.durable_rows();
-                        }
-                        let c = decoder.counters();
-                        link.frames = c.frames;
+                        flush_recording(&mut recorder, &mut link, Some(Instant::now()));
                         out.maybe_publish(&link);
                     }
                     out.publish(&link);
@@ -330,14 +342,7 @@ impl LiveSession {
                 if !out.navigating() && !probe.is_empty() {
                     start(&mut probe, &mut out, &mut link, &mut recorder);
                 }
-                if let Some(r) = recorder.as_mut() {
-                    if link.recording_error.is_none()
-                        && let Err(e) = r.flush()
-                    {
-                        recording_failed(&mut link, &e);
-                    }
-                    link.recorded_rows = r.durable_rows();
-                }
+                flush_recording(&mut recorder, &mut link, None);
                 drop(recorder);
                 // No sample ever came: no empty recording left behind.
                 if let Some(r) = reserved.take() {

@@ -65,13 +65,10 @@ pub trait StateSource {
     }
 }
 
-/// Brings `st` up to date from the published state (a poisoned lock still holds the
-/// last good one): the small parts are copied, the footfalls appended.
+/// Brings `st` up to date from the published state: the small parts are copied, the
+/// footfalls appended.
 pub(crate) fn refresh_from(shared: &Mutex<LiveState>, st: &mut LiveState) {
-    let g = match shared.lock() {
-        Ok(g) => g,
-        Err(p) => p.into_inner(),
-    };
+    let g = lock(shared);
     st.snapshot = g.snapshot;
     st.link.clone_from(&g.link);
     st.gaps = g.gaps;
@@ -83,9 +80,14 @@ pub(crate) fn refresh_from(shared: &Mutex<LiveState>, st: &mut LiveState) {
 
 /// Whether the published state names a recording.
 pub(crate) fn is_recording(shared: &Mutex<LiveState>) -> bool {
+    lock(shared).link.recording.is_some()
+}
+
+/// The published state, locked (a poisoned lock still holds the last good one).
+fn lock(shared: &Mutex<LiveState>) -> std::sync::MutexGuard<'_, LiveState> {
     match shared.lock() {
-        Ok(g) => g.link.recording.is_some(),
-        Err(p) => p.into_inner().link.recording.is_some(),
+        Ok(g) => g,
+        Err(p) => p.into_inner(),
     }
 }
 
@@ -148,10 +150,7 @@ impl Outbox {
     }
 
     pub(crate) fn publish(&mut self, link: &LinkStatus) {
-        let mut g = match self.shared.lock() {
-            Ok(g) => g,
-            Err(p) => p.into_inner(),
-        };
+        let mut g = lock(&self.shared);
         if let Some(n) = self.nav.as_mut() {
             g.snapshot = n.pipeline().snapshot();
             g.footfalls.append(&mut n.take_footfalls());
@@ -162,26 +161,46 @@ impl Outbox {
     }
 }
 
-/// The sample rate the timestamps of a stream's first samples say (the median
-/// interval), if they say one.
-pub(crate) fn rate_from_timestamps(samples: &[ImuSample]) -> Option<f64> {
-    let mut dt: Vec<f64> = samples
-        .windows(2)
-        .map(|w| w[1].t_s - w[0].t_s)
-        .filter(|d| d.is_finite() && *d > 0.0)
-        .collect();
-    if dt.len() < samples.len() / 2 || dt.is_empty() {
-        return None;
-    }
-    dt.sort_by(f64::total_cmp);
-    let r = 1.0 / dt[dt.len() / 2];
-    r.is_finite().then_some(r)
+/// The sample rate the timestamps of a stream's first samples say, if they say one
+/// (measured as recordings are: [`crate::imu::import::IntervalRate`]). A nominal rate
+/// over ten times off leaves every interval a "gap": then all of them count.
+pub(crate) fn rate_from_timestamps(samples: &[ImuSample], nominal_hz: f64) -> Option<f64> {
+    let measure = |nominal: f64| {
+        let mut rate = crate::imu::import::IntervalRate::default();
+        for w in samples.windows(2) {
+            let dt = w[1].t_s - w[0].t_s;
+            if dt.is_finite() && dt >= 0.0 {
+                rate.add(dt, nominal);
+            }
+        }
+        rate.rate_hz(samples.len() as u64 / 2)
+    };
+    measure(nominal_hz).or_else(|| measure(f64::MIN_POSITIVE))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::nav::Footfall;
+
+    #[test]
+    fn the_rate_of_a_host_stamped_stream_is_its_mean() {
+        // Rows batched in pairs by a host clock: 0 ms, then 10 ms, at 200 Hz on average.
+        let at = |t: f64| ImuSample {
+            t_s: t,
+            gyro_rps: Default::default(),
+            accel_mps2: Default::default(),
+            mag_ut: None,
+            temp_c: None,
+        };
+        let s: Vec<ImuSample> = (0..64).map(|k| at((k / 2) as f64 * 0.01)).collect();
+        let r = rate_from_timestamps(&s, 200.0).unwrap();
+        assert!((r - 200.0).abs() < 5.0, "{r}");
+        // Configured ten times off (2000 Hz): the intervals still count.
+        let r = rate_from_timestamps(&s, 4000.0).unwrap();
+        assert!((r - 200.0).abs() < 5.0, "{r}");
+        assert!(rate_from_timestamps(&[at(0.0); 64], 200.0).is_none());
+    }
 
     #[test]
     fn a_refresh_appends_only_the_new_footfalls() {

@@ -41,7 +41,7 @@ impl Action {
             }
             Action::SaveLoops { recording, csv } => {
                 let path = crate::walk::loops_path(&recording);
-                crate::walk::write_atomic(&path, |w| w.write_all(csv.as_bytes()))
+                crate::walk::write_output(&path, |w| w.write_all(csv.as_bytes()))
                     .err()
                     .map(|e| format!("cannot save the loop table: {e}"))
             }

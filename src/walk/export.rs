@@ -9,29 +9,23 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use super::geo::Origin;
-use super::{Walk, WalkError, write_atomic};
+use super::{Walk, WalkError, write_output};
 use crate::nav::validate::{Invalid, check_range};
 
 pub const LOCAL_NS: &str = "urn:pdr:local:1";
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// What an export writes (`pdr export -f`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Format {
+    /// The local-frame GPX-like XML (x, y, z in metres from the start).
     Local,
+    /// GPX 1.1 (needs an origin).
     Gpx,
+    /// A row per footfall (or per sample with --samples).
     Csv,
+    /// GeoJSON (needs an origin).
+    #[value(name = "geojson")]
     GeoJson,
-}
-
-impl Format {
-    pub fn parse(s: &str) -> Result<Self, String> {
-        match s {
-            "local" => Ok(Format::Local),
-            "gpx" => Ok(Format::Gpx),
-            "csv" => Ok(Format::Csv),
-            "geojson" => Ok(Format::GeoJson),
-            _ => Err(format!("-f {s:?} is not one of local, gpx, csv, geojson")),
-        }
-    }
 }
 
 /// `[export]` in the config file.
@@ -480,19 +474,19 @@ pub fn export(w: &Walk, format: Format, opt: &Options, path: &Path) -> Result<()
         message: format!("{what} {NO_ORIGIN}"),
     };
     match format {
-        Format::Local => write_atomic(path, |o| write_local(w, opt, o)),
-        Format::Csv => write_atomic(path, |o| write_csv(w, opt, o)),
+        Format::Local => write_output(path, |o| write_local(w, opt, o)),
+        Format::Csv => write_output(path, |o| write_csv(w, opt, o)),
         Format::Gpx => {
             let org = opt
                 .origin
                 .ok_or_else(|| need_origin("GPX (WGS84 latitude and longitude)"))?;
-            write_atomic(path, |o| write_gpx(w, opt, &org, o))
+            write_output(path, |o| write_gpx(w, opt, &org, o))
         }
         Format::GeoJson => {
             let org = opt
                 .origin
                 .ok_or_else(|| need_origin("GeoJSON (WGS84 longitude and latitude)"))?;
-            write_atomic(path, |o| write_geojson(w, opt, &org, o))
+            write_output(path, |o| write_geojson(w, opt, &org, o))
         }
     }
 }

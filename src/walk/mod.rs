@@ -208,7 +208,7 @@ impl Walk {
 
 /// [`crate::files::write_output`] (`-` is standard output), with the file named in the
 /// error.
-pub fn write_atomic(
+pub fn write_output(
     path: &Path,
     write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
 ) -> Result<(), WalkError> {
@@ -227,7 +227,7 @@ mod tests {
         let d = std::env::temp_dir().join(format!("pdr-atomic-{}", std::process::id()));
         std::fs::create_dir_all(&d).unwrap();
         let p = d.join("out.gpx");
-        let r = write_atomic(&p, |w| {
+        let r = write_output(&p, |w| {
             w.write_all(b"<gpx>half")?;
             Err(std::io::Error::other("disk full"))
         });
@@ -235,7 +235,7 @@ mod tests {
         assert!(!p.exists() && !d.join("out.gpx.tmp").exists());
         // An existing file is not touched by a failed rewrite.
         std::fs::write(&p, "old").unwrap();
-        let _ = write_atomic(&p, |_| Err(std::io::Error::other("no")));
+        let _ = write_output(&p, |_| Err(std::io::Error::other("no")));
         assert_eq!(std::fs::read_to_string(&p).unwrap(), "old");
         std::fs::remove_dir_all(&d).unwrap();
     }

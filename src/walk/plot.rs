@@ -10,7 +10,7 @@ use std::path::Path;
 use nalgebra::{Matrix2, Vector2};
 
 use super::geometry::grid_step;
-use super::{Walk, WalkError, write_atomic};
+use super::{Walk, WalkError, write_output};
 
 const W: f64 = 1000.0;
 const H: f64 = 800.0;
@@ -430,8 +430,8 @@ fn write_by_extension(prims: Vec<Prim>, path: &Path) -> Result<(), WalkError> {
             .unwrap_or_default()
     };
     match ext.as_str() {
-        "svg" => write_atomic(path, |o| write_svg(prims, o)),
-        "png" => write_atomic(path, |o| write_png(prims, o)),
+        "svg" => write_output(path, |o| write_svg(prims, o)),
+        "png" => write_output(path, |o| write_png(prims, o)),
         _ => Err(WalkError::File {
             path: path.to_path_buf(),
             message: "the plot's file name must end in .svg or .png".into(),

@@ -13,33 +13,15 @@ pub(super) fn invalid(path: &FsPath, key: &str, message: impl Into<String>) -> S
 pub(super) const MAX_NUMBER: f64 = 1e5;
 
 pub(super) fn positive(path: &FsPath, key: &str, v: f64) -> Result<f64, ScenarioError> {
-    if v.is_finite() && v > 0.0 && v <= MAX_NUMBER {
-        Ok(v)
-    } else {
-        Err(invalid(
-            path,
-            key,
-            format!(
-                "must be above 0 and at most {MAX_NUMBER}, got {}",
-                crate::nav::validate::num(v)
-            ),
-        ))
-    }
+    crate::nav::validate::check_positive_max(key, v, MAX_NUMBER)
+        .map(|()| v)
+        .map_err(|e| ScenarioError::invalid(path, e))
 }
 
 pub(super) fn nonneg(path: &FsPath, key: &str, v: f64) -> Result<f64, ScenarioError> {
-    if v.is_finite() && (0.0..=MAX_NUMBER).contains(&v) {
-        Ok(v)
-    } else {
-        Err(invalid(
-            path,
-            key,
-            format!(
-                "must be within 0..{MAX_NUMBER}, got {}",
-                crate::nav::validate::num(v)
-            ),
-        ))
-    }
+    crate::nav::validate::check_range(key, v, 0.0..=MAX_NUMBER)
+        .map(|()| v)
+        .map_err(|e| ScenarioError::invalid(path, e))
 }
 
 /// Merges `over` into `base` (tables recursively, other values replaced).

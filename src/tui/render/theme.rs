@@ -18,22 +18,14 @@ pub(super) const DIGITS: [[&str; 3]; 10] = [
     ["█▀█", "▀▀█", "▀▀▀"],
 ];
 
-/// A number in 3-row block digits (digits and '.').
+/// A number in 3-row block digits (digits, '.', '-').
 pub fn big(text: &str) -> [String; 3] {
-    let mut rows = [String::new(), String::new(), String::new()];
-    for ch in text.chars() {
-        let glyph: [&str; 3] = match ch {
-            '0'..='9' => DIGITS[(ch as u8 - b'0') as usize],
-            '.' => [" ", " ", "▀"],
-            '-' => ["   ", "▀▀▀", "   "],
-            _ => [" ", " ", " "],
-        };
-        for (r, g) in rows.iter_mut().zip(glyph) {
-            r.push_str(g);
-            r.push(' ');
-        }
-    }
-    rows
+    digits(text, 1, |ch| match ch {
+        '0'..='9' => DIGITS[(ch as u8 - b'0') as usize],
+        '.' => [" ", " ", "▀"],
+        '-' => ["   ", "▀▀▀", "   "],
+        _ => [" ", " ", " "],
+    })
 }
 
 /// The 5-row digits, each pixel two cells wide (for a tall panel).
@@ -52,18 +44,28 @@ const TALL: [[&str; 5]; 10] = [
 
 /// A number in 5-row block digits, twice as wide as tall pixels (digits, '.', '-').
 pub fn tall_digits(text: &str) -> [String; 5] {
-    let mut rows: [String; 5] = Default::default();
+    digits(text, 2, |ch| match ch {
+        '0'..='9' => TALL[(ch as u8 - b'0') as usize],
+        '.' => [" ", " ", " ", " ", "█"],
+        '-' => ["   ", "   ", "███", "   ", "   "],
+        _ => [" ", " ", " ", " ", " "],
+    })
+}
+
+/// Rows of a text in a block font: each glyph's cells repeated `widen` times, glyphs
+/// one space apart.
+fn digits<const N: usize>(
+    text: &str,
+    widen: usize,
+    glyph: impl Fn(char) -> [&'static str; N],
+) -> [String; N] {
+    let mut rows: [String; N] = std::array::from_fn(|_| String::new());
     for ch in text.chars() {
-        let glyph: [&str; 5] = match ch {
-            '0'..='9' => TALL[(ch as u8 - b'0') as usize],
-            '.' => [" ", " ", " ", " ", "█"],
-            '-' => ["   ", "   ", "███", "   ", "   "],
-            _ => [" ", " ", " ", " ", " "],
-        };
-        for (r, g) in rows.iter_mut().zip(glyph) {
+        for (r, g) in rows.iter_mut().zip(glyph(ch)) {
             for c in g.chars() {
-                r.push(c);
-                r.push(c);
+                for _ in 0..widen {
+                    r.push(c);
+                }
             }
             r.push(' ');
         }
