@@ -164,7 +164,7 @@ fn local_export_reads_back_and_validates() {
     let schema = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/schema/pdr-local-1.xsd");
     xmllint(&schema, &out);
     let text = std::fs::read_to_string(&out).unwrap();
-    let w = Walk::load(&rec, &NavConfig::default()).unwrap();
+    let w = Walk::load(&rec, &NavConfig::default(), None).unwrap();
     let s = w.start();
     let fp =
         Regex::new(r#"<fp step="\d+" t_s="([-\d.]+)" x="([-\d.]+)" y="([-\d.]+)" z="([-\d.]+)""#)
@@ -232,7 +232,7 @@ fn gpx_is_gpx_1_1_with_the_local_frame_in_extensions() {
     )
     .unwrap();
     let pts = attrs(&pt, &text);
-    let w = Walk::load(&rec, &NavConfig::default()).unwrap();
+    let w = Walk::load(&rec, &NavConfig::default(), None).unwrap();
     // One track: the thinned path with every footfall among its points (a track point
     // at a footfall's very time is that footfall).
     assert_eq!(text.matches("<trk>").count(), 1);
@@ -282,7 +282,7 @@ fn csv_and_geojson_read_back() {
     let d = tmp("csv");
     let (rec, _) = recorded(&d, "ccw");
     let r = rec.to_str().unwrap();
-    let w = Walk::load(&rec, &NavConfig::default()).unwrap();
+    let w = Walk::load(&rec, &NavConfig::default(), None).unwrap();
     let out = d.join("falls.csv");
     assert!(pdr(&["export", r, "-f", "csv", "-o", out.to_str().unwrap()]).0);
     let text = std::fs::read_to_string(&out).unwrap();

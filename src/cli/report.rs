@@ -55,22 +55,24 @@ pub(crate) fn integrity_note(sn: &pdr::nav::NavSnapshot) -> String {
 
 /// Runs samples through the pipeline (in real time x `speed`, or as fast as possible
 /// for 0), printing events, a status line every `every_s` seconds, and a summary.
-pub(crate) fn play(
+pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
     out: &mut impl std::io::Write,
-    samples: &[pdr::nav::ImuSample],
+    mut samples: I,
     rate_hz: f64,
     speed: f64,
     every_s: f64,
     nav: &pdr::nav::NavConfig,
+    end_of_input: impl FnOnce(I) -> Result<Option<String>>,
 ) -> Result<()> {
     use pdr::nav::NavEvent;
     let mut navigator = pdr::session::Navigator::new(nav.clone(), rate_hz);
     let mut next_status = 0.0;
     let start = std::time::Instant::now();
-    let t0 = samples.first().map_or(0.0, |s| s.t_s);
+    let mut t0 = None;
     let mut start_p = None;
-    for (i, s) in samples.iter().enumerate() {
-        for e in navigator.push(s) {
+    for (i, s) in samples.by_ref().enumerate() {
+        let t0 = *t0.get_or_insert(s.t_s);
+        for e in navigator.push(&s) {
             match *e {
                 NavEvent::Aligned { t_s, moving, .. } => writeln!(
                     out,
@@ -118,6 +120,10 @@ pub(crate) fn play(
         }
     }
     navigator.finish();
+    // The reader's verdict (a bad row ends the replay with its error) and counts.
+    if let Some(note) = end_of_input(samples)? {
+        writeln!(out, "{note}")?;
+    }
     let sn = navigator.pipeline().snapshot();
     let back = start_p.map_or(f64::NAN, |p0| (sn.position_n - p0).xy().norm());
     writeln!(

@@ -26,10 +26,14 @@ pub(crate) fn replay(a: ReplayArgs) -> Result<()> {
     } = a;
     let cfg = load_config_building(config.as_ref(), building)?;
     if screen(no_tui) {
-        let (_h, rec) = pdr::imu::read_recording(&file)?;
+        // The whole file is checked before the screen opens (a bad row is an error
+        // here, not a replay that stops half way), then streamed through the screen.
+        let (header, reader) = pdr::imu::open_pdr_recording(&file)?;
+        reader.finish()?;
+        let (_, reader) = pdr::imu::open_pdr_recording(&file)?;
         let src = pdr::live::ReplaySession::start(
-            rec.samples,
-            _h.rate_hz,
+            pdr::imu::Prefetch::start(reader),
+            header.rate_hz,
             cfg.nav.clone(),
             speed.unwrap_or(1.0),
             &file.display().to_string(),
@@ -150,11 +154,12 @@ pub(crate) fn play_demo(speed: Option<f64>, on_screen: bool) -> Result<()> {
     )?;
     play(
         &mut out,
-        &rec.samples,
+        rec.samples.iter().copied(),
         header.rate_hz,
         speed,
         5.0,
         &pdr::nav::NavConfig::default(),
+        |_| Ok(None),
     )
 }
 
@@ -357,24 +362,27 @@ pub(crate) fn run_feed(
 ) -> Result<()> {
     super::signals::stops_by_itself();
     use std::io::Write as _;
-    let (_h, rec) = pdr::imu::read_recording(file)?;
+    let (_h, reader) = pdr::imu::open_pdr_recording(file)?;
     let mut p = serialport::new(port, baud)
         .timeout(std::time::Duration::from_secs(2))
         .open()
         .with_context(|| format!("cannot open {port}"))?;
     let start = std::time::Instant::now();
-    let t0 = rec.samples.first().map_or(0.0, |s| s.t_s);
+    let mut t0 = None;
     let settings = live.protocol_settings();
     let imp = protocol.imp();
-    for s in &rec.samples {
+    let mut samples = pdr::imu::Prefetch::start(reader);
+    for s in samples.by_ref() {
+        let t0 = *t0.get_or_insert(s.t_s);
         super::signals::wait_until(start, (s.t_s - t0) / speed)?;
-        let bytes = imp.encode(s, &settings);
+        let bytes = imp.encode(&s, &settings);
         p.write_all(&bytes)
             .with_context(|| format!("writing to {port}"))?;
     }
+    let stats = samples.finish()?;
     say!(
         "fed {} samples from {} to {port}",
-        rec.samples.len(),
+        stats.rows,
         file.display()
     );
     Ok(())
@@ -388,20 +396,35 @@ pub(crate) fn run_replay(
 ) -> Result<()> {
     super::signals::stops_by_itself();
     let mut out = std::io::stdout().lock();
-    let (header, rec) = pdr::imu::read_recording(file)?;
+    // Streamed: the samples flow from the file through the pipeline, so a walk of any
+    // length replays in the same memory; what the file holds is told at the end.
+    let (header, reader) = pdr::imu::open_pdr_recording(file)?;
     writeln!(
         out,
-        "{}: {} samples, {:.1} s at {} Hz, sensor {}{}",
+        "{}: {} Hz, sensor {}",
         file.display(),
-        rec.samples.len(),
-        rec.duration_s(),
         header.rate_hz,
         header.sensor,
-        if rec.stats.truncated > 0 {
-            format!(", {} cut rows skipped", rec.stats.truncated)
-        } else {
-            String::new()
-        }
     )?;
-    play(&mut out, &rec.samples, header.rate_hz, speed, 10.0, nav)
+    play(
+        &mut out,
+        pdr::imu::Prefetch::start(reader),
+        header.rate_hz,
+        speed,
+        10.0,
+        nav,
+        |samples| {
+            let stats = samples.finish()?;
+            Ok(Some(format!(
+                "read {} samples, {:.1} s{}",
+                stats.rows,
+                stats.duration_s,
+                if stats.truncated > 0 {
+                    format!(", {} cut rows skipped", stats.truncated)
+                } else {
+                    String::new()
+                }
+            )))
+        },
+    )
 }

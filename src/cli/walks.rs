@@ -19,13 +19,20 @@ pub(crate) fn export(a: ExportArgs) -> Result<()> {
     let cfg = load_config(config.as_ref())?;
     let origin = origin_or_config(origin.as_deref(), &cfg)?;
     refuse_overwriting_inputs(&output, &recording)?;
-    let walk = pdr::walk::Walk::load(&recording, &cfg.nav)?;
     let opt = Options {
         origin,
         track_rate_hz: cfg.export.track_rate_hz,
         samples,
     };
-    export(&walk, format, &opt, &output)?;
+    // The walk is streamed: the track kept at the export's rate (the per-sample CSV is
+    // written as the walk is navigated).
+    let walk = if samples && format == pdr::walk::export::Format::Csv {
+        pdr::walk::export::export_samples(&recording, &cfg.nav, &opt, &output)?
+    } else {
+        let walk = pdr::walk::Walk::load(&recording, &cfg.nav, Some(opt.track_rate_hz))?;
+        export(&walk, format, &opt, &output)?;
+        walk
+    };
     let what = format!(
         "exported {} ({}, {}) to {}",
         recording.display(),
@@ -53,7 +60,7 @@ pub(crate) fn loops(a: LoopsArgs) -> Result<()> {
     let cfg = load_config(config.as_ref())?;
     let mut rows = Vec::new();
     for r in &recordings {
-        let walk = pdr::walk::Walk::load(r, &cfg.nav)?;
+        let walk = pdr::walk::Walk::load(r, &cfg.nav, Some(1.0))?;
         let found = walk_loops(&walk, 1.0);
         if let Some(t) = found.unpaired_mark_s {
             eprintln!(
@@ -111,7 +118,7 @@ pub(crate) fn plot(a: PlotArgs) -> Result<()> {
     } = a;
     let cfg = load_config(config.as_ref())?;
     refuse_overwriting_inputs(&output, &recording)?;
-    let walk = pdr::walk::Walk::load(&recording, &cfg.nav)?;
+    let walk = pdr::walk::Walk::load(&recording, &cfg.nav, Some(pdr::walk::plot::TRACK_RATE_HZ))?;
     let origin = origin_or_config(origin.as_deref(), &cfg)?;
     pdr::walk::plot::plot(&walk, origin.as_ref(), &output)?;
     if pdr::files::is_stdout(&output) {

@@ -7,9 +7,13 @@ use nalgebra::{Vector2, Vector3};
 use serde::Serialize;
 use thiserror::Error;
 
-use crate::imu::{ImportError, Manifest, Recording, RecordingSpec, Truth, load_recording};
+use crate::imu::{ImportError, Manifest, Prefetch, RecordingSpec, Truth, open_recording};
 use crate::nav::{InputCounters, MotionClass, NavConfig};
-use crate::walk::{Walk, navigate};
+use crate::walk::{TrackKeep, Walk, navigate_stream};
+
+/// Track points a second an evaluation keeps (its metrics use the exact positions at
+/// the truth's times, the start and the end; the rest is for plots of the walk).
+const EVAL_TRACK_RATE_HZ: f64 = 1.0;
 
 #[derive(Debug, Error)]
 pub enum EvalError {
@@ -275,11 +279,21 @@ pub fn evaluate_recording(
     cfg: &NavConfig,
 ) -> Result<(RecordingReport, Walk), EvalError> {
     manifest.resolve(&spec.file)?;
-    let rec: Recording = load_recording(spec, &manifest.dir)?;
-    let walk = navigate(&rec.samples, cfg, spec.rate_hz);
+    let waypoints = match &spec.truth {
+        Some(Truth::Waypoints { file, .. }) => Some(load_waypoints(&manifest.resolve(file)?)?),
+        _ => None,
+    };
+    // Streamed: the track is kept thinned, with the waypoints' positions exact.
+    let keep = TrackKeep::thinned(EVAL_TRACK_RATE_HZ)
+        .with_times(waypoints.iter().flatten().map(|(t, _)| *t));
+    let reader = open_recording(spec, &manifest.dir)?;
+    let path = reader.path().to_path_buf();
+    let mut samples = Prefetch::start(reader);
+    let walk = navigate_stream(&mut samples, cfg, spec.rate_hz, &keep, &mut |_, _| {});
+    let stats = samples.finish()?;
     let error = walk.unaligned_reason.as_ref().map(|reason| {
         EvalError::NotAligned {
-            path: rec.path.clone(),
+            path: path.clone(),
             reason: reason.clone(),
         }
         .to_string()
@@ -287,10 +301,10 @@ pub fn evaluate_recording(
     let truth = match &spec.truth {
         _ if error.is_some() => TruthMetrics::None {},
         Some(Truth::ClosedLoop { .. }) => closed_loop_metrics(&walk),
-        Some(Truth::Waypoints { file, .. }) => {
-            let wps = load_waypoints(&manifest.resolve(file)?)?;
-            waypoint_metrics(&walk, &wps)
-        }
+        Some(Truth::Waypoints { .. }) => match &waypoints {
+            Some(wps) => waypoint_metrics(&walk, wps),
+            None => TruthMetrics::None {},
+        },
         Some(Truth::Distance {
             meters,
             from_s,
@@ -304,8 +318,8 @@ pub fn evaluate_recording(
     let report = RecordingReport {
         name: spec.name.clone(),
         error,
-        samples: rec.samples.len(),
-        duration_s: rec.duration_s(),
+        samples: walk.samples,
+        duration_s: walk.duration_s,
         steps: fs.steps,
         distance_m: fs.distance_m,
         truth,
@@ -313,11 +327,11 @@ pub fn evaluate_recording(
         final_position_m: fs.position_n.into(),
         heading_sigma_deg: fs.drift.heading_sigma_rad.to_degrees(),
         position_sigma_m: fs.drift.position_sigma_m,
-        aligned_at_s: fs.start_t_s - rec.samples.first().map_or(0.0, |s| s.t_s),
+        aligned_at_s: fs.start_t_s - walk.first_sample_t_s,
         motion: walk.motion_fractions(),
         heading_aids: fs.drift.heading_aids,
         unreliable: fs.drift.unreliable.map(|u| u.to_string()),
-        truncated_rows: rec.stats.truncated,
+        truncated_rows: stats.truncated,
         input: fs.counters,
     };
     Ok((report, walk))

@@ -2,11 +2,10 @@
 
 use std::path::{Path, PathBuf};
 
-use nalgebra::Vector3;
 use thiserror::Error;
 
-use super::manifest::{AccelUnit, Delimiter, GyroUnit, MagUnit, RecordingSpec};
-use crate::nav::{ImuSample, STANDARD_GRAVITY};
+use super::manifest::RecordingSpec;
+use crate::nav::ImuSample;
 
 #[derive(Debug, Error)]
 pub enum ImportError {
@@ -39,6 +38,8 @@ pub struct ImportStats {
     pub backwards: usize,
     /// Steps forward of more than 10 sample intervals (the pipeline bridges them).
     pub jumps: usize,
+    /// Time of the last row kept, from the first, s.
+    pub duration_s: f64,
 }
 
 /// A time step longer than this is a broken clock, not a gap: the file is refused.
@@ -203,28 +204,17 @@ impl Recording {
     }
 }
 
-fn split<'a>(line: &'a str, d: Delimiter, out: &mut Vec<&'a str>) {
-    out.clear();
-    match d {
-        Delimiter::Whitespace => out.extend(line.split_whitespace()),
-        Delimiter::Char(c) => out.extend(line.split(c).map(str::trim)),
-    }
-}
-
-/// Reads the recording of `spec`, its `file` resolved against `base_dir`.
+/// Reads the recording of `spec`, its `file` resolved against `base_dir` (all of it,
+/// into memory: [`super::stream::open_recording`] streams it instead).
 pub fn load_recording(spec: &RecordingSpec, base_dir: &Path) -> Result<Recording, ImportError> {
-    let path = if spec.file.is_absolute() {
-        spec.file.clone()
-    } else {
-        base_dir.join(&spec.file)
-    };
-    let bytes = crate::files::read_regular(&path, crate::imu::recording::MAX_RECORDING_BYTES)
-        .map_err(|source| ImportError::Io {
-            path: path.clone(),
-            source,
-        })?;
-    let text = String::from_utf8_lossy(&bytes);
-    parse_recording(spec, &text, &path)
+    let reader = super::stream::open_recording(spec, base_dir)?;
+    let path = reader.path().to_path_buf();
+    let (samples, stats) = super::stream::collect(reader)?;
+    Ok(Recording {
+        path,
+        samples,
+        stats,
+    })
 }
 
 /// Parses recording text (exposed for tests and in-memory sources).
@@ -233,143 +223,8 @@ pub fn parse_recording(
     text: &str,
     path: &Path,
 ) -> Result<Recording, ImportError> {
-    let delim = spec.delimiter().map_err(|message| ImportError::File {
-        path: path.to_path_buf(),
-        message,
-    })?;
-    if !(crate::nav::validate::RATE_RANGE_HZ.contains(&spec.rate_hz)) {
-        return Err(ImportError::File {
-            path: path.to_path_buf(),
-            message: format!(
-                "rate_hz {} is outside 1..10000 Hz",
-                crate::nav::validate::num(spec.rate_hz)
-            ),
-        });
-    }
-    let need = spec.max_column() + 1;
-    let min_fields = spec.min_fields.unwrap_or(need).max(need);
-    let gyro_scale = match spec.gyro.unit {
-        GyroUnit::RadPerS => 1.0,
-        GyroUnit::DegPerS => std::f64::consts::PI / 180.0,
-    };
-    let accel_scale = match spec.accel.unit {
-        AccelUnit::MPerS2 => 1.0,
-        AccelUnit::G => STANDARD_GRAVITY,
-    };
-    let mag_scale = spec.mag.as_ref().map(|m| match m.unit {
-        MagUnit::Gauss => 100.0,
-        MagUnit::MicroTesla => 1.0,
-        MagUnit::NanoTesla => 1e-3,
-    });
-    let ends_without_newline = !text.ends_with('\n');
-    let lines: Vec<&str> = text.lines().collect();
-    let n_lines = lines.len();
-    let mut stats = ImportStats::default();
-    let mut samples = Vec::with_capacity(n_lines.saturating_sub(spec.skip_lines));
-    let mut fields = Vec::with_capacity(min_fields + 4);
-    let mut t_first: Option<f64> = None;
-    let mut timeline = Timeline::default();
-    for (i, raw) in lines.iter().enumerate().skip(spec.skip_lines) {
-        let line_no = i + 1;
-        let line = raw.trim_end_matches('\r');
-        if line.trim().is_empty() {
-            stats.blank += 1;
-            continue;
-        }
-        split(line, delim, &mut fields);
-        if fields.len() < min_fields {
-            stats.truncated += 1;
-            continue;
-        }
-        let last_line = i + 1 == n_lines && ends_without_newline;
-        // `nan_ok`: a magnetometer column may say "no reading" with NaN.
-        let read = |c: usize, what: &str, nan_ok: bool| -> Result<f64, ImportError> {
-            let f = fields[c];
-            match f.parse::<f64>() {
-                Ok(v) if v.is_finite() || (nan_ok && v.is_nan()) => Ok(v),
-                Ok(v) => Err(ImportError::Row {
-                    path: path.to_path_buf(),
-                    line: line_no,
-                    message: format!("column {c} ({what}) is {v}, not a finite number"),
-                }),
-                Err(_) => Err(ImportError::Row {
-                    path: path.to_path_buf(),
-                    line: line_no,
-                    message: format!(
-                        "column {c} ({what}) is not a number: {}",
-                        crate::files::quote(f)
-                    ),
-                }),
-            }
-        };
-        let num = |c: usize, what: &str| read(c, what, false);
-        let parsed = (|| -> Result<ImuSample, ImportError> {
-            let g = Vector3::new(
-                num(spec.gyro.columns[0], "gyro x")?,
-                num(spec.gyro.columns[1], "gyro y")?,
-                num(spec.gyro.columns[2], "gyro z")?,
-            ) * gyro_scale;
-            let a = Vector3::new(
-                num(spec.accel.columns[0], "accel x")?,
-                num(spec.accel.columns[1], "accel y")?,
-                num(spec.accel.columns[2], "accel z")?,
-            ) * accel_scale;
-            let t = match &spec.time {
-                Some(ts) => num(ts.column, "time")? * ts.unit.to_seconds(),
-                None => samples.len() as f64 / spec.rate_hz,
-            };
-            let mag_ut = match (&spec.mag, mag_scale) {
-                (Some(m), Some(k)) => Some(
-                    Vector3::new(
-                        read(m.columns[0], "mag x", true)?,
-                        read(m.columns[1], "mag y", true)?,
-                        read(m.columns[2], "mag z", true)?,
-                    ) * k,
-                ),
-                _ => None,
-            };
-            let temp_c = match spec.temperature {
-                Some(c) => Some(num(c, "temperature")?),
-                None => None,
-            };
-            Ok(ImuSample {
-                t_s: t,
-                gyro_rps: g,
-                accel_mps2: a,
-                mag_ut,
-                temp_c,
-            })
-        })();
-        match parsed {
-            Ok(mut s) => {
-                if spec.time.is_some() {
-                    let t0 = *t_first.get_or_insert(s.t_s);
-                    s.t_s -= t0;
-                    if !timeline.accept(s.t_s, line_no, spec.rate_hz, &mut stats, path)? {
-                        continue;
-                    }
-                }
-                samples.push(s);
-                stats.rows += 1;
-            }
-            // A last line cut mid-number is a truncated write, not a corrupt file.
-            Err(_) if last_line => stats.truncated += 1,
-            Err(e) => return Err(e),
-        }
-    }
-    if samples.is_empty() {
-        return Err(ImportError::File {
-            path: path.to_path_buf(),
-            message: format!(
-                "no sample rows (skip_lines = {}, {} rows too short for {} fields)",
-                spec.skip_lines, stats.truncated, min_fields
-            ),
-        });
-    }
-    if spec.time.is_some() {
-        timeline.finish(spec.rate_hz, &stats, path, "rate_hz")?;
-    }
-    check_accel_unit(&samples, spec, path)?;
+    let reader = super::stream::SampleReader::new(spec, text.as_bytes(), path)?;
+    let (samples, stats) = super::stream::collect(reader)?;
     Ok(Recording {
         path: path.to_path_buf(),
         samples,
@@ -377,43 +232,11 @@ pub fn parse_recording(
     })
 }
 
-/// A boot-mounted accelerometer reads about 1 g at its median (the foot rests most of
-/// the time): far from that, the declared unit is wrong (m/s^2 read as g, or g as m/s^2).
-fn check_accel_unit(
-    samples: &[ImuSample],
-    spec: &RecordingSpec,
-    path: &Path,
-) -> Result<(), ImportError> {
-    if samples.len() < 100 {
-        return Ok(());
-    }
-    let step = (samples.len() / 10_000).max(1);
-    let mut m: Vec<f64> = samples
-        .iter()
-        .step_by(step)
-        .map(|s| s.accel_mps2.norm())
-        .collect();
-    let mid = m.len() / 2;
-    let (_, med, _) = m.select_nth_unstable_by(mid, f64::total_cmp);
-    let g = *med / STANDARD_GRAVITY;
-    if (0.3..=3.0).contains(&g) {
-        return Ok(());
-    }
-    let hint = match spec.accel.unit {
-        AccelUnit::G if g > 3.0 => "; is the unit m/s^2 rather than g?",
-        AccelUnit::MPerS2 if g < 0.3 => "; is the unit g rather than m/s^2?",
-        _ => "",
-    };
-    Err(ImportError::File {
-        path: path.to_path_buf(),
-        message: format!("the accelerometer reads {g:.2} g at its median, not about 1 g{hint}"),
-    })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::imu::manifest::Manifest;
+    use crate::nav::STANDARD_GRAVITY;
 
     fn spec(extra: &str) -> RecordingSpec {
         let text = format!(

@@ -8,9 +8,13 @@ pub mod profile;
 pub mod protocol;
 pub mod recorder;
 pub mod recording;
+pub mod stream;
 
 pub use import::{ImportError, ImportStats, Recording, load_recording};
 pub use manifest::{Manifest, ManifestError, RecordingSpec, Truth};
 pub use profile::SensorProfile;
 pub use protocol::{Protocol, csvline, memsense, mip, xsens};
-pub use recording::{RecordingHeader, RecordingWriter, read_recording, write_recording};
+pub use recording::{
+    RecordingHeader, RecordingWriter, open_pdr_recording, read_recording, write_recording,
+};
+pub use stream::{Prefetch, SampleReader, open_recording};

@@ -17,11 +17,12 @@
 //! Values are written to fixed decimals (1e-6 rad/s, 1e-5 m/s^2), far below any foot
 //! IMU's noise; [`round_like_file`] gives the exact values a reader will see.
 
-use std::io::Write;
+use std::io::{BufRead, Write};
 use std::path::Path;
 
-use super::import::{ImportError, Recording, parse_recording};
+use super::import::{ImportError, Recording};
 use super::manifest::{AccelUnit, GyroUnit, MagUnit, RecordingSpec, TimeSpec, TimeUnit, VecSpec};
+use super::stream::{LineReader, SampleReader};
 use crate::nav::ImuSample;
 
 pub const MAGIC: &str = "# pdr recording v1";
@@ -278,15 +279,28 @@ pub fn is_pdr_recording(text: &str) -> bool {
 /// The largest recording read (a day at 1 kHz is about 8 GB).
 pub const MAX_RECORDING_BYTES: u64 = 16 << 30;
 
-/// Reads a `pdr` recording: its header and samples.
+/// Reads a `pdr` recording: its header and samples (all of them, into memory:
+/// [`open_pdr_recording`] streams them instead).
 pub fn read_recording(path: &Path) -> Result<(RecordingHeader, Recording), ImportError> {
-    let bytes = crate::files::read_regular(path, MAX_RECORDING_BYTES).map_err(|source| {
-        ImportError::Io {
+    let (header, reader) = open_pdr_recording(path)?;
+    let (samples, stats) = super::stream::collect(reader)?;
+    Ok((
+        header,
+        Recording {
             path: path.to_path_buf(),
-            source,
-        }
-    })?;
-    parse_pdr_recording(&String::from_utf8_lossy(&bytes), path)
+            samples,
+            stats,
+        },
+    ))
+}
+
+/// A file reader of a `pdr` recording: its header, read, and its samples, to stream.
+pub type FileReader = SampleReader<std::io::BufReader<std::fs::File>>;
+
+/// Opens a `pdr` recording: its header, and a reader of its samples.
+pub fn open_pdr_recording(path: &Path) -> Result<(RecordingHeader, FileReader), ImportError> {
+    let input = super::stream::open_file(path, MAX_RECORDING_BYTES)?;
+    pdr_reader(input, path)
 }
 
 /// Parses the text of a `pdr` recording (named `path` in messages).
@@ -294,21 +308,43 @@ pub fn parse_pdr_recording(
     text: &str,
     path: &Path,
 ) -> Result<(RecordingHeader, Recording), ImportError> {
+    let (header, reader) = pdr_reader(text.as_bytes(), path)?;
+    let (samples, stats) = super::stream::collect(reader)?;
+    Ok((
+        header,
+        Recording {
+            path: path.to_path_buf(),
+            samples,
+            stats,
+        },
+    ))
+}
+
+/// Reads the header of a `pdr` recording from `input`; the reader of its rows follows.
+pub fn pdr_reader<R: BufRead>(
+    input: R,
+    path: &Path,
+) -> Result<(RecordingHeader, SampleReader<R>), ImportError> {
     let file_err = |message: String| ImportError::File {
         path: path.to_path_buf(),
         message,
     };
-    if !is_pdr_recording(text) {
-        return Err(file_err(format!(
+    let mut lines = LineReader::new(input, path);
+    let not_ours = || {
+        file_err(format!(
             "not a pdr recording (the first line is not {MAGIC:?}); describe other \
              recordings in a manifest and use `pdr eval`"
-        )));
+        ))
+    };
+    if lines.next_line()?.is_none() || !lines.current().starts_with(MAGIC.as_bytes()) {
+        return Err(not_ours());
     }
     let mut header = RecordingHeader::new(0.0, "", "");
     let mut rate = None;
     let mut columns = None;
-    for (i, line) in text.lines().enumerate().skip(1) {
-        let line = line.trim_end_matches('\r');
+    while lines.next_line()?.is_some() {
+        let line = String::from_utf8_lossy(lines.current()).into_owned();
+        let i = lines.line_number() - 1;
         if let Some(meta) = line.strip_prefix('#') {
             let Some((k, v)) = meta.split_once(':') else {
                 continue;
@@ -336,7 +372,7 @@ pub fn parse_pdr_recording(
                 _ => header.extra.push((k.into(), v.into())),
             }
         } else {
-            columns = Some((i, line.to_string()));
+            columns = Some((i, line));
             break;
         }
     }
@@ -360,17 +396,10 @@ pub fn parse_pdr_recording(
             ),
         });
     }
-    // A last line without its newline was cut mid-write: drop it.
-    let body = if text.ends_with('\n') {
-        text
-    } else {
-        text.rfind('\n').map_or("", |i| &text[..=i])
-    };
-    let mut rec = parse_recording(&header.spec(path), body, path)?;
-    if body.len() < text.len() {
-        rec.stats.truncated += 1;
-    }
-    Ok((header, rec))
+    // The rows follow the column line; a last one without its newline was cut
+    // mid-write and is dropped.
+    let reader = SampleReader::after_header(&header.spec(path), lines)?;
+    Ok((header, reader))
 }
 
 #[cfg(test)]

@@ -19,13 +19,20 @@ pub struct ReplaySession {
 }
 
 impl ReplaySession {
-    pub fn start(
-        samples: Vec<ImuSample>,
+    /// Plays `samples` (a vector, or a streaming reader: nothing is kept but the
+    /// screen's state).
+    pub fn start<S>(
+        samples: S,
         rate_hz: f64,
         nav: NavConfig,
         speed: f64,
         label: &str,
-    ) -> std::io::Result<Self> {
+    ) -> std::io::Result<Self>
+    where
+        S: IntoIterator<Item = ImuSample>,
+        S::IntoIter: Send + 'static,
+    {
+        let samples = samples.into_iter();
         let link = LinkStatus {
             last_sample_age_s: 0.0,
             ..LinkStatus::new(LinkState::Connected, "replay", label, Protocol::Csv)
@@ -40,10 +47,11 @@ impl ReplaySession {
                 let mut link = link;
                 let mut out = Outbox::new(sh);
                 out.start(Navigator::new(nav, rate_hz));
-                let t0 = samples.first().map_or(0.0, |s| s.t_s);
+                let mut t0 = None;
                 // Wall-clock time corresponding to t0 (moved on while paused).
                 let mut epoch = Instant::now();
-                for s in &samples {
+                for s in samples {
+                    let t0 = *t0.get_or_insert(s.t_s);
                     if st.load(Ordering::Relaxed) {
                         break;
                     }
@@ -59,7 +67,7 @@ impl ReplaySession {
                             std::thread::sleep(w);
                         }
                     }
-                    out.push(s);
+                    out.push(&s);
                     link.samples += 1;
                     out.update_rate(&mut link);
                     out.maybe_publish(&link);

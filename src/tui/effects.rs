@@ -56,7 +56,7 @@ impl Action {
                     track_rate_hz: export.track_rate_hz,
                     samples: false,
                 };
-                let result = crate::walk::Walk::load(&recording, &nav)
+                let result = crate::walk::Walk::load(&recording, &nav, Some(export.track_rate_hz))
                     .and_then(|w| crate::walk::export::export(&w, Format::Local, &options, &out));
                 Some(match result {
                     Ok(()) => format!("exported to {}", out.display()),

@@ -355,6 +355,90 @@ fn write_gpx(w: &Walk, opt: &Options, o: &Origin, out: &mut dyn Write) -> std::i
     out.write_all(s.as_bytes())
 }
 
+/// The header of the per-sample CSV.
+fn samples_head(opt: &Options) -> String {
+    let geo_head = if opt.origin.is_some() {
+        ",lat_deg,lon_deg,alt_m"
+    } else {
+        ""
+    };
+    format!("t_s,time_utc,x_m,y_m,z_m{geo_head}")
+}
+
+/// One row of the per-sample CSV: `p` relative to the start.
+fn sample_row(s: &mut String, t: f64, p: &Vector3<f64>, c: &Ctx, opt: &Options) {
+    let _ = write!(
+        s,
+        "{t:.5},{},{:.4},{:.4},{:.4}",
+        c.time(t).unwrap_or_default(),
+        p.x,
+        p.y,
+        p.z
+    );
+    if let Some(o) = opt.origin {
+        let (lat, lon, h) = o.geodetic(p);
+        let _ = write!(s, ",{lat:.9},{lon:.9},{h:.3}");
+    }
+    s.push('\n');
+}
+
+/// The per-sample CSV (`pdr export -f csv --samples`), streamed: each navigated
+/// position is written as it comes, so a walk of any length exports in the same memory.
+/// Returns the walk (its track thinned).
+pub fn export_samples(
+    recording: &Path,
+    nav: &crate::nav::NavConfig,
+    opt: &Options,
+    path: &Path,
+) -> Result<Walk, WalkError> {
+    let (header, _) = crate::imu::open_pdr_recording(recording)?;
+    let t0 = header
+        .extra
+        .iter()
+        .find(|(k, _)| k == "started")
+        .and_then(|(_, v)| parse_iso(v));
+    let mut walk = None;
+    let mut failed = None;
+    let written = write_output(path, |out| {
+        let mut s = String::with_capacity(64 * 1024);
+        let _ = writeln!(s, "{}", samples_head(opt));
+        let mut ctx: Option<Ctx> = None;
+        let mut write_err: Option<std::io::Error> = None;
+        let loaded = Walk::load_each(recording, nav, Some(opt.track_rate_hz), &mut |t, p| {
+            if write_err.is_some() {
+                return;
+            }
+            let c = ctx.get_or_insert(Ctx { t0, origin_xyz: *p });
+            sample_row(&mut s, t, &c.rel(p), c, opt);
+            if s.len() > 48 * 1024 {
+                if let Err(e) = out.write_all(s.as_bytes()) {
+                    write_err = Some(e);
+                }
+                s.clear();
+            }
+        });
+        match loaded {
+            Ok(w) => walk = Some(w),
+            Err(e) => {
+                failed = Some(e);
+                return Err(std::io::Error::other("the walk could not be navigated"));
+            }
+        }
+        if let Some(e) = write_err {
+            return Err(e);
+        }
+        out.write_all(s.as_bytes())
+    });
+    if let Some(e) = failed {
+        return Err(e);
+    }
+    written?;
+    walk.ok_or_else(|| WalkError::File {
+        path: recording.to_path_buf(),
+        message: "not navigated".into(),
+    })
+}
+
 fn write_csv(w: &Walk, opt: &Options, out: &mut dyn Write) -> std::io::Result<()> {
     let c = Ctx::new(w);
     let geo = |p: &Vector3<f64>| {
@@ -372,18 +456,9 @@ fn write_csv(w: &Walk, opt: &Options, out: &mut dyn Write) -> std::io::Result<()
     };
     let mut s = String::new();
     if opt.samples {
-        let _ = writeln!(s, "t_s,time_utc,x_m,y_m,z_m{geo_head}");
+        let _ = writeln!(s, "{}", samples_head(opt));
         for (t, p) in &w.track {
-            let p = c.rel(p);
-            let _ = writeln!(
-                s,
-                "{t:.5},{},{:.4},{:.4},{:.4}{}",
-                c.time(*t).unwrap_or_default(),
-                p.x,
-                p.y,
-                p.z,
-                geo(&p)
-            );
+            sample_row(&mut s, *t, &c.rel(p), &c, opt);
             if s.len() > 48 * 1024 {
                 out.write_all(s.as_bytes())?;
                 s.clear();

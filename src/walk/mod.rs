@@ -8,7 +8,7 @@ pub mod loops;
 mod navigate;
 pub mod plot;
 
-pub use navigate::{navigate, odometer_at};
+pub use navigate::{TrackKeep, navigate, navigate_stream, odometer_at};
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -17,7 +17,7 @@ use nalgebra::Vector3;
 use thiserror::Error;
 
 use crate::imu::recording::RecordingHeader;
-use crate::imu::{ImportError, read_recording};
+use crate::imu::{ImportError, open_pdr_recording};
 use crate::nav::{Footfall, NavConfig, NavSnapshot};
 
 #[derive(Debug, Error)]
@@ -42,8 +42,15 @@ pub struct Walk {
     pub recording: PathBuf,
     pub header: RecordingHeader,
     pub samples: usize,
-    /// (time, position) of every navigated sample.
+    /// Time of the first sample, and from it to the last, s.
+    pub first_sample_t_s: f64,
+    pub duration_s: f64,
+    /// (time, position) of the navigated samples: all of them, or at most
+    /// `track_rate_hz` a second (the first and last always).
     pub track: Vec<(f64, Vector3<f64>)>,
+    pub track_rate_hz: Option<f64>,
+    /// Exact positions at the times asked for (sorted by time): see [`TrackKeep`].
+    pub exact: Vec<(f64, Vector3<f64>)>,
     pub footfalls: Vec<Footfall>,
     pub marks: Vec<Mark>,
     pub final_state: NavSnapshot,
@@ -157,10 +164,34 @@ pub fn append_mark(path: &Path, m: &Mark) -> std::io::Result<()> {
 }
 
 impl Walk {
-    /// Navigates a recording (and reads its marks file, if any).
-    pub fn load(recording: &Path, nav: &NavConfig) -> Result<Self, WalkError> {
-        let (header, rec) = read_recording(recording)?;
-        let mut w = navigate(&rec.samples, nav, header.rate_hz);
+    /// Navigates a recording (and reads its marks file, if any), streaming it: the
+    /// track kept at `track_rate_hz` points a second (`None`: every sample), the marks'
+    /// positions exact.
+    pub fn load(
+        recording: &Path,
+        nav: &NavConfig,
+        track_rate_hz: Option<f64>,
+    ) -> Result<Self, WalkError> {
+        Self::load_each(recording, nav, track_rate_hz, &mut |_, _| {})
+    }
+
+    /// [`Walk::load`], with every navigated position (time, position) passed to `each`
+    /// as it comes.
+    pub fn load_each(
+        recording: &Path,
+        nav: &NavConfig,
+        track_rate_hz: Option<f64>,
+        each: &mut dyn FnMut(f64, &Vector3<f64>),
+    ) -> Result<Self, WalkError> {
+        let marks = load_marks(&marks_path(recording))?;
+        let (header, reader) = open_pdr_recording(recording)?;
+        let keep = TrackKeep {
+            rate_hz: track_rate_hz,
+            at: marks.iter().map(|m| m.t_s).collect(),
+        };
+        let mut samples = crate::imu::Prefetch::start(reader);
+        let mut w = navigate_stream(&mut samples, nav, header.rate_hz, &keep, each);
+        samples.finish()?;
         if let Some(reason) = &w.unaligned_reason {
             return Err(WalkError::File {
                 path: recording.to_path_buf(),
@@ -169,7 +200,7 @@ impl Walk {
         }
         w.recording = recording.to_path_buf();
         w.header = header;
-        w.marks = load_marks(&marks_path(recording))?;
+        w.marks = marks;
         Ok(w)
     }
 
@@ -177,8 +208,12 @@ impl Walk {
         self.track.first().map_or(Vector3::zeros(), |(_, p)| *p)
     }
 
-    /// The track thinned to at most `rate_hz` points a second (always keeping the last).
+    /// The track thinned to at most `rate_hz` points a second (always keeping the last):
+    /// the kept track itself when it was kept at that rate.
     pub fn thinned(&self, rate_hz: f64) -> Vec<(f64, Vector3<f64>)> {
+        if self.track_rate_hz == Some(rate_hz) {
+            return self.track.clone();
+        }
         let mut out: Vec<(f64, Vector3<f64>)> = Vec::new();
         for (t, p) in &self.track {
             if out

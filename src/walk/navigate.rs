@@ -10,26 +10,153 @@ use crate::imu::recording::RecordingHeader;
 use crate::nav::{Footfall, ImuSample, MotionClass, NavConfig, NavEvent};
 use crate::session::Navigator;
 
-/// Runs samples through a fresh navigation loop, keeping the track (a walk with no
-/// recording behind it: `Walk::load` adds that).
+/// What of the track a navigation keeps: every sample's position, or a thinned track,
+/// plus the exact positions at times asked for in advance (marks, truth waypoints).
+/// A thinned track is what keeps a long walk's memory flat.
+#[derive(Debug, Clone, Default)]
+pub struct TrackKeep {
+    /// At most this many track points a second (the first and the last always); `None`
+    /// keeps every navigated sample.
+    pub rate_hz: Option<f64>,
+    /// Times whose position [`Walk::position_at`] gives exactly as from the full
+    /// track.
+    pub at: Vec<f64>,
+}
+
+impl TrackKeep {
+    pub fn every_sample() -> Self {
+        Self::default()
+    }
+
+    pub fn thinned(rate_hz: f64) -> Self {
+        Self {
+            rate_hz: Some(rate_hz),
+            at: Vec::new(),
+        }
+    }
+
+    pub fn with_times(mut self, times: impl IntoIterator<Item = f64>) -> Self {
+        self.at.extend(times);
+        self
+    }
+}
+
+/// Track points: (time, position).
+type Points = Vec<(f64, Vector3<f64>)>;
+
+/// Builds the kept track as positions arrive, in time order.
+struct TrackBuilder {
+    min_dt: Option<f64>,
+    points: Vec<(f64, Vector3<f64>)>,
+    prev: Option<(f64, Vector3<f64>)>,
+    queries: Vec<f64>,
+    next_query: usize,
+    exact: Vec<(f64, Vector3<f64>)>,
+}
+
+impl TrackBuilder {
+    fn new(keep: &TrackKeep) -> Self {
+        let mut queries: Vec<f64> = keep.at.iter().copied().filter(|t| !t.is_nan()).collect();
+        queries.sort_by(f64::total_cmp);
+        queries.dedup();
+        Self {
+            min_dt: keep.rate_hz.map(|r| 1.0 / r - 1e-9),
+            points: Vec::new(),
+            prev: None,
+            exact: Vec::with_capacity(queries.len()),
+            queries,
+            next_query: 0,
+        }
+    }
+
+    fn push(&mut self, t: f64, p: Vector3<f64>) {
+        // The queries this point settles, as interpolation in the full track would:
+        // up to the first point, the first position; between two points, the line.
+        while let Some(&q) = self.queries.get(self.next_query) {
+            let v = match self.prev {
+                None if q <= t => p,
+                Some((t0, p0)) if q < t => {
+                    let a = if t > t0 { (q - t0) / (t - t0) } else { 0.0 };
+                    p0 + (p - p0) * a
+                }
+                _ => break,
+            };
+            self.exact.push((q, v));
+            self.next_query += 1;
+        }
+        let keep = match (self.min_dt, self.points.last()) {
+            (None, _) | (_, None) => true,
+            (Some(d), Some((lt, _))) => t - lt >= d,
+        };
+        if keep {
+            self.points.push((t, p));
+        }
+        self.prev = Some((t, p));
+    }
+
+    fn finish(mut self) -> (Points, Points) {
+        if let Some((t, p)) = self.prev {
+            // Past the last point: the last position.
+            for &q in &self.queries[self.next_query..] {
+                self.exact.push((q, p));
+            }
+            if self.points.last().is_some_and(|(lt, _)| *lt != t) {
+                self.points.push((t, p));
+            }
+        }
+        (self.points, self.exact)
+    }
+}
+
+/// Runs samples through a fresh navigation loop, keeping every sample's position (a
+/// walk with no recording behind it: `Walk::load` adds that).
 pub fn navigate(samples: &[ImuSample], cfg: &NavConfig, rate_hz: f64) -> Walk {
+    navigate_stream(
+        samples.iter().copied(),
+        cfg,
+        rate_hz,
+        &TrackKeep::every_sample(),
+        &mut |_, _| {},
+    )
+}
+
+/// Runs a stream of samples through a fresh navigation loop, keeping what `keep` says
+/// of the track; `each` sees every navigated position (time, position) as it comes.
+/// Memory does not grow with the number of samples, only with footfalls and the kept
+/// track.
+pub fn navigate_stream(
+    samples: impl Iterator<Item = ImuSample>,
+    cfg: &NavConfig,
+    rate_hz: f64,
+    keep: &TrackKeep,
+    each: &mut dyn FnMut(f64, &Vector3<f64>),
+) -> Walk {
     let mut nav = Navigator::new(cfg.clone(), rate_hz);
-    let mut track = Vec::with_capacity(samples.len());
+    let mut track = TrackBuilder::new(keep);
     let mut aligned = false;
-    let record = |nav: &Navigator, aligned: bool, track: &mut Vec<(f64, Vector3<f64>)>| {
+    let mut last_t: Option<f64> = None;
+    let mut record = |nav: &Navigator, aligned: bool| {
         let p = nav.pipeline();
-        if aligned && track.last().is_none_or(|(t, _)| *t != p.time_s()) {
-            track.push((p.time_s(), p.position_n()));
+        if aligned && last_t.is_none_or(|t| t != p.time_s()) {
+            let (t, pos) = (p.time_s(), p.position_n());
+            last_t = Some(t);
+            each(t, &pos);
+            track.push(t, pos);
         }
     };
     let started = |ev: &[NavEvent]| ev.iter().any(|e| matches!(e, NavEvent::Aligned { .. }));
+    let (mut n, mut first_t, mut end_t) = (0usize, None, 0.0);
     for s in samples {
-        aligned |= started(nav.push(s));
-        record(&nav, aligned, &mut track);
+        n += 1;
+        first_t.get_or_insert(s.t_s);
+        end_t = s.t_s;
+        aligned |= started(nav.push(&s));
+        record(&nav, aligned);
     }
     // The delay line flushes several samples at once: record the final position.
     aligned |= started(nav.finish());
-    record(&nav, aligned, &mut track);
+    record(&nav, aligned);
+    let (track, exact) = track.finish();
     let p = nav.pipeline();
     let unaligned_reason = if p.aligned() {
         None
@@ -38,13 +165,18 @@ pub fn navigate(samples: &[ImuSample], cfg: &NavConfig, rate_hz: f64) -> Walk {
             "the foot never came to rest (no standstill and no stance to start from)".into()
         }))
     };
+    let first_t = first_t.unwrap_or(0.0);
     Walk {
         recording: PathBuf::new(),
         header: RecordingHeader::new(rate_hz, "", ""),
-        samples: samples.len(),
+        samples: n,
+        first_sample_t_s: first_t,
+        duration_s: end_t - first_t,
         marks: Vec::new(),
         calibration: describe_compensation(cfg),
         track,
+        track_rate_hz: keep.rate_hz,
+        exact,
         final_state: p.snapshot(),
         standstills: nav.standstills,
         standstill_s: nav.standstill_s,
@@ -55,8 +187,13 @@ pub fn navigate(samples: &[ImuSample], cfg: &NavConfig, rate_hz: f64) -> Walk {
 }
 
 impl Walk {
-    /// Position at time `t` (linear interpolation; clamped to the ends).
+    /// Position at time `t` (linear interpolation in the full track; clamped to the
+    /// ends). Exact for the times the navigation was asked to keep; other times are
+    /// interpolated in the kept (perhaps thinned) track.
     pub fn position_at(&self, t: f64) -> Vector3<f64> {
+        if let Ok(i) = self.exact.binary_search_by(|(q, _)| q.total_cmp(&t)) {
+            return self.exact[i].1;
+        }
         let tr = &self.track;
         let (Some(first), Some(last)) = (tr.first(), tr.last()) else {
             return Vector3::zeros();

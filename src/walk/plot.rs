@@ -12,6 +12,9 @@ use nalgebra::{Matrix2, Vector2};
 use super::geometry::grid_step;
 use super::{Walk, WalkError, write_output};
 
+/// Track points a second a plot draws (the walk is loaded with its track kept at this).
+pub const TRACK_RATE_HZ: f64 = 5.0;
+
 const W: f64 = 1000.0;
 const H: f64 = 800.0;
 const MARGIN: f64 = 60.0;
@@ -120,7 +123,11 @@ pub fn sigma_ellipse(cov: [f64; 3]) -> (f64, f64, f64) {
 
 fn scene(w: &Walk, origin: Option<&super::geo::Origin>) -> Vec<Prim> {
     let o = w.start().xy();
-    let track: Vec<Vector2<f64>> = w.thinned(5.0).iter().map(|(_, p)| p.xy() - o).collect();
+    let track: Vec<Vector2<f64>> = w
+        .thinned(TRACK_RATE_HZ)
+        .iter()
+        .map(|(_, p)| p.xy() - o)
+        .collect();
     let falls: Vec<Vector2<f64>> = w.footfalls.iter().map(|f| f.position_n.xy() - o).collect();
     let end = w.final_state.position_n.xy() - o;
     let (a, b, ang) = sigma_ellipse(w.final_state.drift.position_cov_xy);
