@@ -46,14 +46,24 @@ fn main() {
     h.has_temp = true;
     pdr::imu::write_recording(&f, &h, &samples).expect("write");
     let t = Instant::now();
-    let (hh, rec) = pdr::imu::read_recording(&f).expect("read");
-    let read = t.elapsed().as_secs_f64();
-    pdr::calib::characterise(&rec.samples, hh.rate_hz).expect("characterise");
+    pdr::calib::characterise_file(&f).expect("characterise");
     println!(
-        "allan from the file ({:.0} MB): {:.2} s ({:.2} s reading it)",
+        "allan from the file ({:.0} MB), streamed twice: {:.2} s",
         std::fs::metadata(&f).map_or(0, |m| m.len()) as f64 / 1e6,
         t.elapsed().as_secs_f64(),
-        read
     );
+    // The command's peak memory, as the kernel counted it.
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_pdr"))
+        .arg("allan")
+        .arg(&f)
+        .env("PDR_PEAK_MEMORY", "1")
+        .output()
+        .expect("pdr allan");
+    let err = String::from_utf8_lossy(&o.stderr);
+    let peak = err
+        .lines()
+        .find_map(|l| l.strip_prefix("pdr: peak resident memory "))
+        .unwrap_or("unknown");
+    println!("pdr allan on it: peak resident memory {peak}");
     let _ = std::fs::remove_dir_all(&dir);
 }

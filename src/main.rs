@@ -13,6 +13,7 @@ fn main() -> ExitCode {
     cli::signals::install();
     let result = cli::run(cli);
     pdr::files::remove_temporaries();
+    report_peak_memory();
     // Stopped by a signal: 128 + its number, whatever the command made of it.
     if let Some(code) = cli::signals::exit_code() {
         if let Err(e) = &result {
@@ -44,5 +45,19 @@ fn main() -> ExitCode {
             eprintln!("pdr: {msg}");
             ExitCode::FAILURE
         }
+    }
+}
+
+/// With `PDR_PEAK_MEMORY` set, the peak resident memory the kernel counted for this
+/// process (`VmHWM`), on standard error: how the benchmarks and the memory test
+/// measure a command.
+fn report_peak_memory() {
+    if std::env::var_os("PDR_PEAK_MEMORY").is_none() {
+        return;
+    }
+    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    match status.lines().find_map(|l| l.strip_prefix("VmHWM:")) {
+        Some(v) => eprintln!("pdr: peak resident memory {}", v.trim()),
+        None => eprintln!("pdr: peak resident memory unknown (no /proc/self/status)"),
     }
 }

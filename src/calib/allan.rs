@@ -52,6 +52,154 @@ pub fn allan_deviation(x: &[f64], rate_hz: f64) -> Vec<AllanPoint> {
     out
 }
 
+/// Cluster times up to this many samples use every overlapping cluster; longer ones
+/// start a cluster every `m / DECIMATED_SPAN` samples (partially overlapping: the
+/// same expectation, barely more spread, with bounded memory).
+pub const EXACT_UP_TO: usize = 4096;
+const DECIMATED_SPAN: usize = 256;
+
+/// The overlapping Allan sums of one axis, fed a sample at a time, in memory that does
+/// not grow with the record: a ring of the integrated signal for the short cluster
+/// times, and a decimated ring per octave beyond. For cluster times up to
+/// [`EXACT_UP_TO`] samples the curve is [`allan_deviation`]'s.
+#[derive(Debug, Clone)]
+pub struct AllanAccumulator {
+    dt: f64,
+    /// Integrated signal so far, and samples seen.
+    theta: f64,
+    n: usize,
+    /// The last 2 * EXACT_UP_TO + 1 values of theta (theta[0] = 0 first).
+    ring: Vec<f64>,
+    /// Octaves 1, 2, 4, ... EXACT_UP_TO: sum of squared second differences, count.
+    exact: Vec<(f64, usize)>,
+    /// Longer octaves: (m, stride, ring of theta every stride, sum, count).
+    long: Vec<LongOctave>,
+}
+
+#[derive(Debug, Clone)]
+struct LongOctave {
+    m: usize,
+    /// A power of two: theta is kept at the multiples of it.
+    stride: usize,
+    ring: Vec<f64>,
+    sum: f64,
+    count: usize,
+}
+
+/// Octaves beyond the exact ones, up to clusters of 2^30 samples.
+const LONG_OCTAVES: u32 = 30 - EXACT_UP_TO.trailing_zeros();
+
+impl AllanAccumulator {
+    pub fn new(rate_hz: f64) -> Self {
+        let octaves = EXACT_UP_TO.trailing_zeros() as usize + 1;
+        let long = (1..=LONG_OCTAVES)
+            .map(|k| {
+                let m = EXACT_UP_TO << k;
+                LongOctave {
+                    m,
+                    stride: m / DECIMATED_SPAN,
+                    ring: vec![0.0; 2 * DECIMATED_SPAN + 1],
+                    sum: 0.0,
+                    count: 0,
+                }
+            })
+            .collect();
+        let mut a = Self {
+            dt: 1.0 / rate_hz,
+            theta: 0.0,
+            n: 0,
+            ring: vec![0.0; 2 * EXACT_UP_TO + 1],
+            exact: vec![(0.0, 0); octaves],
+            long,
+        };
+        a.push_theta();
+        a
+    }
+
+    fn push_theta(&mut self) {
+        // theta index j = self.n (after n samples); theta[0] = 0.
+        let j = self.n;
+        let len = self.ring.len();
+        let theta = self.theta;
+        self.ring[j % len] = theta;
+        for (o, acc) in self.exact.iter_mut().enumerate() {
+            let m = 1usize << o;
+            if j < 2 * m {
+                break;
+            }
+            let d = theta - 2.0 * self.ring[(j - m) % len] + self.ring[(j - 2 * m) % len];
+            acc.0 += d * d;
+            acc.1 += 1;
+        }
+        let smallest = EXACT_UP_TO * 2 / DECIMATED_SPAN;
+        if j.is_multiple_of(smallest) {
+            for oct in &mut self.long {
+                if !j.is_multiple_of(oct.stride) {
+                    break;
+                }
+                oct.push(j, theta);
+            }
+        }
+    }
+
+    /// One sample of the signal.
+    #[inline]
+    pub fn add(&mut self, x: f64) {
+        self.theta += x * self.dt;
+        self.n += 1;
+        self.push_theta();
+    }
+
+    /// Samples added.
+    pub fn samples(&self) -> usize {
+        self.n
+    }
+
+    /// The curve: octave-spaced cluster times up to a quarter of the record.
+    pub fn curve(&self) -> Vec<AllanPoint> {
+        let n = self.n;
+        let mut out = Vec::new();
+        if n < 8 {
+            return out;
+        }
+        let exact = self
+            .exact
+            .iter()
+            .enumerate()
+            .map(|(o, (sum, count))| (1usize << o, *sum, *count));
+        let long = self.long.iter().map(|o| (o.m, o.sum, o.count));
+        for (m, sum, count) in exact.chain(long) {
+            if 2 * m >= n / 2 || count == 0 {
+                break;
+            }
+            let tau = m as f64 * self.dt;
+            let avar = sum / (2.0 * tau * tau * count as f64);
+            out.push(AllanPoint {
+                tau_s: tau,
+                adev: avar.sqrt(),
+                clusters: n as f64 / m as f64,
+            });
+        }
+        out
+    }
+}
+
+impl LongOctave {
+    /// theta at index `j` (a multiple of the stride).
+    fn push(&mut self, j: usize, theta: f64) {
+        let len = self.ring.len();
+        let i = j / self.stride;
+        self.ring[i % len] = theta;
+        if j >= 2 * self.m {
+            let a = self.ring[(i - DECIMATED_SPAN) % len];
+            let b = self.ring[(i - 2 * DECIMATED_SPAN) % len];
+            let d = theta - 2.0 * a + b;
+            self.sum += d * d;
+            self.count += 1;
+        }
+    }
+}
+
 /// The noise terms of one axis, in the curve's units (rate units x sqrt(s) for the
 /// white noise, rate units for the bias instability, rate units / sqrt(s) for the
 /// rate random walk).
@@ -173,5 +321,45 @@ mod tests {
 
     fn rate_sqrt(r: f64) -> f64 {
         r.sqrt()
+    }
+
+    /// The streaming sums give the whole-record curve where every cluster is used,
+    /// and agree within the estimator's spread where clusters are decimated.
+    #[test]
+    fn the_accumulator_gives_the_whole_record_curve() {
+        let mut r = Xorshift64::new(5);
+        let rate: f64 = 400.0;
+        let mut bias = 0.0;
+        let x: Vec<f64> = (0..3_000_000)
+            .map(|_| {
+                bias += r.gauss() * 1e-5;
+                r.gauss() * 0.01 * rate.sqrt() + bias
+            })
+            .collect();
+        let whole = allan_deviation(&x, rate);
+        let mut acc = AllanAccumulator::new(rate);
+        for v in &x {
+            acc.add(*v);
+        }
+        let streamed = acc.curve();
+        assert_eq!(whole.len(), streamed.len());
+        for (a, b) in whole.iter().zip(&streamed) {
+            assert_eq!(a.tau_s, b.tau_s);
+            let m = (a.tau_s * rate).round() as usize;
+            let rel = (a.adev / b.adev - 1.0).abs();
+            if m <= EXACT_UP_TO {
+                assert!(rel < 1e-9, "tau {} s: {} vs {}", a.tau_s, a.adev, b.adev);
+            } else {
+                // Within the curve's own uncertainty, about 1/sqrt(2 clusters).
+                let spread = 1.0 / (2.0 * a.clusters).sqrt();
+                assert!(
+                    rel < spread,
+                    "tau {} s: {} vs {} ({rel})",
+                    a.tau_s,
+                    a.adev,
+                    b.adev
+                );
+            }
+        }
     }
 }

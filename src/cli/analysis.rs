@@ -130,9 +130,7 @@ pub(crate) fn allan(a: AllanArgs) -> Result<()> {
         json,
         plot,
     } = a;
-    let (h, rec) = pdr::imu::read_recording(&recording)?;
-    let r = pdr::calib::characterise(&rec.samples, h.rate_hz)
-        .map_err(|m| anyhow::anyhow!("{}: {m}", recording.display()))?;
+    let r = pdr::calib::characterise_file(&recording)?;
     if let Some(p) = &plot {
         use pdr::walk::plot::{Series, plot_loglog};
         let mut series = Vec::new();

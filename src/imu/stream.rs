@@ -223,8 +223,8 @@ fn split_fields(line: &[u8], d: Delimiter, out: &mut Vec<(u32, u32)>) {
 /// A bounded sample of the accelerometer's magnitude for the unit check: every
 /// `step`-th sample, the step doubled (and every other kept value dropped) whenever
 /// the buffer fills, so it holds between half and all of `CAP` evenly spread values.
-#[derive(Debug, Default)]
-struct Spread {
+#[derive(Debug, Default, Clone)]
+pub(crate) struct Spread {
     values: Vec<f64>,
     step: usize,
     seen: usize,
@@ -233,7 +233,7 @@ struct Spread {
 impl Spread {
     const CAP: usize = 16_384;
 
-    fn add(&mut self, v: f64) {
+    pub(crate) fn add(&mut self, v: f64) {
         if self.step == 0 {
             self.step = 1;
         }
@@ -253,7 +253,12 @@ impl Spread {
         self.seen += 1;
     }
 
-    fn median(&mut self) -> Option<f64> {
+    /// The kept values.
+    pub(crate) fn values(&self) -> &[f64] {
+        &self.values
+    }
+
+    pub(crate) fn median(&mut self) -> Option<f64> {
         if self.values.is_empty() {
             return None;
         }

@@ -101,10 +101,17 @@ impl Cov15 {
         let dt = t.dt;
         // G = F P: only rows p, v, th change. Row p reads the old row v, row v the old
         // row th, row th the (unchanged) row bg: updated in that order.
+        // Only the upper triangle (j >= i) of G is read below (the lower one is
+        // mirrored at the end), so the blocks left of the diagonal are skipped; the
+        // rows still read the old blocks they read before.
         for j in 0..5 {
             b[P][j] += b[V][j] * dt;
-            b[V][j] = b[V][j] + t.v_th * b[TH][j] + t.neg_c_dt * b[BA][j];
-            b[TH][j] += t.neg_c_dt * b[BG][j];
+            if j >= V {
+                b[V][j] = b[V][j] + skew_mul(&t.v_th, &b[TH][j]) + t.neg_c_dt * b[BA][j];
+            }
+            if j >= TH {
+                b[TH][j] += t.neg_c_dt * b[BG][j];
+            }
         }
         // P' = G F^T: only columns p, v, th change; the upper triangle, in the order
         // p (reads the old column v), v (the old column th), th; then mirrored.
@@ -115,7 +122,7 @@ impl Cov15 {
                 b[i][P] += b[i][V] * dt;
             }
             if i <= V {
-                b[i][V] = b[i][V] + b[i][TH] * v_th_t + b[i][BA] * nc_t;
+                b[i][V] = b[i][V] + mul_skew(&b[i][TH], &v_th_t) + b[i][BA] * nc_t;
             }
             if i <= TH {
                 b[i][TH] += b[i][BG] * nc_t;
@@ -202,6 +209,43 @@ impl Cov15 {
             self.b[i][i] = (bii + bii.transpose()) * 0.5;
         }
     }
+}
+
+/// `s * m` for a skew-symmetric `s` (zero diagonal): the product without the terms
+/// of the zero diagonal, otherwise the same sums in the same order as the full product.
+#[inline]
+fn skew_mul(s: &Matrix3<f64>, m: &Matrix3<f64>) -> Matrix3<f64> {
+    let (s01, s02, s10, s12, s20, s21) = (
+        s[(0, 1)],
+        s[(0, 2)],
+        s[(1, 0)],
+        s[(1, 2)],
+        s[(2, 0)],
+        s[(2, 1)],
+    );
+    Matrix3::from_fn(|r, c| match r {
+        0 => s01 * m[(1, c)] + s02 * m[(2, c)],
+        1 => s10 * m[(0, c)] + s12 * m[(2, c)],
+        _ => s20 * m[(0, c)] + s21 * m[(1, c)],
+    })
+}
+
+/// `m * s` for a skew-symmetric `s` (zero diagonal), likewise.
+#[inline]
+fn mul_skew(m: &Matrix3<f64>, s: &Matrix3<f64>) -> Matrix3<f64> {
+    let (s01, s02, s10, s12, s20, s21) = (
+        s[(0, 1)],
+        s[(0, 2)],
+        s[(1, 0)],
+        s[(1, 2)],
+        s[(2, 0)],
+        s[(2, 1)],
+    );
+    Matrix3::from_fn(|r, c| match c {
+        0 => m[(r, 1)] * s10 + m[(r, 2)] * s20,
+        1 => m[(r, 0)] * s01 + m[(r, 2)] * s21,
+        _ => m[(r, 0)] * s02 + m[(r, 1)] * s12,
+    })
 }
 
 /// The filter: covariance plus the per-step process noise.

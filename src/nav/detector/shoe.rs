@@ -11,7 +11,8 @@ use crate::nav::config::ShoeConfig;
 /// generalised likelihood ratio of "stationary" over a centred window of W samples,
 ///   T = 1/W sum( |w|^2 / sw^2 + |f - g u|^2 / sa^2 ),  u = mean(f)/|mean(f)|,
 /// with the scales expressed as tolerances so that T < 1 reads "moving less than the
-/// tolerance". Running sums make it O(W) per sample with tiny W.
+/// tolerance". Running sums (summed afresh every few thousand samples, and checked
+/// against the windowed form in the tests) make it O(1) per sample.
 ///
 /// Gait adaptation. A stance is a *valley* of T between two swings. A valley that
 /// reaches the plain threshold is an ordinary stance. One that does not (running, fast
@@ -44,6 +45,13 @@ pub struct ShoeDetector {
     g: f64,
     /// The last W samples (specific force, rate), decided or not.
     ring: VecDeque<(Vector3<f64>, Vector3<f64>)>,
+    /// Running sums over the ring: sum f, sum |f|^2, sum |w|^2 (recomputed now and
+    /// then, so rounding does not accumulate).
+    sums: (Vector3<f64>, f64, f64),
+    pushes: usize,
+    /// What has been added to and taken from the sums since they were last summed
+    /// afresh (|f|^2 + |w|^2): their rounding error is about epsilon times this.
+    churn: f64,
     /// Samples of the current valley not yet decided.
     pending: Vec<Candidate>,
     /// Some sample of the current valley was under the threshold.
@@ -86,6 +94,10 @@ struct Held {
 const SWING_HISTORY: usize = 5;
 /// A "swing" longer than this is a pause, not a stride's swing, s.
 const MAX_SWING_S: f64 = 2.0;
+/// The running sums are summed afresh this often, samples, and when more than this
+/// many times their size has passed through them.
+const RESUM_EVERY: usize = 4096;
+const RESUM_CHURN: f64 = 64.0;
 
 impl ShoeDetector {
     pub fn new(cfg: &ShoeConfig, rate_hz: f64, gravity_mps2: f64) -> Self {
@@ -108,6 +120,9 @@ impl ShoeDetector {
             lull_merge_s: cfg.lull_merge_s,
             g: gravity_mps2,
             ring: VecDeque::with_capacity(w + 1),
+            sums: (Vector3::zeros(), 0.0, 0.0),
+            pushes: 0,
+            churn: 0.0,
             pending: Vec::new(),
             satisfied: false,
             held: None,
@@ -127,8 +142,8 @@ impl ShoeDetector {
         self.half
     }
 
-    /// The normalised statistic over ring entries `lo..hi`.
-    fn statistic(&self, lo: usize, hi: usize) -> f64 {
+    /// The sums of ring entries `lo..hi`: sum f, sum |f|^2, sum |w|^2.
+    fn window_sums(&self, lo: usize, hi: usize) -> (Vector3<f64>, f64, f64) {
         let mut sf = Vector3::zeros();
         let mut sf2 = 0.0;
         let mut sw2 = 0.0;
@@ -137,7 +152,16 @@ impl ShoeDetector {
             sf2 += f.norm_squared();
             sw2 += w.norm_squared();
         }
-        let n = hi.saturating_sub(lo);
+        (sf, sf2, sw2)
+    }
+
+    /// The normalised statistic over ring entries `lo..hi`, summed afresh.
+    fn statistic(&self, lo: usize, hi: usize) -> f64 {
+        self.statistic_of(self.window_sums(lo, hi), hi.saturating_sub(lo))
+    }
+
+    /// The normalised statistic of `n` samples with these sums.
+    fn statistic_of(&self, (sf, sf2, sw2): (Vector3<f64>, f64, f64), n: usize) -> f64 {
         if n == 0 {
             return f64::INFINITY;
         }
@@ -340,15 +364,36 @@ impl ShoeDetector {
 
     pub(crate) fn on_push(&mut self, d: &mut VecDeque<Prepared>) {
         let Some(last) = d.back() else { return };
-        if self.ring.len() == self.w {
-            self.ring.pop_front();
+        if self.ring.len() == self.w
+            && let Some((f0, w0)) = self.ring.pop_front()
+        {
+            let (f2, w2) = (f0.norm_squared(), w0.norm_squared());
+            self.sums.0 -= f0;
+            self.sums.1 -= f2;
+            self.sums.2 -= w2;
+            self.churn += f2 + w2;
         }
-        self.ring.push_back((last.accel_mps2, last.gyro_rps));
+        let (f, w) = (last.accel_mps2, last.gyro_rps);
+        let (f2, w2) = (f.norm_squared(), w.norm_squared());
+        self.ring.push_back((f, w));
+        self.sums.0 += f;
+        self.sums.1 += f2;
+        self.sums.2 += w2;
+        self.churn += f2 + w2;
+        self.pushes += 1;
+        // Summed afresh when a swing's large values have passed through the sums
+        // (what is left is small beside them) and every few thousand samples.
+        if self.churn > RESUM_CHURN * (self.sums.1 + self.sums.2)
+            || self.pushes.is_multiple_of(RESUM_EVERY)
+        {
+            self.sums = self.window_sums(0, self.ring.len());
+            self.churn = 0.0;
+        }
         let (n, r) = (d.len(), self.ring.len());
         if n > self.half && r > self.half {
-            let ri = r - 1 - self.half;
-            let lo = ri.saturating_sub(self.half);
-            let stat = self.statistic(lo, r);
+            // The window centred on the sample `half` back is the whole ring (fewer at
+            // the start of the stream): the running sums are its sums.
+            let stat = self.statistic_of(self.sums, r);
             let p = &d[n - 1 - self.half];
             let c = Candidate {
                 seq: p.seq,
@@ -389,5 +434,61 @@ impl ShoeDetector {
         for p in d.iter_mut() {
             p.decided = true;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn prepared(seq: u64, f: Vector3<f64>, w: Vector3<f64>) -> Prepared {
+        Prepared {
+            seq,
+            t_s: seq as f64 / 400.0,
+            dt_s: 1.0 / 400.0,
+            gyro_rps: w,
+            accel_mps2: f,
+            mag_ut: None,
+            gap: false,
+            clipped: false,
+            zupt: false,
+            decided: false,
+            still: false,
+            still_decided: true,
+        }
+    }
+
+    /// The running sums give the statistic the window summed afresh gives, on a long
+    /// stream of large and small values (rounding does not pile up between resums).
+    #[test]
+    fn running_sums_match_the_windowed_statistic() {
+        let mut det = ShoeDetector::new(&ShoeConfig::default(), 400.0, 9.81);
+        let mut d = VecDeque::new();
+        let mut x = 0x9e3779b97f4a7c15u64;
+        let mut rnd = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let mut worst: f64 = 0.0;
+        for k in 0..50_000u64 {
+            // Stance-like quiet stretches between violent swings.
+            let big: f64 = if (k / 150) % 2 == 0 { 0.01 } else { 80.0 };
+            let f = Vector3::new(rnd(), rnd(), 9.81 + rnd()) * big.max(1.0)
+                + Vector3::new(rnd(), rnd(), rnd()) * big;
+            let w = Vector3::new(rnd(), rnd(), rnd()) * big;
+            d.push_back(prepared(k, f, w));
+            det.on_push(&mut d);
+            let r = det.ring.len();
+            let running = det.statistic_of(det.sums, r);
+            let windowed = det.statistic(0, r);
+            let rel = (running - windowed).abs() / windowed.abs().max(1.0);
+            worst = worst.max(rel);
+            while d.len() > 4 * det.w {
+                d.pop_front();
+            }
+        }
+        assert!(worst < 1e-9, "worst relative difference {worst:e}");
     }
 }
