@@ -110,6 +110,7 @@ fn main() {
         live,
         nav: NavConfig::default(),
         record_dir: Some(dir.clone()),
+        uplink: None,
     })
     .expect("session");
     std::thread::sleep(Duration::from_millis(300));

@@ -21,6 +21,8 @@ pub struct AppConfig {
     pub live: LiveConfig,
     pub tui: TuiConfig,
     pub export: ExportConfig,
+    pub uplink: crate::uplink::UplinkConfig,
+    pub team: crate::uplink::team::TeamConfig,
 }
 
 impl AppConfig {
@@ -68,7 +70,9 @@ impl AppConfig {
         self.nav.validate().map_err(invalid)?;
         self.live.validate().map_err(invalid)?;
         self.tui.validate().map_err(invalid)?;
-        self.export.validate().map_err(invalid)
+        self.export.validate().map_err(invalid)?;
+        self.uplink.validate().map_err(invalid)?;
+        self.team.validate().map_err(invalid)
     }
 }
 
@@ -159,7 +163,12 @@ impl AppConfig {
             }
             None => (Self::default(), None),
         };
-        let table = toml::Table::try_from(&cfg).map_err(|e| ConfigError::Parse {
+        let mut shown = cfg.clone();
+        // A secret is not printed: that it is set is enough.
+        if !shown.uplink.password.is_empty() {
+            shown.uplink.password = "(set, not shown)".into();
+        }
+        let table = toml::Table::try_from(&shown).map_err(|e| ConfigError::Parse {
             path: origin.path().map(Path::to_path_buf).unwrap_or_default(),
             message: e.to_string(),
         })?;

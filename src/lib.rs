@@ -7,6 +7,7 @@
 //!   navigation loop (`live` is the same module under its older name).
 //! - [`sim`]: the walk simulator and the seed paper's experiments.
 //! - [`eval`]: the accuracy yardstick, `pdr eval`.
+//! - [`uplink`]: the team uplink over MQTT (off by default) and the command post.
 //! - [`config`]: the application config file.
 
 pub mod calib;
@@ -19,6 +20,7 @@ pub mod nav;
 pub mod session;
 pub mod sim;
 pub mod tui;
+pub mod uplink;
 pub mod walk;
 
 pub use session as live;

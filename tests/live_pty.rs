@@ -85,6 +85,7 @@ fn session_with(live: LiveConfig, record: Option<PathBuf>) -> LiveSession {
         live,
         nav: NavConfig::default(),
         record_dir: record,
+        uplink: None,
     })
     .unwrap();
     let st = wait_for(&s, |st| st.link.state != LinkState::Connecting, 5.0);

@@ -43,6 +43,7 @@ fn link(source: &str, state: LinkState) -> LinkStatus {
         frames: 12000,
         session_s: 61.0,
         rate_mismatch: None,
+        uplink: None,
     }
 }
 
@@ -279,8 +280,15 @@ fn step(
 #[test]
 fn scripted_session_keys_in_frames_out() {
     let (h, rec) = parse_pdr_recording(DEMO, std::path::Path::new("demo.csv")).unwrap();
-    let src =
-        ReplaySession::start(rec.samples, h.rate_hz, NavConfig::default(), 0.0, "demo").unwrap();
+    let src = ReplaySession::start(
+        rec.samples,
+        h.rate_hz,
+        NavConfig::default(),
+        0.0,
+        "demo",
+        None,
+    )
+    .unwrap();
     // Let the replay finish (as fast as possible) so the frames are deterministic.
     let end = loop {
         let st = src.state();

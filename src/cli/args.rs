@@ -50,7 +50,8 @@ The manifest format and the metrics are in the README (\"Manifest schema\")."
     /// Replay a recording in the project's format: on the screen in a terminal (with
     /// pause), else status lines and a summary.
     #[command(
-        after_help = "Examples:\n  pdr replay walk.csv\n  pdr replay walk.csv --no-tui --speed 0"
+        after_help = "Examples:\n  pdr replay walk.csv\n  pdr replay walk.csv --no-tui --speed 0\n  \
+pdr replay walk.csv --no-tui --speed 20 --publish mqtt://127.0.0.1:1883 --team t --walker w1"
     )]
     Replay(ReplayArgs),
     /// Navigate live from the IMU on a serial port, recording the session.
@@ -102,6 +103,14 @@ pdr export walk.csv -f gpx -o walk.gpx --origin 45.07,7.68,240,0\n  pdr export w
         after_help = "Examples:\n  pdr paper\n  pdr paper --filter 'table-6' --sensor siimu01 --json"
     )]
     Paper(PaperArgs),
+    /// The command post: every walker of a team on one screen, live, through the MQTT
+    /// broker they publish to (`pdr live --publish`); the recorded walks exported.
+    #[command(
+        after_help = "Examples:\n  pdr team --broker mqtt://192.168.1.10:1883 --team alpha\n  \
+pdr team --broker mqtts://post.example:8883 --team alpha --no-tui --record debrief\n  \
+pdr team export debrief -f gpx -o alpha.gpx"
+    )]
+    Team(TeamArgs),
     /// Print the effective config (TOML) and where each section came from.
     #[command(after_help = "Examples:\n  pdr config\n  pdr config --config field.toml > mine.toml")]
     Config(ConfigArgs),
@@ -171,6 +180,22 @@ pub struct EvalArgs {
     pub building: bool,
 }
 
+/// The team uplink's options (off unless a broker is given).
+#[derive(Args, Clone, Default)]
+pub struct UplinkArgs {
+    /// Transmit to the team through this MQTT broker: mqtt://HOST:PORT or
+    /// mqtts://HOST:PORT (overrides `uplink.broker`; without it and without the key,
+    /// pdr transmits nothing)
+    #[arg(long, value_name = "URL")]
+    pub publish: Option<String>,
+    /// The team (a topic level: letters, digits, '-', '_', '.'; overrides `uplink.team`)
+    #[arg(long, value_name = "NAME")]
+    pub team: Option<String>,
+    /// This walker's name in the team (overrides `uplink.walker`)
+    #[arg(long, value_name = "NAME")]
+    pub walker: Option<String>,
+}
+
 #[derive(Args)]
 pub struct ReplayArgs {
     /// The recording (the project's format, e.g. from `pdr live` or `pdr simulate`).
@@ -187,6 +212,8 @@ pub struct ReplayArgs {
     /// Heading aid for buildings (HDE): `[nav.heading] mode = "building"`.
     #[arg(long)]
     pub building: bool,
+    #[command(flatten)]
+    pub uplink: UplinkArgs,
 }
 
 #[derive(Args)]
@@ -217,6 +244,63 @@ pub struct LiveArgs {
     /// Heading aid for buildings (HDE): `[nav.heading] mode = "building"`.
     #[arg(long)]
     pub building: bool,
+    #[command(flatten)]
+    pub uplink: UplinkArgs,
+}
+
+#[derive(Args)]
+#[command(args_conflicts_with_subcommands = true)]
+pub struct TeamArgs {
+    /// The broker the team's walkers publish to: mqtt://HOST:PORT or mqtts://HOST:PORT
+    /// (default `uplink.broker`)
+    #[arg(long, value_name = "URL")]
+    pub broker: Option<String>,
+    /// The team to follow (default `uplink.team`)
+    #[arg(long, value_name = "NAME")]
+    pub team: Option<String>,
+    /// Status lines (a table a second) instead of the screen
+    #[arg(long)]
+    pub no_tui: bool,
+    /// Store every message received in DIR/team-TEAM.jsonl (for `pdr team export`)
+    #[arg(long, value_name = "DIR")]
+    pub record: Option<PathBuf>,
+    /// Stop after this many seconds (default: until Ctrl-C or q)
+    #[arg(long, value_parser = duration_s, value_name = "S")]
+    pub duration: Option<f64>,
+    #[arg(long, help = CONFIG_HELP)]
+    pub config: Option<PathBuf>,
+    #[command(subcommand)]
+    pub command: Option<TeamCmd>,
+}
+
+#[derive(Subcommand)]
+pub enum TeamCmd {
+    /// Write the team's recorded walks (from `pdr team --record DIR`) into one file: a
+    /// track per walker
+    Export {
+        /// The folder `pdr team --record` wrote
+        dir: PathBuf,
+        /// gpx or geojson
+        #[arg(short, long, value_enum)]
+        format: TeamFormat,
+        /// The file to write (`-`: standard output)
+        #[arg(short, long, value_name = "FILE")]
+        output: PathBuf,
+        /// LAT,LON,ALT_M,HEADING_DEG of the shared start, for walkers that sent local
+        /// positions only (default: each walker's own origin)
+        #[arg(long, allow_hyphen_values = true)]
+        origin: Option<String>,
+    },
+}
+
+/// What `pdr team export` writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum TeamFormat {
+    /// GPX 1.1: a track per walker, a segment per session
+    Gpx,
+    /// GeoJSON: a LineString per walker and session
+    #[value(name = "geojson")]
+    GeoJson,
 }
 
 #[derive(Args)]

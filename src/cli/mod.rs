@@ -24,6 +24,7 @@ pub mod logging;
 mod report;
 mod session;
 pub mod signals;
+mod team;
 mod walks;
 
 use std::path::PathBuf;
@@ -52,6 +53,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Some(Command::Allan(a)) => analysis::allan(a),
         Some(Command::Calibrate(a)) => analysis::calibrate(a),
         Some(Command::Feed(a)) => session::feed(a),
+        Some(Command::Team(a)) => team::team(a),
         Some(Command::Config(a)) => {
             let origin = pdr::config::locate(a.config.as_deref());
             say_raw!("{}", AppConfig::explain(&origin)?);

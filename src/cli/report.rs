@@ -55,24 +55,49 @@ pub(crate) fn integrity_note(sn: &pdr::nav::NavSnapshot) -> String {
 
 /// Runs samples through the pipeline (in real time x `speed`, or as fast as possible
 /// for 0), printing events, a status line every `every_s` seconds, and a summary.
+/// How a walk is played: its rate, the speed (0: as fast as possible), how often a
+/// status line is printed (walk seconds), and the navigation config.
+pub(crate) struct Playback<'a> {
+    pub rate_hz: f64,
+    pub speed: f64,
+    pub every_s: f64,
+    pub nav: &'a pdr::nav::NavConfig,
+}
+
 pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
     out: &mut impl std::io::Write,
     mut samples: I,
-    rate_hz: f64,
-    speed: f64,
-    every_s: f64,
-    nav: &pdr::nav::NavConfig,
+    how: Playback<'_>,
+    mut uplink: Option<pdr::live::UplinkFeed>,
     end_of_input: impl FnOnce(I) -> Result<Option<String>>,
 ) -> Result<()> {
+    let Playback {
+        rate_hz,
+        speed,
+        every_s,
+        nav,
+    } = how;
     use pdr::nav::NavEvent;
     let mut navigator = pdr::session::Navigator::new(nav.clone(), rate_hz);
     let mut next_status = 0.0;
     let start = std::time::Instant::now();
     let mut t0 = None;
     let mut start_p = None;
+    if let Some(u) = uplink.as_mut() {
+        u.composer.set_link(&pdr::live::LinkStatus::new(
+            pdr::live::LinkState::Connected,
+            "replay",
+            "",
+            pdr::imu::Protocol::Csv,
+        ));
+    }
     for (i, s) in samples.by_ref().enumerate() {
         let t0 = *t0.get_or_insert(s.t_s);
-        for e in navigator.push(&s) {
+        navigator.push(&s);
+        if let Some(u) = uplink.as_mut() {
+            u.on_sample(navigator.last_events(), navigator.pipeline());
+        }
+        for e in navigator.last_events() {
             match *e {
                 NavEvent::Aligned { t_s, moving, .. } => writeln!(
                     out,
@@ -117,9 +142,17 @@ pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
                 sn.drift.position_sigma_m,
                 integrity_note(&sn)
             )?;
+            if let Some(u) = uplink.as_mut() {
+                let v = u.uplink.view();
+                u.composer.set_queued(v.queued);
+                writeln!(out, "          {}", v.line())?;
+            }
         }
     }
     navigator.finish();
+    if let Some(u) = uplink.as_mut() {
+        u.on_sample(navigator.last_events(), navigator.pipeline());
+    }
     // The reader's verdict (a bad row ends the replay with its error) and counts.
     if let Some(note) = end_of_input(samples)? {
         writeln!(out, "{note}")?;

@@ -23,9 +23,12 @@ pub(crate) fn replay(a: ReplayArgs) -> Result<()> {
         no_tui,
         config,
         building,
+        uplink,
     } = a;
-    let cfg = load_config_building(config.as_ref(), building)?;
-    if screen(no_tui) {
+    let mut cfg = load_config_building(config.as_ref(), building)?;
+    let mut tx = super::team::transmitter(&mut cfg, &uplink)?;
+    let feed = tx.as_mut().and_then(|t| t.feed());
+    let r = if screen(no_tui) {
         // The whole file is checked before the screen opens (a bad row is an error
         // here, not a replay that stops half way), then streamed through the screen.
         let (header, reader) = pdr::imu::open_pdr_recording(&file)?;
@@ -37,11 +40,17 @@ pub(crate) fn replay(a: ReplayArgs) -> Result<()> {
             cfg.nav.clone(),
             speed.unwrap_or(1.0),
             &file.display().to_string(),
+            feed,
         )?;
-        show(&cfg, &src, Some(file.clone()))
+        let r = show(&cfg, &src, Some(file.clone()));
+        drop(src);
+        r
     } else {
-        run_replay(&file, speed.unwrap_or(0.0), &cfg.nav)
-    }
+        run_replay(&file, speed.unwrap_or(0.0), &cfg.nav, feed)
+    };
+    // What the uplink still holds is delivered (or left queued) after the session.
+    let done = tx.map_or(Ok(()), |t| t.finish());
+    r.and(done)
 }
 
 /// `pdr live`.
@@ -56,6 +65,7 @@ pub(crate) fn live(a: LiveArgs) -> Result<()> {
         duration,
         config,
         building,
+        uplink,
     } = a;
     let mut cfg = load_config_building(config.as_ref(), building)?;
     if let Some(p) = port {
@@ -72,7 +82,11 @@ pub(crate) fn live(a: LiveArgs) -> Result<()> {
     } else {
         Some(record.unwrap_or_else(|| cfg.live.data_dir()))
     };
-    run_live(cfg, record_dir, duration, screen(no_tui))
+    let mut tx = super::team::transmitter(&mut cfg, &uplink)?;
+    let feed = tx.as_mut().and_then(|t| t.feed());
+    let r = run_live(cfg, record_dir, duration, screen(no_tui), feed);
+    let done = tx.map_or(Ok(()), |t| t.finish());
+    r.and(done)
 }
 
 /// `pdr feed`.
@@ -135,6 +149,7 @@ pub(crate) fn play_demo(speed: Option<f64>, on_screen: bool) -> Result<()> {
             cfg.nav.clone(),
             speed.unwrap_or(1.0),
             "assets/demo/walk.csv",
+            None,
         )?;
         return show(&cfg, &src, None);
     }
@@ -155,10 +170,13 @@ pub(crate) fn play_demo(speed: Option<f64>, on_screen: bool) -> Result<()> {
     play(
         &mut out,
         rec.samples.iter().copied(),
-        header.rate_hz,
-        speed,
-        5.0,
-        &pdr::nav::NavConfig::default(),
+        Playback {
+            rate_hz: header.rate_hz,
+            speed,
+            every_s: 5.0,
+            nav: &pdr::nav::NavConfig::default(),
+        },
+        None,
         |_| Ok(None),
     )
 }
@@ -170,6 +188,7 @@ pub(crate) fn run_live(
     record_dir: Option<PathBuf>,
     duration: Option<f64>,
     on_screen: bool,
+    uplink: Option<pdr::live::UplinkFeed>,
 ) -> Result<()> {
     super::signals::stops_by_itself();
     use pdr::live::{LiveSession, LiveState, Opener, SessionSetup, StateSource, serial_opener};
@@ -187,6 +206,7 @@ pub(crate) fn run_live(
         live: cfg.live.clone(),
         nav: cfg.nav.clone(),
         record_dir: record_dir.clone(),
+        uplink,
     })
     .with_context(|| match &record_dir {
         Some(d) => format!("cannot start the session (recording into {})", d.display()),
@@ -254,6 +274,9 @@ pub(crate) fn run_live(
         )?;
         for a in l.alerts() {
             writeln!(out, "        {a}")?;
+        }
+        if let Some(u) = &l.uplink {
+            writeln!(out, "        {}", u.line())?;
         }
     }
     let st = session.stop();
@@ -393,6 +416,7 @@ pub(crate) fn run_replay(
     file: &std::path::Path,
     speed: f64,
     nav: &pdr::nav::NavConfig,
+    uplink: Option<pdr::live::UplinkFeed>,
 ) -> Result<()> {
     super::signals::stops_by_itself();
     let mut out = std::io::stdout().lock();
@@ -409,10 +433,13 @@ pub(crate) fn run_replay(
     play(
         &mut out,
         pdr::imu::Prefetch::start(reader),
-        header.rate_hz,
-        speed,
-        10.0,
-        nav,
+        Playback {
+            rate_hz: header.rate_hz,
+            speed,
+            every_s: 10.0,
+            nav,
+        },
+        uplink,
         |samples| {
             let stats = samples.finish()?;
             Ok(Some(format!(

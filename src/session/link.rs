@@ -65,6 +65,8 @@ pub struct LinkStatus {
     /// The rate the stream's timestamps show, and `live.rate_hz`, when they disagree
     /// by more than 10 % (navigation then runs at the measured rate).
     pub rate_mismatch: Option<(f64, f64)>,
+    /// The team uplink, when the session transmits.
+    pub uplink: Option<crate::uplink::UplinkView>,
 }
 
 impl LinkStatus {
@@ -92,6 +94,7 @@ impl LinkStatus {
             frames: 0,
             session_s: 0.0,
             rate_mismatch: None,
+            uplink: None,
         }
     }
 }

@@ -75,6 +75,8 @@ pub struct SessionSetup {
     pub opener: Opener,
     /// Where to record (None: no recording).
     pub record_dir: Option<PathBuf>,
+    /// The team uplink, when the session transmits.
+    pub uplink: Option<super::UplinkFeed>,
 }
 
 /// Samples whose timestamps tell the stream's rate before navigation starts.
@@ -134,6 +136,7 @@ impl LiveSession {
             nav,
             mut opener,
             record_dir,
+            uplink,
         } = setup;
         let axes = live
             .axes
@@ -173,6 +176,7 @@ impl LiveSession {
             .spawn(move || {
                 let mut link = link;
                 let mut out = Outbox::new(sh);
+                out.set_uplink(uplink);
                 // The first samples, until their timestamps have told the rate.
                 let mut probe: Vec<ImuSample> = Vec::with_capacity(RATE_PROBE);
                 let mut start = |probe: &mut Vec<ImuSample>,

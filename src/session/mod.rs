@@ -97,6 +97,7 @@ fn lock(shared: &Mutex<LiveState>) -> std::sync::MutexGuard<'_, LiveState> {
 pub(crate) struct Outbox {
     shared: Arc<Mutex<LiveState>>,
     nav: Option<Navigator>,
+    uplink: Option<UplinkFeed>,
     last_publish: Instant,
     rate_window: (Instant, u64),
 }
@@ -106,6 +107,7 @@ impl Outbox {
         Self {
             shared,
             nav: None,
+            uplink: None,
             last_publish: Instant::now(),
             rate_window: (Instant::now(), 0),
         }
@@ -120,10 +122,22 @@ impl Outbox {
         self.nav.is_some()
     }
 
+    pub(crate) fn has_uplink(&self) -> bool {
+        self.uplink.is_some()
+    }
+
+    /// The session transmits to the team: each sample's events go to the uplink.
+    pub(crate) fn set_uplink(&mut self, feed: Option<UplinkFeed>) {
+        self.uplink = feed;
+    }
+
     /// One sample through the navigation loop.
     pub(crate) fn push(&mut self, s: &ImuSample) {
         if let Some(n) = self.nav.as_mut() {
             n.push(s);
+            if let Some(u) = self.uplink.as_mut() {
+                u.on_sample(n.last_events(), n.pipeline());
+            }
         }
     }
 
@@ -131,6 +145,9 @@ impl Outbox {
     pub(crate) fn finish(&mut self) {
         if let Some(n) = self.nav.as_mut() {
             n.finish();
+            if let Some(u) = self.uplink.as_mut() {
+                u.on_sample(n.last_events(), n.pipeline());
+            }
         }
     }
 
@@ -157,7 +174,28 @@ impl Outbox {
             g.gaps = n.gaps;
         }
         g.link = link.clone();
+        if let Some(u) = self.uplink.as_mut() {
+            u.composer.set_link(link);
+            let v = u.uplink.view();
+            u.composer.set_queued(v.queued);
+            g.link.uplink = Some(v);
+        }
         self.last_publish = Instant::now();
+    }
+}
+
+/// A session's feed to the team uplink: the composer of its messages and the uplink
+/// they go to (shared: whoever started the session stops the uplink after it).
+pub struct UplinkFeed {
+    pub composer: crate::uplink::Composer,
+    pub uplink: Arc<crate::uplink::Uplink>,
+}
+
+impl UplinkFeed {
+    /// A sample's events: the messages they call for, handed over without waiting.
+    pub fn on_sample(&mut self, events: &[crate::nav::NavEvent], p: &crate::nav::Pipeline) {
+        let up = &self.uplink;
+        self.composer.on_sample(events, p, &mut |m| up.send(&m));
     }
 }
 

@@ -55,6 +55,11 @@ impl Navigator {
         }
     }
 
+    /// The events of the last [`Navigator::push`] or [`Navigator::finish`].
+    pub fn last_events(&self) -> &[NavEvent] {
+        &self.events
+    }
+
     pub fn pipeline(&self) -> &Pipeline {
         &self.pipeline
     }

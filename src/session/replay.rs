@@ -27,6 +27,7 @@ impl ReplaySession {
         nav: NavConfig,
         speed: f64,
         label: &str,
+        uplink: Option<super::UplinkFeed>,
     ) -> std::io::Result<Self>
     where
         S: IntoIterator<Item = ImuSample>,
@@ -46,6 +47,7 @@ impl ReplaySession {
             .spawn(move || {
                 let mut link = link;
                 let mut out = Outbox::new(sh);
+                out.set_uplink(uplink);
                 out.start(Navigator::new(nav, rate_hz));
                 let mut t0 = None;
                 // Wall-clock time corresponding to t0 (moved on while paused).
@@ -76,6 +78,11 @@ impl ReplaySession {
                 link.state = LinkState::Stopped;
                 link.rate_hz = 0.0;
                 out.publish(&link);
+                // The uplink's view keeps changing after the end (the queue drains).
+                while !st.load(Ordering::Relaxed) && out.has_uplink() {
+                    std::thread::sleep(Duration::from_millis(100));
+                    out.publish(&link);
+                }
             })?;
         Ok(Self {
             shared,

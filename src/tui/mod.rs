@@ -5,6 +5,7 @@
 pub mod effects;
 pub mod render;
 pub mod run;
+pub mod team;
 
 use nalgebra::{Vector2, Vector3};
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
@@ -87,6 +88,48 @@ pub enum Level {
     Ok,
     Warn,
     Alarm,
+}
+
+/// The screen's drift word for a state ("DRIFT OK", "TRACK UNRELIABLE: ...",
+/// "STALE: ..."), and how bad it is. The team uplink sends the same word.
+pub fn drift_word(
+    sn: &crate::nav::NavSnapshot,
+    l: &crate::live::LinkStatus,
+    c: &TuiConfig,
+) -> (String, Level) {
+    use crate::live::LinkState;
+    let h_sig = sn.drift.heading_sigma_rad.to_degrees();
+    let p_sig = sn.drift.position_sigma_m;
+    let age = sn.drift.since_bias_update_s;
+    let lh = level(h_sig, c.heading_sigma_warn_deg, c.heading_sigma_alarm_deg);
+    let lp = level(p_sig, c.position_sigma_warn_m, c.position_sigma_alarm_m);
+    let la = level(age, c.bias_age_warn_s, c.bias_age_alarm_s);
+    let unreliable = sn.drift.unreliable.filter(|_| sn.aligned);
+    let serial = l.source == "serial";
+    // The link decides first: nothing heard yet is not aligning, and a link that went
+    // quiet makes the drift word stale.
+    let never_heard = serial && l.samples == 0;
+    let quiet = serial && matches!(l.state, LinkState::Lost | LinkState::NoData);
+    let mut worst = if unreliable.is_some() {
+        Level::Alarm
+    } else if sn.aligned {
+        lh.max(lp).max(la)
+    } else {
+        Level::Warn
+    };
+    let mut word = match (sn.aligned, unreliable, worst) {
+        _ if never_heard => format!("WAITING FOR DATA on {}", l.port),
+        (false, _, _) => "ALIGNING: STAND STILL".to_string(),
+        (true, Some(u), _) => format!("TRACK UNRELIABLE: {u}"),
+        (true, None, Level::Ok) => "DRIFT OK".to_string(),
+        (true, None, Level::Warn) => "DRIFT: CHECK".to_string(),
+        (true, None, Level::Alarm) => "DRIFT: POOR".to_string(),
+    };
+    if quiet && !never_heard {
+        word = format!("STALE: {word}");
+        worst = worst.max(Level::Warn);
+    }
+    (word, worst)
 }
 
 pub fn level(v: f64, warn: f64, alarm: f64) -> Level {

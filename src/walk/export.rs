@@ -74,6 +74,11 @@ pub const NO_ORIGIN: &str = "needs an origin: give --origin LAT,LON,ALT_M,HEADIN
 start's latitude and longitude in degrees, its altitude in metres, and the bearing the walker \
 faced at the start in degrees clockwise from north), or set export.origin in the config";
 
+/// Text escaped for XML.
+pub fn xml_escape(s: &str) -> String {
+    esc(s)
+}
+
 fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")

@@ -92,32 +92,7 @@ pub(super) fn draw_panel(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
     let lh = level(h_sig, c.heading_sigma_warn_deg, c.heading_sigma_alarm_deg);
     let lp = level(p_sig, c.position_sigma_warn_m, c.position_sigma_alarm_m);
     let la = level(age, c.bias_age_warn_s, c.bias_age_alarm_s);
-    let unreliable = sn.drift.unreliable.filter(|_| sn.aligned);
-    let l = &st.link;
-    let serial = l.source == "serial";
-    // The link decides first: nothing heard yet is not aligning, and a link that went
-    // quiet makes the drift word stale.
-    let never_heard = serial && l.samples == 0;
-    let quiet = serial && matches!(l.state, LinkState::Lost | LinkState::NoData);
-    let mut worst = if unreliable.is_some() {
-        Level::Alarm
-    } else if sn.aligned {
-        lh.max(lp).max(la)
-    } else {
-        Level::Warn
-    };
-    let mut word = match (sn.aligned, unreliable, worst) {
-        _ if never_heard => format!("WAITING FOR DATA on {}", l.port),
-        (false, _, _) => "ALIGNING: STAND STILL".to_string(),
-        (true, Some(u), _) => format!("TRACK UNRELIABLE: {u}"),
-        (true, None, Level::Ok) => "DRIFT OK".to_string(),
-        (true, None, Level::Warn) => "DRIFT: CHECK".to_string(),
-        (true, None, Level::Alarm) => "DRIFT: POOR".to_string(),
-    };
-    if quiet && !never_heard {
-        word = format!("STALE: {word}");
-        worst = worst.max(Level::Warn);
-    }
+    let (word, worst) = crate::tui::drift_word(sn, &st.link, c);
     // The word never runs off the panel: a long reason goes on as many lines as it
     // needs.
     for chunk in wrap_words(&word, inner_w.max(1)) {
@@ -125,6 +100,19 @@ pub(super) fn draw_panel(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
             format!("{chunk:<w$}", w = inner_w),
             level_style(app, worst).add_modifier(Modifier::REVERSED),
         )));
+    }
+    // The tablet is transmitting: the walker sees it, and how the uplink stands.
+    if let Some(u) = &st.link.uplink {
+        let lvl = if u.alarming() {
+            Level::Alarm
+        } else if u.queued > 0 || !matches!(u.state, crate::uplink::UplinkState::Connected) {
+            Level::Warn
+        } else {
+            Level::Ok
+        };
+        for chunk in wrap_words(&u.line(), inner_w.max(1)) {
+            lines.push(Line::from(Span::styled(chunk, level_style(app, lvl))));
+        }
     }
     if sn.moving_start {
         for chunk in wrap_words("MOVING START: stand still 2 s", inner_w.max(1)) {

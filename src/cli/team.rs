@@ -1,0 +1,230 @@
+//! The team uplink at the command line: `--publish` on replay and live, and `pdr team`
+//! (the command post) with `pdr team export`.
+
+use std::sync::Arc;
+
+use anyhow::{Context, Result};
+use pdr::config::AppConfig;
+use pdr::uplink::team::{CommandPost, PostLink, PostSetup};
+use pdr::uplink::{Composer, Uplink, UplinkState, now_epoch_s, session_id};
+
+use super::args::{TeamArgs, TeamCmd, TeamFormat, UplinkArgs};
+use super::*;
+
+/// A running uplink and what makes a session's feed to it.
+pub(crate) struct Transmitter {
+    pub uplink: Arc<Uplink>,
+    composer: Option<Composer>,
+}
+
+impl Transmitter {
+    /// The session's feed (once).
+    pub fn feed(&mut self) -> Option<pdr::live::UplinkFeed> {
+        Some(pdr::live::UplinkFeed {
+            composer: self.composer.take()?,
+            uplink: Arc::clone(&self.uplink),
+        })
+    }
+
+    /// After the session: what is queued is delivered (up to `uplink.drain_s`; Ctrl-C
+    /// leaves it queued on disk for the next session), then the outcome is said.
+    pub fn finish(self) -> Result<()> {
+        drop(self.composer);
+        let mut uplink = self.uplink;
+        // The session's threads have let go of their handles by now.
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(2);
+        let up = loop {
+            match Arc::try_unwrap(uplink) {
+                Ok(u) => break Some(u),
+                Err(u) if std::time::Instant::now() < deadline => {
+                    uplink = u;
+                    std::thread::sleep(std::time::Duration::from_millis(20));
+                }
+                Err(_) => break None,
+            }
+        };
+        let Some(up) = up else { return Ok(()) };
+        let v = up.view();
+        if v.queued > 0 && !matches!(v.state, UplinkState::Refused(_)) {
+            eprintln!(
+                "pdr: delivering {} queued messages to {} (Ctrl-C leaves them queued for the next session)",
+                v.queued, v.broker
+            );
+        }
+        let v = up.stop(&|| !super::signals::stopping());
+        eprintln!("pdr: {}", v.line());
+        if let UplinkState::Refused(why) = &v.state {
+            anyhow::bail!("the uplink was refused: {why}");
+        }
+        Ok(())
+    }
+}
+
+/// The uplink the options and `[uplink]` ask for, started; None when off.
+pub(crate) fn transmitter(cfg: &mut AppConfig, a: &UplinkArgs) -> Result<Option<Transmitter>> {
+    let u = &mut cfg.uplink;
+    if let Some(b) = &a.publish {
+        u.broker = b.clone();
+    }
+    if let Some(t) = &a.team {
+        u.team = t.clone();
+    }
+    if let Some(w) = &a.walker {
+        u.walker = w.clone();
+    }
+    if !u.enabled() {
+        if a.team.is_some() || a.walker.is_some() {
+            anyhow::bail!("--team and --walker name the uplink: give --publish URL too");
+        }
+        return Ok(None);
+    }
+    if u.team.is_empty() || u.walker.is_empty() {
+        anyhow::bail!(
+            "the uplink needs a team and a walker: --team NAME --walker NAME (or uplink.team, uplink.walker)"
+        );
+    }
+    u.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let started = now_epoch_s();
+    let composer = Composer::new(
+        u,
+        &cfg.tui,
+        cfg.export.origin(),
+        &session_id(started),
+        started,
+    );
+    let status = composer.status("online");
+    let uplink = Uplink::start(u, &status, &cfg.live.data_dir())?;
+    Ok(Some(Transmitter {
+        uplink: Arc::new(uplink),
+        composer: Some(composer),
+    }))
+}
+
+/// `pdr team`.
+pub(crate) fn team(a: TeamArgs) -> Result<()> {
+    if let Some(TeamCmd::Export {
+        dir,
+        format,
+        output,
+        origin,
+    }) = a.command
+    {
+        return team_export(&dir, format, &output, origin.as_deref());
+    }
+    super::signals::stops_by_itself();
+    let mut cfg = load_config(a.config.as_ref())?;
+    if let Some(b) = a.broker {
+        cfg.uplink.broker = b;
+    }
+    if let Some(t) = a.team {
+        cfg.uplink.team = t;
+    }
+    if cfg.uplink.broker.is_empty() || cfg.uplink.team.is_empty() {
+        anyhow::bail!(
+            "pdr team needs the broker and the team: --broker URL --team NAME (or uplink.broker, uplink.team)"
+        );
+    }
+    // The post is no walker: only the broker, the team and the login are checked.
+    let mut check = cfg.uplink.clone();
+    check.walker = "post".into();
+    check.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let post = CommandPost::start(PostSetup {
+        uplink: cfg.uplink.clone(),
+        team: cfg.team.clone(),
+        record_dir: a.record.clone(),
+    })
+    .map_err(anyhow::Error::msg)?;
+    let start = std::time::Instant::now();
+    let done = |start: std::time::Instant| {
+        super::signals::stopping()
+            || a.duration
+                .is_some_and(|d| start.elapsed().as_secs_f64() >= d)
+    };
+    if !a.no_tui && super::session::screen(false) {
+        let r = pdr::tui::team::run_terminal(&post, &cfg.team, &STOP, a.duration);
+        return r.context("the screen failed");
+    }
+    let mut out = std::io::stdout().lock();
+    let mut next = 0.0;
+    loop {
+        let t = start.elapsed().as_secs_f64();
+        if t >= next {
+            next = t + 1.0;
+            let g = post.lock();
+            match &g.link {
+                PostLink::Refused(why) => anyhow::bail!("the broker refused the post: {why}"),
+                PostLink::Down(why) => {
+                    std::io::Write::write_all(&mut out, format!("{t:6.1} s  {why}\n").as_bytes())?
+                }
+                _ => {}
+            }
+            let now = post.now_s();
+            let rows = g.board.table(now, &cfg.team);
+            let mut s = format!(
+                "{t:6.1} s  team {}: {} walkers, {} messages ({} repeated)\n",
+                g.board.team,
+                rows.len(),
+                g.board.received,
+                g.board.duplicates
+            );
+            for r in rows {
+                s.push_str(&format!(
+                    "  {:<12} steps {:>5}  {:>8} m  {:<24} {:<8} age {:>5} s  queued {}  {}\n",
+                    r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7]
+                ));
+            }
+            if let Some(e) = &g.record_error {
+                s.push_str(&format!("  RECORDING FAILED: {e}\n"));
+            }
+            std::io::Write::write_all(&mut out, s.as_bytes())?;
+            std::io::Write::flush(&mut out)?;
+        }
+        if done(start) {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    Ok(())
+}
+
+fn team_export(
+    dir: &std::path::Path,
+    format: TeamFormat,
+    output: &std::path::Path,
+    origin: Option<&str>,
+) -> Result<()> {
+    let origin = match origin {
+        Some(o) => {
+            Some(pdr::walk::geo::Origin::parse(o).map_err(|m| anyhow::anyhow!("--origin {m}"))?)
+        }
+        None => None,
+    };
+    let walks = pdr::uplink::team::read_records(dir).map_err(anyhow::Error::msg)?;
+    let mut failed = None;
+    let r = pdr::files::write_output(output, |w| {
+        pdr::uplink::team::export_team(&walks, format == TeamFormat::GeoJson, origin, w).map_err(
+            |m| {
+                failed = Some(m);
+                std::io::Error::other("export failed")
+            },
+        )
+    });
+    if let Some(m) = failed {
+        anyhow::bail!("{m}");
+    }
+    r.with_context(|| format!("cannot write {}", output.display()))?;
+    let n: usize = walks.iter().map(|w| w.sessions.len()).sum();
+    let what = format!(
+        "exported {} walkers ({} sessions) from {} to {}",
+        walks.len(),
+        n,
+        dir.display(),
+        output.display()
+    );
+    if pdr::files::is_stdout(output) {
+        eprintln!("pdr: {what}");
+    } else {
+        say!("{what}");
+    }
+    Ok(())
+}

@@ -1,0 +1,536 @@
+//! The uplink's MQTT client (rumqttc on a tokio runtime of its own, on its own
+//! thread): the disk queue delivered in order with QoS 1, a window of messages in
+//! flight, the retained status and the last will. A refused login or an untrusted
+//! certificate stops the retrying and says so; a broker that cannot be reached is
+//! retried with a growing wait, the queue kept on disk meanwhile.
+
+use std::collections::{BTreeSet, HashMap, VecDeque};
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use rumqttc::{
+    AsyncClient, ConnectReturnCode, ConnectionError, Event, LastWill, MqttOptions, Outgoing,
+    Packet, QoS, TlsConfiguration, Transport,
+};
+use tokio::sync::mpsc;
+
+use super::queue::{DiskQueue, QueueError};
+use super::{BrokerUrl, StateMessage, StatusMessage, UplinkConfig};
+
+/// Messages in flight (sent, not yet acknowledged) at most.
+const WINDOW: usize = 32;
+/// Longest wait between attempts to reach the broker, s.
+const MAX_BACKOFF_S: f64 = 5.0;
+
+#[derive(Debug, thiserror::Error)]
+pub enum UplinkError {
+    #[error("uplink: {0}")]
+    Config(String),
+    #[error("uplink: {0}")]
+    Queue(#[from] QueueError),
+    #[error("uplink: cannot start its thread: {0}")]
+    Thread(std::io::Error),
+}
+
+/// Where the uplink stands.
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize)]
+pub enum UplinkState {
+    #[default]
+    Connecting,
+    Connected,
+    /// The broker cannot be reached now (retrying): why.
+    Down(String),
+    /// The broker refused this walker (a wrong password, an untrusted certificate, a
+    /// client certificate it does not take): not retried.
+    Refused(String),
+    Stopped,
+}
+
+/// What the screen shows of the uplink.
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize)]
+pub struct UplinkView {
+    pub broker: String,
+    pub topic: String,
+    pub state: UplinkState,
+    /// Messages waiting (on disk) for the broker.
+    pub queued: u64,
+    /// Acknowledged by the broker this session.
+    pub delivered: u64,
+    /// Dropped: the queue was full (oldest first), or the hand-over to the uplink
+    /// thread was.
+    pub dropped: u64,
+}
+
+impl UplinkView {
+    /// One line: "UPLINK ok: transmitting to HOST:PORT", "UPLINK queued 42: ...".
+    pub fn line(&self) -> String {
+        let dropped = if self.dropped > 0 {
+            format!(", queue full: {} oldest dropped", self.dropped)
+        } else {
+            String::new()
+        };
+        match &self.state {
+            UplinkState::Connected if self.queued == 0 => {
+                format!("UPLINK ok: transmitting to {}{dropped}", self.broker)
+            }
+            UplinkState::Connected => format!(
+                "UPLINK sending {} queued to {}{dropped}",
+                self.queued, self.broker
+            ),
+            UplinkState::Connecting => format!(
+                "UPLINK connecting to {} ({} queued){dropped}",
+                self.broker, self.queued
+            ),
+            UplinkState::Down(why) => {
+                format!("UPLINK queued {}: {why}{dropped}", self.queued)
+            }
+            UplinkState::Refused(why) => {
+                format!("UPLINK REFUSED: {why} ({} queued){dropped}", self.queued)
+            }
+            UplinkState::Stopped => format!(
+                "UPLINK stopped ({} delivered, {} left queued)",
+                self.delivered, self.queued
+            ),
+        }
+    }
+
+    /// A state the walker must see in red.
+    pub fn alarming(&self) -> bool {
+        matches!(self.state, UplinkState::Refused(_)) || self.dropped > 0
+    }
+}
+
+enum Cmd {
+    Msg(String),
+    Stop,
+}
+
+/// A running uplink. Messages handed to [`Uplink::send`] are queued on disk and
+/// delivered in order; [`Uplink::stop`] sends what it can within a time and says
+/// "offline".
+pub struct Uplink {
+    tx: mpsc::Sender<Cmd>,
+    view: Arc<Mutex<UplinkView>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+fn lock(v: &Mutex<UplinkView>) -> std::sync::MutexGuard<'_, UplinkView> {
+    match v.lock() {
+        Ok(g) => g,
+        Err(p) => p.into_inner(),
+    }
+}
+
+/// Where a walker's queue lives: `DATA_DIR/uplink/TEAM/WALKER`.
+pub fn queue_dir(data_dir: &Path, cfg: &UplinkConfig) -> PathBuf {
+    data_dir.join("uplink").join(&cfg.team).join(&cfg.walker)
+}
+
+/// The TLS settings: the given CA (or the system's roots), and the client
+/// certificate when there is one.
+pub fn tls_client_config(cfg: &UplinkConfig) -> Result<rustls::ClientConfig, String> {
+    use rustls_pki_types::pem::PemObject;
+    use rustls_pki_types::{CertificateDer, PrivateKeyDer};
+    let mut roots = rustls::RootCertStore::empty();
+    if cfg.ca_file.is_empty() {
+        let found = rustls_native_certs::load_native_certs();
+        for c in found.certs {
+            let _ = roots.add(c);
+        }
+        if roots.is_empty() {
+            return Err(
+                "no system CA certificates found: set uplink.ca_file to the broker's CA".into(),
+            );
+        }
+    } else {
+        let certs = CertificateDer::pem_file_iter(&cfg.ca_file)
+            .map_err(|e| format!("uplink.ca_file {}: {e}", cfg.ca_file))?;
+        for c in certs {
+            let c = c.map_err(|e| format!("uplink.ca_file {}: {e}", cfg.ca_file))?;
+            roots
+                .add(c)
+                .map_err(|e| format!("uplink.ca_file {}: {e}", cfg.ca_file))?;
+        }
+        if roots.is_empty() {
+            return Err(format!(
+                "uplink.ca_file {} holds no certificate",
+                cfg.ca_file
+            ));
+        }
+    }
+    // ring: it builds anywhere Rust links (no cmake, unlike aws-lc). rustls marks it
+    // deprecated for lacking post-quantum key exchange, which no broker needs yet.
+    #[allow(deprecated)]
+    let provider = Arc::new(rustls::crypto::ring::default_provider());
+    let b = rustls::ClientConfig::builder_with_provider(provider)
+        .with_safe_default_protocol_versions()
+        .map_err(|e| e.to_string())?
+        .with_root_certificates(roots);
+    if cfg.client_cert.is_empty() {
+        return Ok(b.with_no_client_auth());
+    }
+    let certs: Vec<CertificateDer<'static>> = CertificateDer::pem_file_iter(&cfg.client_cert)
+        .and_then(|i| i.collect())
+        .map_err(|e| format!("uplink.client_cert {}: {e}", cfg.client_cert))?;
+    let key = PrivateKeyDer::from_pem_file(&cfg.client_key)
+        .map_err(|e| format!("uplink.client_key {}: {e}", cfg.client_key))?;
+    b.with_client_auth_cert(certs, key)
+        .map_err(|e| format!("uplink.client_cert: {e}"))
+}
+
+/// The connection's options: client id, keep-alive, login, TLS, last will.
+fn options(cfg: &UplinkConfig, url: &BrokerUrl, will: &str) -> Result<MqttOptions, String> {
+    let id = format!("pdr-{}-{}-{}", cfg.team, cfg.walker, std::process::id());
+    let mut o = MqttOptions::new(id, url.host.clone(), url.port);
+    o.set_keep_alive(Duration::from_secs_f64(cfg.keepalive_s.max(1.0)));
+    o.set_clean_session(true);
+    o.set_inflight(WINDOW as u16 + 4);
+    o.set_last_will(LastWill::new(
+        cfg.status_topic(),
+        will.to_string(),
+        QoS::AtLeastOnce,
+        true,
+    ));
+    if !cfg.username.is_empty() {
+        o.set_credentials(cfg.username.clone(), cfg.password.clone());
+    }
+    if url.tls {
+        let tls = tls_client_config(cfg)?;
+        o.set_transport(Transport::tls_with_config(TlsConfiguration::Rustls(
+            Arc::new(tls),
+        )));
+    }
+    Ok(o)
+}
+
+/// Why a connection failed, in words, and whether trying again can help.
+pub fn classify_error(e: &ConnectionError) -> (String, bool) {
+    match e {
+        ConnectionError::ConnectionRefused(code) => {
+            let why = match code {
+                ConnectReturnCode::BadUserNamePassword => {
+                    "the broker refused the login: a wrong username or password (uplink.username, uplink.password)"
+                }
+                // Mosquitto answers a wrong password so.
+                ConnectReturnCode::NotAuthorized => {
+                    "the broker refused the login: a wrong username or password, or not authorised (uplink.username, uplink.password)"
+                }
+                ConnectReturnCode::BadClientId => "the broker refused the client id",
+                ConnectReturnCode::RefusedProtocolVersion => "the broker does not speak MQTT 3.1.1",
+                ConnectReturnCode::ServiceUnavailable => {
+                    return ("the broker is unavailable".into(), true);
+                }
+                ConnectReturnCode::Success => return ("connected".into(), true),
+            };
+            (why.into(), false)
+        }
+        other => {
+            let s = other.to_string();
+            let lower = s.to_lowercase();
+            if lower.contains("certificate") || lower.contains("unknownissuer") {
+                (
+                    format!("the broker's certificate is not trusted ({s}): check uplink.ca_file"),
+                    false,
+                )
+            } else if lower.contains("tls") || lower.contains("handshake") {
+                (format!("TLS failed: {s}"), false)
+            } else {
+                (format!("broker unreachable: {s}"), true)
+            }
+        }
+    }
+}
+
+impl Uplink {
+    /// Starts the uplink: its queue under `data_dir`, its thread.
+    pub fn start(
+        cfg: &UplinkConfig,
+        status: &StatusMessage,
+        data_dir: &Path,
+    ) -> Result<Self, UplinkError> {
+        cfg.validate()
+            .map_err(|e| UplinkError::Config(e.to_string()))?;
+        let url = BrokerUrl::parse(&cfg.broker).map_err(UplinkError::Config)?;
+        // The last will: "offline" (the walker vanished); a session that ends says
+        // "signed-off" itself.
+        let offline = serde_json::to_string(&StatusMessage {
+            state: "offline".into(),
+            ..status.clone()
+        })
+        .unwrap_or_default();
+        let signed_off = serde_json::to_string(&StatusMessage {
+            state: "signed-off".into(),
+            ..status.clone()
+        })
+        .unwrap_or_default();
+        let online = serde_json::to_string(status).unwrap_or_default();
+        let opts = options(cfg, &url, &offline).map_err(UplinkError::Config)?;
+        let queue = DiskQueue::open(&queue_dir(data_dir, cfg), cfg.queue_max)?;
+        let view = Arc::new(Mutex::new(UplinkView {
+            broker: format!("{}:{}", url.host, url.port),
+            topic: cfg.state_topic(),
+            queued: queue.len() as u64,
+            ..UplinkView::default()
+        }));
+        let (tx, rx) = mpsc::channel(65_536);
+        let v = Arc::clone(&view);
+        let link = Link {
+            opts,
+            state_topic: cfg.state_topic(),
+            status_topic: cfg.status_topic(),
+            online,
+            signed_off,
+            drain: Duration::from_secs_f64(cfg.drain_s),
+        };
+        let thread = std::thread::Builder::new()
+            .name("pdr-uplink".into())
+            .spawn(move || {
+                let rt = match tokio::runtime::Builder::new_current_thread()
+                    .enable_all()
+                    .build()
+                {
+                    Ok(rt) => rt,
+                    Err(e) => {
+                        lock(&v).state = UplinkState::Refused(format!("no runtime: {e}"));
+                        return;
+                    }
+                };
+                rt.block_on(link.run(queue, rx, &v));
+            })
+            .map_err(UplinkError::Thread)?;
+        Ok(Self {
+            tx,
+            view,
+            thread: Some(thread),
+        })
+    }
+
+    /// Hands a message over (never waits: a full hand-over drops it and counts it).
+    pub fn send(&self, m: &StateMessage) {
+        let Ok(json) = serde_json::to_string(m) else {
+            return;
+        };
+        if self.tx.try_send(Cmd::Msg(json)).is_err() {
+            lock(&self.view).dropped += 1;
+        }
+    }
+
+    pub fn view(&self) -> UplinkView {
+        lock(&self.view).clone()
+    }
+
+    /// A shared handle on the view (for a session's status).
+    pub fn view_handle(&self) -> Arc<Mutex<UplinkView>> {
+        Arc::clone(&self.view)
+    }
+
+    /// Ends the uplink: what is queued is sent for up to `drain_s` (while the broker
+    /// takes it), then "offline" is said; what is left stays on disk for the next
+    /// session. `keep_going` is asked meanwhile (false: stop waiting).
+    pub fn stop(mut self, keep_going: &dyn Fn() -> bool) -> UplinkView {
+        let _ = self.tx.try_send(Cmd::Stop);
+        if let Some(t) = self.thread.take() {
+            while !t.is_finished() {
+                if !keep_going() {
+                    // Asked to stop now: what is queued stays on disk.
+                    lock(&self.view).state = UplinkState::Stopped;
+                    return self.view();
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            let _ = t.join();
+        }
+        self.view()
+    }
+}
+
+impl Drop for Uplink {
+    fn drop(&mut self) {
+        let _ = self.tx.try_send(Cmd::Stop);
+    }
+}
+
+struct Link {
+    opts: MqttOptions,
+    state_topic: String,
+    status_topic: String,
+    online: String,
+    signed_off: String,
+    drain: Duration,
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Tag {
+    Status,
+    Msg(u64),
+}
+
+impl Link {
+    async fn run(
+        self,
+        mut queue: DiskQueue,
+        mut rx: mpsc::Receiver<Cmd>,
+        view: &Mutex<UplinkView>,
+    ) {
+        let mut stopping: Option<tokio::time::Instant> = None;
+        let mut backoff = 0.25f64;
+        let mut refused = false;
+        let mut delivered = 0u64;
+        let set = |queue: &DiskQueue, delivered: u64, state: Option<UplinkState>| {
+            let mut g = lock(view);
+            g.queued = queue.len() as u64;
+            g.delivered = delivered;
+            g.dropped = g.dropped.max(queue.dropped());
+            if let Some(s) = state {
+                g.state = s;
+            }
+        };
+        'connect: loop {
+            if let Some(since) = stopping
+                && (queue.is_empty() || refused || since.elapsed() >= self.drain)
+            {
+                break;
+            }
+            if refused {
+                // Not retried: keep queueing what comes until asked to stop.
+                match rx.recv().await {
+                    Some(Cmd::Msg(m)) => {
+                        let _ = queue.push(&m);
+                        let _ = queue.save();
+                        set(&queue, delivered, None);
+                    }
+                    Some(Cmd::Stop) | None => stopping = Some(tokio::time::Instant::now()),
+                }
+                continue;
+            }
+            set(&queue, delivered, Some(UplinkState::Connecting));
+            let (client, mut events) = AsyncClient::new(self.opts.clone(), 2 * WINDOW + 8);
+            let _ = client
+                .publish(
+                    &self.status_topic,
+                    QoS::AtLeastOnce,
+                    true,
+                    self.online.clone(),
+                )
+                .await;
+            let mut tags: VecDeque<Tag> = VecDeque::from([Tag::Status]);
+            let mut by_pkid: HashMap<u16, Tag> = HashMap::new();
+            let mut acked: BTreeSet<u64> = BTreeSet::new();
+            let mut next = queue.front_index();
+            let mut inflight = 0usize;
+            let mut connected = false;
+            let mut tick = tokio::time::interval(Duration::from_millis(200));
+            loop {
+                // Keep the window full, in order.
+                while connected && inflight < WINDOW {
+                    let Some(m) = queue.get(next) else { break };
+                    if client
+                        .try_publish(&self.state_topic, QoS::AtLeastOnce, false, m.to_string())
+                        .is_err()
+                    {
+                        break;
+                    }
+                    tags.push_back(Tag::Msg(next));
+                    next += 1;
+                    inflight += 1;
+                }
+                tokio::select! {
+                    cmd = rx.recv(), if stopping.is_none() => match cmd {
+                        Some(Cmd::Msg(m)) => {
+                            if queue.push(&m).is_err() {
+                                lock(view).dropped += 1;
+                            }
+                            if next < queue.front_index() {
+                                next = queue.front_index();
+                            }
+                        }
+                        Some(Cmd::Stop) | None => stopping = Some(tokio::time::Instant::now()),
+                    },
+                    ev = events.poll() => match ev {
+                        Ok(Event::Incoming(Packet::ConnAck(_))) => {
+                            connected = true;
+                            backoff = 0.25;
+                            set(&queue, delivered, Some(UplinkState::Connected));
+                        }
+                        Ok(Event::Outgoing(Outgoing::Publish(pkid))) => {
+                            if let Some(t) = tags.pop_front() {
+                                by_pkid.insert(pkid, t);
+                            }
+                        }
+                        Ok(Event::Incoming(Packet::PubAck(a))) => {
+                            if let Some(Tag::Msg(i)) = by_pkid.remove(&a.pkid) {
+                                inflight = inflight.saturating_sub(1);
+                                acked.insert(i);
+                                while acked.remove(&queue.front_index()) {
+                                    queue.pop_front();
+                                    delivered += 1;
+                                }
+                            }
+                        }
+                        Ok(_) => {}
+                        Err(e) => {
+                            let (why, retry) = classify_error(&e);
+                            let _ = queue.save();
+                            if !retry {
+                                refused = true;
+                                set(&queue, delivered, Some(UplinkState::Refused(why)));
+                                continue 'connect;
+                            }
+                            set(&queue, delivered, Some(UplinkState::Down(why)));
+                            break;
+                        }
+                    },
+                    _ = tick.tick() => {
+                        let _ = queue.save();
+                        set(&queue, delivered, None);
+                        if let Some(since) = stopping
+                            && (queue.is_empty() || since.elapsed() >= self.drain)
+                        {
+                            // Goodbye: "signed-off" (retained) before the connection ends.
+                            if connected {
+                                let _ = client
+                                    .publish(&self.status_topic, QoS::AtLeastOnce, true, self.signed_off.clone())
+                                    .await;
+                                let _ = client.disconnect().await;
+                                let deadline = tokio::time::Instant::now() + Duration::from_secs(1);
+                                while tokio::time::Instant::now() < deadline {
+                                    match tokio::time::timeout_at(deadline, events.poll()).await {
+                                        Ok(Ok(Event::Outgoing(Outgoing::Disconnect))) | Ok(Err(_)) | Err(_) => break,
+                                        Ok(Ok(_)) => {}
+                                    }
+                                }
+                            }
+                            break 'connect;
+                        }
+                    }
+                }
+            }
+            // Wait before trying again, still taking messages in.
+            let wait = tokio::time::sleep(Duration::from_secs_f64(backoff));
+            tokio::pin!(wait);
+            backoff = (backoff * 2.0).min(MAX_BACKOFF_S);
+            loop {
+                tokio::select! {
+                    _ = &mut wait => break,
+                    cmd = rx.recv(), if stopping.is_none() => match cmd {
+                        Some(Cmd::Msg(m)) => {
+                            if queue.push(&m).is_err() {
+                                lock(view).dropped += 1;
+                            }
+                            set(&queue, delivered, None);
+                        }
+                        Some(Cmd::Stop) | None => stopping = Some(tokio::time::Instant::now()),
+                    },
+                }
+            }
+        }
+        let _ = queue.save();
+        // A refusal stays what the walker is told.
+        set(
+            &queue,
+            delivered,
+            (!refused).then_some(UplinkState::Stopped),
+        );
+    }
+}

@@ -1,0 +1,667 @@
+//! The team uplink with a real broker: each test starts its own Mosquitto on a free
+//! localhost port with a generated config, and stops it. Walkers are `pdr replay
+//! --publish` of the bundled demo walk; the command post is `pdr team --no-tui
+//! --record` (its record is what is checked) or `mosquitto_sub`.
+
+mod common;
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::io::Read;
+use std::net::TcpStream;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+const PDR: &str = env!("CARGO_BIN_EXE_pdr");
+const DEMO: &str = "assets/demo/walk.csv";
+/// The demo walk's footfalls.
+const DEMO_STEPS: u64 = 88;
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pdr-uplink-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn tool(name: &str) -> Option<PathBuf> {
+    for dir in ["/usr/sbin", "/usr/bin", "/usr/local/sbin", "/usr/local/bin"] {
+        let p = Path::new(dir).join(name);
+        if p.exists() {
+            return Some(p);
+        }
+    }
+    None
+}
+
+/// Mosquitto, or None (said as SKIPPED; in CI it must be there).
+fn mosquitto(test: &str) -> Option<PathBuf> {
+    match tool("mosquitto") {
+        Some(p) => Some(p),
+        None if std::env::var_os("CI").is_some() => {
+            panic!("mosquitto is missing: .ci/run installs it (Debian's mosquitto)")
+        }
+        None => {
+            common::skipped(
+                test,
+                "mosquitto not installed (apt-get install mosquitto mosquitto-clients)",
+            );
+            None
+        }
+    }
+}
+
+fn running_as_root() -> bool {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("Uid:"))
+                .map(|v| v.split_whitespace().next() == Some("0"))
+        })
+        .unwrap_or(false)
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// A Mosquitto of the test's own.
+struct Broker {
+    bin: PathBuf,
+    conf: PathBuf,
+    port: u16,
+    child: Option<Child>,
+}
+
+impl Broker {
+    /// `extra`: more config lines (TLS, passwords, ACL); `listener` is written here.
+    fn start(bin: PathBuf, dir: &Path, extra: &str) -> Broker {
+        Self::start_on(bin, dir, extra, free_port())
+    }
+
+    fn start_on(bin: PathBuf, dir: &Path, extra: &str, port: u16) -> Broker {
+        let conf = dir.join("mosquitto.conf");
+        let mut text = format!(
+            "listener {port} 127.0.0.1\npersistence true\npersistence_location {}/\nautosave_interval 1\n",
+            dir.display()
+        );
+        if running_as_root() {
+            // Mosquitto started as root drops to user "mosquitto", who cannot read
+            // the test's files.
+            text.push_str("user root\n");
+        }
+        if extra.is_empty() {
+            text.push_str("allow_anonymous true\n");
+        } else {
+            text.push_str(extra);
+        }
+        std::fs::write(&conf, text).unwrap();
+        let mut b = Broker {
+            bin,
+            conf,
+            port,
+            child: None,
+        };
+        b.run();
+        b
+    }
+
+    fn run(&mut self) {
+        let child = Command::new(&self.bin)
+            .arg("-c")
+            .arg(&self.conf)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("start mosquitto");
+        self.child = Some(child);
+        let t = Instant::now();
+        while TcpStream::connect(("127.0.0.1", self.port)).is_err() {
+            if t.elapsed() > Duration::from_secs(10) {
+                let mut err = String::new();
+                if let Some(c) = self.child.as_mut() {
+                    let _ = c.kill();
+                    if let Some(mut e) = c.stderr.take() {
+                        let _ = e.read_to_string(&mut err);
+                    }
+                }
+                panic!("mosquitto did not listen on {}: {err}", self.port);
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// Stops it (SIGTERM: it saves its sessions).
+    fn stop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = Command::new("kill")
+                .arg("-TERM")
+                .arg(c.id().to_string())
+                .status();
+            let _ = c.wait();
+        }
+    }
+
+    fn url(&self, tls: bool) -> String {
+        format!(
+            "{}://127.0.0.1:{}",
+            if tls { "mqtts" } else { "mqtt" },
+            self.port
+        )
+    }
+}
+
+impl Drop for Broker {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// pdr, in `dir` (its queues under dir/data, no user config).
+fn pdr(dir: &Path) -> Command {
+    let mut c = Command::new(PDR);
+    c.current_dir(repo())
+        .env("XDG_DATA_HOME", dir.join("data"))
+        .env("XDG_CONFIG_HOME", dir.join("config"))
+        .env_remove("PDR_CONFIG");
+    c
+}
+
+fn walker(dir: &Path, url: &str, name: &str, speed: &str, extra: &[&str]) -> Command {
+    let mut c = pdr(dir);
+    c.args([
+        "replay",
+        DEMO,
+        "--no-tui",
+        "--speed",
+        speed,
+        "--publish",
+        url,
+        "--team",
+        "t",
+        "--walker",
+        name,
+    ])
+    .args(extra);
+    c
+}
+
+fn post(dir: &Path, url: &str, seconds: f64, extra: &[&str]) -> Child {
+    pdr(dir)
+        .args([
+            "team", "--broker", url, "--team", "t", "--no-tui", "--record",
+        ])
+        .arg(dir.join("rec"))
+        .args(["--duration", &seconds.to_string()])
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("pdr team")
+}
+
+fn out(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+/// The recorded state messages per walker, in arrival order: (session, seq, kind,
+/// steps).
+fn recorded(dir: &Path) -> BTreeMap<String, Vec<(String, u64, String, u64)>> {
+    let text = std::fs::read_to_string(dir.join("rec/team-t.jsonl")).unwrap_or_default();
+    let mut m: BTreeMap<String, Vec<_>> = BTreeMap::new();
+    for line in text.lines() {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap();
+        if !v["topic"].as_str().unwrap().ends_with("/state") {
+            continue;
+        }
+        let s = &v["message"];
+        m.entry(s["walker"].as_str().unwrap().to_string())
+            .or_default()
+            .push((
+                s["session"].as_str().unwrap().to_string(),
+                s["seq"].as_u64().unwrap(),
+                s["kind"].as_str().unwrap().to_string(),
+                s["steps"].as_u64().unwrap(),
+            ));
+    }
+    m
+}
+
+/// After de-duplication by (session, seq): every seq from 1 to the last, in order,
+/// exactly once, and one footfall message per step. Returns the sessions' lengths.
+fn check_complete(name: &str, msgs: &[(String, u64, String, u64)]) -> Vec<u64> {
+    let mut seen = BTreeSet::new();
+    let mut by_session: BTreeMap<&str, Vec<&(String, u64, String, u64)>> = BTreeMap::new();
+    for m in msgs {
+        if seen.insert((m.0.clone(), m.1)) {
+            by_session.entry(&m.0).or_default().push(m);
+        }
+    }
+    let mut lens = Vec::new();
+    for (s, ms) in by_session {
+        let seqs: Vec<u64> = ms.iter().map(|m| m.1).collect();
+        let want: Vec<u64> = (1..=seqs.len() as u64).collect();
+        assert_eq!(
+            seqs, want,
+            "{name} session {s}: seq out of order or with a gap"
+        );
+        let steps: Vec<u64> = ms
+            .iter()
+            .filter(|m| m.2 == "footfall")
+            .map(|m| m.3)
+            .collect();
+        let want: Vec<u64> = (1..=DEMO_STEPS).collect();
+        assert_eq!(
+            steps, want,
+            "{name} session {s}: a footfall missing or repeated"
+        );
+        lens.push(seqs.len() as u64);
+    }
+    lens
+}
+
+fn wait_out(c: Child) -> String {
+    out(&c.wait_with_output().unwrap())
+}
+
+/// The bar: one state message per footfall to `mosquitto_sub`, with the keys, seq
+/// without a gap; and `pdr team` lists the walker with its step count.
+#[test]
+fn a_replay_publishes_one_state_per_footfall() {
+    let Some(bin) = mosquitto("a_replay_publishes_one_state_per_footfall") else {
+        return;
+    };
+    let d = tmp("plain");
+    let b = Broker::start(bin, &d, "");
+    let sub = Command::new(tool("mosquitto_sub").expect("mosquitto_sub"))
+        .args([
+            "-h",
+            "127.0.0.1",
+            "-p",
+            &b.port.to_string(),
+            "-t",
+            "pdr/#",
+            "-v",
+            "-q",
+            "1",
+        ])
+        .args(["-W", "8"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let p = post(&d, &b.url(false), 6.0, &[]);
+    std::thread::sleep(Duration::from_millis(500));
+    let o = walker(&d, &b.url(false), "w1", "0", &[]).output().unwrap();
+    assert!(o.status.success(), "{}", out(&o));
+    assert!(out(&o).contains("0 left queued"), "{}", out(&o));
+    let team = wait_out(p);
+    let line = team
+        .lines()
+        .rev()
+        .find(|l| l.trim_start().starts_with("w1"))
+        .unwrap_or_else(|| panic!("pdr team did not list w1: {team}"));
+    assert!(line.contains(&format!("steps {DEMO_STEPS:>5}")), "{line}");
+    // mosquitto_sub ends by itself (-W): its output is flushed.
+    let got = out(&sub.wait_with_output().unwrap());
+    let states: Vec<serde_json::Value> = got
+        .lines()
+        .filter_map(|l| l.strip_prefix("pdr/v1/t/w1/state "))
+        .map(|j| serde_json::from_str(j).unwrap())
+        .collect();
+    let keys = [
+        "walker",
+        "team",
+        "seq",
+        "t_utc",
+        "t_s",
+        "steps",
+        "distance_m",
+        "x_m",
+        "y_m",
+        "z_m",
+        "heading_deg",
+        "pos_sigma_m",
+        "drift",
+        "motion",
+        "link",
+    ];
+    for s in &states {
+        for k in keys {
+            assert!(!s[k].is_null(), "{k} missing in {s}");
+        }
+    }
+    let seqs: Vec<u64> = states.iter().map(|s| s["seq"].as_u64().unwrap()).collect();
+    assert_eq!(seqs, (1..=seqs.len() as u64).collect::<Vec<_>>());
+    let falls = states.iter().filter(|s| s["kind"] == "footfall").count() as u64;
+    assert_eq!(falls, DEMO_STEPS);
+    assert!(got.contains("pdr/v1/t/w1/status {") && got.contains("\"online\""));
+    assert!(got.contains("\"signed-off\""), "{got}");
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+/// Navigation is the same with and without the uplink, and without `--publish` pdr
+/// opens no network connection at all (strace lists every socket it makes).
+#[test]
+fn the_uplink_changes_nothing_and_is_off_by_default() {
+    let Some(bin) = mosquitto("the_uplink_changes_nothing_and_is_off_by_default") else {
+        return;
+    };
+    let d = tmp("same");
+    let b = Broker::start(bin, &d, "");
+    let plain = pdr(&d)
+        .args(["replay", DEMO, "--no-tui", "--speed", "0"])
+        .output()
+        .unwrap();
+    let with = walker(&d, &b.url(false), "w1", "0", &[]).output().unwrap();
+    let nav = |o: &Output| -> Vec<String> {
+        String::from_utf8_lossy(&o.stdout)
+            .lines()
+            .filter(|l| !l.contains("UPLINK"))
+            .map(String::from)
+            .collect()
+    };
+    assert_eq!(nav(&plain), nav(&with));
+    match tool("strace") {
+        Some(strace) => {
+            let trace = d.join("trace.txt");
+            let o = Command::new(strace)
+                .args(["-f", "-e", "trace=socket,connect", "-o"])
+                .arg(&trace)
+                .arg(PDR)
+                .args(["replay", DEMO, "--no-tui", "--speed", "0"])
+                .current_dir(repo())
+                .env("XDG_CONFIG_HOME", d.join("config"))
+                .output()
+                .unwrap();
+            assert!(o.status.success(), "{}", out(&o));
+            let t = std::fs::read_to_string(&trace).unwrap();
+            assert!(
+                !t.contains("AF_INET"),
+                "a network socket without --publish:\n{t}"
+            );
+            // And with it, there is one (the check sees sockets at all).
+            let o = Command::new(tool("strace").unwrap())
+                .args(["-f", "-e", "trace=socket,connect", "-o"])
+                .arg(&trace)
+                .arg(PDR)
+                .args(["replay", DEMO, "--no-tui", "--speed", "0", "--publish"])
+                .arg(b.url(false))
+                .args(["--team", "t", "--walker", "w9"])
+                .current_dir(repo())
+                .env("XDG_DATA_HOME", d.join("data"))
+                .env("XDG_CONFIG_HOME", d.join("config"))
+                .output()
+                .unwrap();
+            assert!(o.status.success(), "{}", out(&o));
+            assert!(std::fs::read_to_string(&trace).unwrap().contains("AF_INET"));
+        }
+        None if std::env::var_os("CI").is_some() => {
+            panic!("strace is missing: .ci/run installs it")
+        }
+        None => common::skipped(
+            "the_uplink_changes_nothing_and_is_off_by_default",
+            "strace not installed: the no-connection check did not run",
+        ),
+    }
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+/// 25 walkers at 20x real time into one broker, the post recording: every footfall of
+/// every walker arrives, in order, exactly once after de-duplication by seq.
+#[test]
+fn twenty_five_walkers_at_twenty_times_real_time() {
+    let Some(bin) = mosquitto("twenty_five_walkers_at_twenty_times_real_time") else {
+        return;
+    };
+    let d = tmp("team");
+    let b = Broker::start(bin, &d, "");
+    let p = post(&d, &b.url(false), 40.0, &[]);
+    std::thread::sleep(Duration::from_millis(500));
+    let t = Instant::now();
+    let walkers: Vec<(String, Child)> = (1..=25)
+        .map(|k| {
+            let name = format!("w{k:02}");
+            let c = walker(&d, &b.url(false), &name, "20", &[])
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap();
+            (name, c)
+        })
+        .collect();
+    for (name, c) in walkers {
+        let o = c.wait_with_output().unwrap();
+        assert!(o.status.success(), "{name}: {}", out(&o));
+    }
+    let took = t.elapsed().as_secs_f64();
+    // The post has had every message once the walkers have had every ack.
+    std::thread::sleep(Duration::from_secs(1));
+    let _ = Command::new("kill").arg(p.id().to_string()).status();
+    let _ = wait_out(p);
+    let rec = recorded(&d);
+    assert_eq!(rec.len(), 25, "walkers heard: {:?}", rec.keys());
+    let mut total = 0;
+    for (name, msgs) in &rec {
+        let lens = check_complete(name, msgs);
+        assert_eq!(lens.len(), 1, "{name}: one session");
+        total += lens[0];
+    }
+    eprintln!("25 walkers, {total} messages, all delivered in {took:.1} s");
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+/// The broker stopped for 10 s mid-walk and started again: every message arrives,
+/// the queue drains.
+#[test]
+fn a_broker_outage_loses_nothing() {
+    let Some(bin) = mosquitto("a_broker_outage_loses_nothing") else {
+        return;
+    };
+    let d = tmp("outage");
+    let mut b = Broker::start(bin, &d, "");
+    let url = b.url(false);
+    let p = post(&d, &url, 60.0, &[]);
+    std::thread::sleep(Duration::from_millis(500));
+    // 124 s of walk at 8x: about 15 s; the broker is away from 2 s to 12 s.
+    let w = walker(&d, &url, "w1", "8", &[])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_secs(2));
+    b.stop();
+    std::thread::sleep(Duration::from_secs(10));
+    b.run();
+    let o = w.wait_with_output().unwrap();
+    let text = out(&o);
+    assert!(o.status.success(), "{text}");
+    assert!(
+        text.contains("UPLINK queued"),
+        "the outage was not shown: {text}"
+    );
+    assert!(text.contains("0 left queued"), "{text}");
+    std::thread::sleep(Duration::from_secs(1));
+    let _ = Command::new("kill").arg(p.id().to_string()).status();
+    let _ = wait_out(p);
+    let rec = recorded(&d);
+    let lens = check_complete("w1", &rec["w1"]);
+    assert_eq!(lens.len(), 1);
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+/// pdr restarted while the broker cannot be reached: the first session's messages
+/// wait on disk, and the next session delivers them, in order, before its own.
+#[test]
+fn a_restart_of_pdr_loses_nothing() {
+    let Some(bin) = mosquitto("a_restart_of_pdr_loses_nothing") else {
+        return;
+    };
+    let d = tmp("restart");
+    let port = free_port();
+    let url = format!("mqtt://127.0.0.1:{port}");
+    std::fs::create_dir_all(d.join("config/pdr")).unwrap();
+    std::fs::write(d.join("config/pdr/pdr.toml"), "[uplink]\ndrain_s = 1\n").unwrap();
+    // No broker yet: the whole walk is queued, and the session ends with it queued.
+    let o = walker(&d, &url, "w1", "0", &[]).output().unwrap();
+    let text = out(&o);
+    assert!(o.status.success(), "{text}");
+    assert!(
+        text.contains("left queued") && !text.contains(" 0 left queued"),
+        "{text}"
+    );
+    // The broker comes; the walker's next session sends the old one first.
+    let _b = Broker::start_on(bin, &d, "", port);
+    let p = post(&d, &url, 30.0, &[]);
+    std::thread::sleep(Duration::from_millis(500));
+    let o = walker(&d, &url, "w1", "0", &[]).output().unwrap();
+    assert!(o.status.success(), "{}", out(&o));
+    assert!(out(&o).contains("0 left queued"), "{}", out(&o));
+    std::thread::sleep(Duration::from_secs(1));
+    let _ = Command::new("kill").arg(p.id().to_string()).status();
+    let _ = wait_out(p);
+    let rec = recorded(&d);
+    let msgs = &rec["w1"];
+    let lens = check_complete("w1", msgs);
+    assert_eq!(lens.len(), 2, "two sessions");
+    // The first session's messages came before the second's.
+    let first = &msgs[0].0;
+    let last_of_first = msgs.iter().rposition(|m| &m.0 == first).unwrap();
+    let first_of_second = msgs.iter().position(|m| &m.0 != first).unwrap();
+    assert!(last_of_first < first_of_second);
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+/// TLS with a certificate made here, passwords and an ACL: the right login delivers
+/// over TLS; a wrong password and an untrusted certificate are refused with a clear
+/// message (no retrying); a walker may not publish under another's topic.
+#[test]
+fn tls_passwords_and_the_acl() {
+    let Some(bin) = mosquitto("tls_passwords_and_the_acl") else {
+        return;
+    };
+    let d = tmp("tls");
+    // A CA and the broker's certificate for 127.0.0.1.
+    let mut ca_params = rcgen::CertificateParams::new(Vec::<String>::new()).unwrap();
+    ca_params.is_ca = rcgen::IsCa::Ca(rcgen::BasicConstraints::Unconstrained);
+    ca_params
+        .distinguished_name
+        .push(rcgen::DnType::CommonName, "pdr test CA");
+    ca_params.key_usages = vec![
+        rcgen::KeyUsagePurpose::KeyCertSign,
+        rcgen::KeyUsagePurpose::DigitalSignature,
+    ];
+    let ca_key = rcgen::KeyPair::generate().unwrap();
+    let ca = ca_params.self_signed(&ca_key).unwrap();
+    let issuer = rcgen::Issuer::new(ca_params, ca_key);
+    let mut srv = rcgen::CertificateParams::new(vec!["127.0.0.1".to_string()]).unwrap();
+    srv.distinguished_name
+        .push(rcgen::DnType::CommonName, "127.0.0.1");
+    let srv_key = rcgen::KeyPair::generate().unwrap();
+    let srv_cert = srv.signed_by(&srv_key, &issuer).unwrap();
+    std::fs::write(d.join("ca.pem"), ca.pem()).unwrap();
+    std::fs::write(d.join("server.pem"), srv_cert.pem()).unwrap();
+    std::fs::write(d.join("server.key"), srv_key.serialize_pem()).unwrap();
+    // Logins and the ACL of docs/mosquitto/acl.
+    let pw = d.join("passwd");
+    let passwd = tool("mosquitto_passwd").expect("mosquitto_passwd");
+    for (i, (u, p)) in [("w1", "pw1"), ("w2", "pw2"), ("post", "pwpost")]
+        .iter()
+        .enumerate()
+    {
+        let mut c = Command::new(&passwd);
+        if i == 0 {
+            c.arg("-c");
+        }
+        let s = c.arg("-b").arg(&pw).args([u, p]).status().unwrap();
+        assert!(s.success());
+    }
+    std::fs::copy(repo().join("docs/mosquitto/acl"), d.join("acl")).unwrap();
+    let extra = format!(
+        "allow_anonymous false\npassword_file {pw}\nacl_file {acl}\ncafile {ca}\ncertfile {cert}\nkeyfile {key}\n",
+        pw = pw.display(),
+        acl = d.join("acl").display(),
+        ca = d.join("ca.pem").display(),
+        cert = d.join("server.pem").display(),
+        key = d.join("server.key").display()
+    );
+    let b = Broker::start(bin, &d, &extra);
+    let url = b.url(true);
+    let cfg = |user: &str, pass: &str, ca: bool| {
+        let p = d.join(format!("{user}-{pass}-{ca}.toml"));
+        let mut t =
+            format!("[uplink]\nusername = \"{user}\"\npassword = \"{pass}\"\ndrain_s = 5\n");
+        if ca {
+            t.push_str(&format!("ca_file = \"{}\"\n", d.join("ca.pem").display()));
+        }
+        std::fs::write(&p, t).unwrap();
+        p.to_string_lossy().into_owned()
+    };
+    let post_cfg = cfg("post", "pwpost", true);
+    let p = post(&d, &url, 40.0, &["--config", &post_cfg]);
+    std::thread::sleep(Duration::from_millis(800));
+    // The right login, over TLS.
+    let c1 = cfg("w1", "pw1", true);
+    let o = walker(&d, &url, "w1", "0", &["--config", &c1])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", out(&o));
+    assert!(out(&o).contains("0 left queued"), "{}", out(&o));
+    // A wrong password: refused, said, no retrying (it returns at once).
+    let bad = cfg("w1", "nope", true);
+    let t = Instant::now();
+    let o = walker(&d, &url, "w1", "0", &["--config", &bad])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(
+        out(&o).contains("refused the login: a wrong username or password"),
+        "{}",
+        out(&o)
+    );
+    assert!(t.elapsed() < Duration::from_secs(20));
+    // The broker's certificate not trusted (the system's roots do not know the CA).
+    let untrusted = cfg("w1", "pw1", false);
+    let o = walker(&d, &url, "w1", "0", &["--config", &untrusted])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(
+        out(&o).contains("not trusted") || out(&o).contains("no system CA certificates"),
+        "{}",
+        out(&o)
+    );
+    // w2's login publishing as w1: the ACL keeps it off w1's topic.
+    let c2 = cfg("w2", "pw2", true);
+    let o = walker(&d, &url, "w1", "0", &["--config", &c2])
+        .output()
+        .unwrap();
+    let _ = o;
+    std::thread::sleep(Duration::from_secs(1));
+    let _ = Command::new("kill").arg(p.id().to_string()).status();
+    let _ = wait_out(p);
+    let rec = recorded(&d);
+    let lens = check_complete("w1", &rec["w1"]);
+    assert_eq!(
+        lens.len(),
+        1,
+        "only w1's own session reached the post: {lens:?}"
+    );
+    std::fs::remove_dir_all(&d).unwrap();
+}
