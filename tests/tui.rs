@@ -448,3 +448,70 @@ fn marking_a_loop_and_exporting_from_the_screen() {
     assert_eq!(marks.len(), 3, "the third mark is on disk");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A transmitting tablet says so: the uplink's state on the panel, a refusal and a
+/// full queue in red, a backlog in amber.
+#[test]
+fn the_uplink_is_shown_when_the_tablet_transmits() {
+    use pdr::uplink::{UplinkState, UplinkView};
+    let with = |state: UplinkState, queued: u64, dropped: u64| {
+        let mut st = walked(60.0);
+        st.link.uplink = Some(UplinkView {
+            broker: "10.0.0.1:8883".into(),
+            topic: "pdr/v1/t/w1/state".into(),
+            state,
+            queued,
+            delivered: 40,
+            dropped,
+        });
+        st
+    };
+    let s = text(&render(&walked(60.0), 120, 40, true));
+    assert!(!s.contains("UPLINK"), "no uplink, nothing said: {s}");
+    let t = render(&with(UplinkState::Connected, 0, 0), 120, 40, true);
+    // Wrapped between words on the panel, never cut.
+    let s = text(&t);
+    assert!(
+        s.contains("UPLINK ok: transmitting") && s.contains("10.0.0.1:8883"),
+        "{s}"
+    );
+    assert!(
+        cell_colors(&t, "UPLINK ok")
+            .iter()
+            .all(|c| *c == Color::Green)
+    );
+    let t = render(
+        &with(
+            UplinkState::Down("broker unreachable: refused".into()),
+            42,
+            0,
+        ),
+        120,
+        40,
+        true,
+    );
+    assert!(text(&t).contains("UPLINK queued 42"), "{}", text(&t));
+    assert!(
+        cell_colors(&t, "UPLINK queued")
+            .iter()
+            .all(|c| *c == Color::Yellow)
+    );
+    let t = render(
+        &with(
+            UplinkState::Refused("the broker refused the login".into()),
+            3,
+            0,
+        ),
+        80,
+        24,
+        true,
+    );
+    assert!(text(&t).contains("UPLINK REFUSED"), "{}", text(&t));
+    assert!(
+        cell_colors(&t, "UPLINK REFUSED")
+            .iter()
+            .all(|c| *c == Color::Red)
+    );
+    let t = render(&with(UplinkState::Connected, 100, 7), 120, 40, true);
+    assert!(text(&t).contains("queue full: 7 oldest"), "{}", text(&t));
+}

@@ -276,6 +276,32 @@ fn check_complete(name: &str, msgs: &[(String, u64, String, u64)]) -> Vec<u64> {
     lens
 }
 
+/// Waits (up to 20 s) until the post's record holds every footfall of `sessions`
+/// sessions of each of `walkers` walkers, then stops the post.
+fn stop_post_when_complete(dir: &Path, post: Child, walkers: usize, sessions: usize) {
+    let t = Instant::now();
+    while t.elapsed() < Duration::from_secs(20) {
+        let rec = recorded(dir);
+        let complete = rec.len() >= walkers
+            && rec.values().all(|msgs| {
+                let falls: BTreeSet<(&str, u64)> = msgs
+                    .iter()
+                    .filter(|m| m.2 == "footfall")
+                    .map(|m| (m.0.as_str(), m.3))
+                    .collect();
+                falls.len() as u64 >= sessions as u64 * DEMO_STEPS
+            });
+        if complete {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    // A little longer for the heartbeats that follow the last footfall.
+    std::thread::sleep(Duration::from_millis(500));
+    let _ = Command::new("kill").arg(post.id().to_string()).status();
+    let _ = wait_out(post);
+}
+
 fn wait_out(c: Child) -> String {
     out(&c.wait_with_output().unwrap())
 }
@@ -451,10 +477,7 @@ fn twenty_five_walkers_at_twenty_times_real_time() {
         assert!(o.status.success(), "{name}: {}", out(&o));
     }
     let took = t.elapsed().as_secs_f64();
-    // The post has had every message once the walkers have had every ack.
-    std::thread::sleep(Duration::from_secs(1));
-    let _ = Command::new("kill").arg(p.id().to_string()).status();
-    let _ = wait_out(p);
+    stop_post_when_complete(&d, p, 25, 1);
     let rec = recorded(&d);
     assert_eq!(rec.len(), 25, "walkers heard: {:?}", rec.keys());
     let mut total = 0;
@@ -497,9 +520,7 @@ fn a_broker_outage_loses_nothing() {
         "the outage was not shown: {text}"
     );
     assert!(text.contains("0 left queued"), "{text}");
-    std::thread::sleep(Duration::from_secs(1));
-    let _ = Command::new("kill").arg(p.id().to_string()).status();
-    let _ = wait_out(p);
+    stop_post_when_complete(&d, p, 1, 1);
     let rec = recorded(&d);
     let lens = check_complete("w1", &rec["w1"]);
     assert_eq!(lens.len(), 1);
@@ -533,9 +554,7 @@ fn a_restart_of_pdr_loses_nothing() {
     let o = walker(&d, &url, "w1", "0", &[]).output().unwrap();
     assert!(o.status.success(), "{}", out(&o));
     assert!(out(&o).contains("0 left queued"), "{}", out(&o));
-    std::thread::sleep(Duration::from_secs(1));
-    let _ = Command::new("kill").arg(p.id().to_string()).status();
-    let _ = wait_out(p);
+    stop_post_when_complete(&d, p, 1, 2);
     let rec = recorded(&d);
     let msgs = &rec["w1"];
     let lens = check_complete("w1", msgs);
@@ -653,9 +672,10 @@ fn tls_passwords_and_the_acl() {
         .output()
         .unwrap();
     let _ = o;
-    std::thread::sleep(Duration::from_secs(1));
-    let _ = Command::new("kill").arg(p.id().to_string()).status();
-    let _ = wait_out(p);
+    // The foreign walker's messages, had the ACL let them through, would have been
+    // forwarded when the broker acknowledged them, before it ended.
+    std::thread::sleep(Duration::from_millis(1500));
+    stop_post_when_complete(&d, p, 1, 1);
     let rec = recorded(&d);
     let lens = check_complete("w1", &rec["w1"]);
     assert_eq!(
