@@ -90,9 +90,11 @@ impl Broker {
 
     fn start_on(bin: PathBuf, dir: &Path, extra: &str, port: u16) -> Broker {
         let conf = dir.join("mosquitto.conf");
+        // As docs/mosquitto/mosquitto.conf: the post's backlog may be long (the
+        // default of 1000 queued messages per client drops the rest).
         let mut text = format!(
-            "listener {port} 127.0.0.1\npersistence true\npersistence_location {}/\nautosave_interval 1\n",
-            dir.display()
+            "listener {port} 127.0.0.1\npersistence true\npersistence_location {d}/\nautosave_interval 1\nmax_queued_messages 100000\nlog_dest file {d}/mosquitto.log\n",
+            d = dir.display()
         );
         if running_as_root() {
             // Mosquitto started as root drops to user "mosquitto", who cannot read

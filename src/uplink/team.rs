@@ -70,7 +70,11 @@ pub struct WalkerBoard {
     pub origin: Option<String>,
     /// Unique messages.
     pub messages: u64,
+    /// Messages of the current session skipped in `seq` (lost on the way, or still
+    /// to come out of order).
+    pub missing: u64,
     seen: HashSet<(String, u64)>,
+    last_seq: std::collections::HashMap<String, u64>,
 }
 
 /// Why a walker needs attention.
@@ -185,8 +189,17 @@ impl TeamBoard {
                         signed_off: false,
                         origin: None,
                         messages: 0,
+                        missing: 0,
                         seen: HashSet::new(),
+                        last_seq: std::collections::HashMap::new(),
                     });
+                let last = w.last_seq.entry(m.session.clone()).or_insert(0);
+                if m.seq > *last + 1 {
+                    w.missing += m.seq - *last - 1;
+                } else if m.seq < *last {
+                    w.missing = w.missing.saturating_sub(1);
+                }
+                *last = (*last).max(m.seq);
                 w.seen.insert(key);
                 w.track.push(pos);
                 w.last = m;
@@ -251,7 +264,11 @@ impl TeamBoard {
                     },
                     m.motion.clone(),
                     format!("{:.1}", (now_s - w.last_rx_s).max(0.0)),
-                    m.queued.to_string(),
+                    if w.missing > 0 {
+                        format!("{} ({} missing)", m.queued, w.missing)
+                    } else {
+                        m.queued.to_string()
+                    },
                     self.alarm(w, now_s, cfg)
                         .map_or(String::new(), |a| format!("ALARM {a}")),
                 ]
@@ -684,9 +701,16 @@ mod tests {
         ));
         let w = &b.walkers["w1"];
         assert_eq!((w.messages, w.last.steps, w.track.len()), (2, 2, 2));
+        assert_eq!(w.missing, 0);
+        // A gap is counted, and filled when the message comes late.
+        b.on_message(topic, &j(&msg("w1", 5, 5)), 0.4);
+        assert_eq!(b.walkers["w1"].missing, 2);
+        b.on_message(topic, &j(&msg("w1", 4, 4)), 0.5);
+        assert_eq!(b.walkers["w1"].missing, 1);
+        let w = &b.walkers["w1"];
         assert_eq!(b.duplicates, 1);
         let cfg = TeamConfig::default();
         assert_eq!(b.alarm(w, 1.0, &cfg), None);
-        assert_eq!(b.alarm(w, 10.0, &cfg), Some(Alarm::Silent(9.8)));
+        assert_eq!(b.alarm(w, 10.0, &cfg), Some(Alarm::Silent(9.5)));
     }
 }
