@@ -687,3 +687,113 @@ fn tls_passwords_and_the_acl() {
     );
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+/// A tmux server of the test's own, or None (SKIPPED; CI has tmux).
+struct Tmux(String);
+
+impl Tmux {
+    fn start(test: &str) -> Option<Tmux> {
+        let ok = Command::new("tmux")
+            .arg("-V")
+            .output()
+            .is_ok_and(|o| o.status.success());
+        if !ok {
+            assert!(std::env::var_os("CI").is_none(), "CI needs tmux");
+            common::skipped(test, "tmux not installed");
+            return None;
+        }
+        Some(Tmux(format!("pdr-uplink-{}", std::process::id())))
+    }
+
+    fn cmd(&self, args: &[&str]) -> String {
+        let o = Command::new("tmux")
+            .args(["-L", &self.0])
+            .args(args)
+            .output()
+            .unwrap();
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    }
+
+    /// Runs `line` in a new 120x36 session `name`.
+    fn run(&self, name: &str, line: &str) {
+        self.cmd(&[
+            "new-session",
+            "-d",
+            "-s",
+            name,
+            "-x",
+            "120",
+            "-y",
+            "36",
+            "bash",
+            "--norc",
+            "--noprofile",
+        ]);
+        self.cmd(&["send-keys", "-t", name, line, "Enter"]);
+    }
+
+    fn wait_for(&self, name: &str, what: &[&str], secs: f64) -> String {
+        let until = Instant::now() + Duration::from_secs_f64(secs);
+        loop {
+            let p = self.cmd(&["capture-pane", "-p", "-t", name]);
+            if what.iter().all(|w| p.contains(w)) || Instant::now() > until {
+                return p;
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+}
+
+impl Drop for Tmux {
+    fn drop(&mut self) {
+        let _ = Command::new("tmux")
+            .args(["-L", &self.0, "kill-server"])
+            .output();
+    }
+}
+
+/// On real terminals: the walker's screen says it transmits, and the command post's
+/// screen shows the walker with its steps; q leaves it.
+#[test]
+fn the_screens_of_a_transmitting_walker_and_of_the_post() {
+    let test = "the_screens_of_a_transmitting_walker_and_of_the_post";
+    let Some(bin) = mosquitto(test) else {
+        return;
+    };
+    let Some(t) = Tmux::start(test) else {
+        return;
+    };
+    let d = tmp("screens");
+    let b = Broker::start(bin, &d, "");
+    let env = format!(
+        "cd {} && XDG_DATA_HOME={} XDG_CONFIG_HOME={}",
+        repo().display(),
+        d.join("data").display(),
+        d.join("config").display()
+    );
+    t.run(
+        "post",
+        &format!(
+            "{env} {PDR} team --broker {} --team t; echo POST-EXITED",
+            b.url(false)
+        ),
+    );
+    t.run(
+        "walk",
+        &format!(
+            "{env} {PDR} replay {DEMO} --speed 20 --publish {} --team t --walker w1",
+            b.url(false)
+        ),
+    );
+    let walk = t.wait_for("walk", &["UPLINK ok"], 15.0);
+    assert!(walk.contains("UPLINK ok: transmitting"), "{walk}");
+    let post = t.wait_for("post", &["w1", &DEMO_STEPS.to_string()], 20.0);
+    assert!(post.contains("pdr team t") && post.contains("w1"), "{post}");
+    assert!(post.contains(&format!(" {DEMO_STEPS} ")), "{post}");
+    t.cmd(&["send-keys", "-t", "post", "q"]);
+    let after = t.wait_for("post", &["POST-EXITED"], 5.0);
+    assert!(after.contains("POST-EXITED"), "{after}");
+    t.cmd(&["send-keys", "-t", "walk", "q"]);
+    std::thread::sleep(Duration::from_millis(500));
+    std::fs::remove_dir_all(&d).unwrap();
+}
