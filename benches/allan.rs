@@ -3,6 +3,9 @@
 
 use std::time::Instant;
 
+#[path = "../tests/common/peak.rs"]
+mod peak;
+
 use nalgebra::{UnitQuaternion, Vector3};
 use pdr::nav::STANDARD_GRAVITY;
 use pdr::sim::walk::TruthState;
@@ -56,14 +59,13 @@ fn main() {
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_pdr"))
         .arg("allan")
         .arg(&f)
-        .env("PDR_PEAK_MEMORY", "1")
+        .env(peak::PEAK_ENV, "1")
         .output()
         .expect("pdr allan");
     let err = String::from_utf8_lossy(&o.stderr);
-    let peak = err
-        .lines()
-        .find_map(|l| l.strip_prefix("pdr: peak resident memory "))
-        .unwrap_or("unknown");
-    println!("pdr allan on it: peak resident memory {peak}");
+    match peak::peak_kb(&err) {
+        Some(kb) => println!("pdr allan on it: peak resident memory {kb:.0} kB"),
+        None => println!("pdr allan on it: peak resident memory unknown"),
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

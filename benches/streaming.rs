@@ -14,6 +14,9 @@ use std::time::Instant;
 use pdr::imu::{Prefetch, open_pdr_recording};
 use pdr::nav::{NavConfig, Pipeline};
 
+#[path = "../tests/common/peak.rs"]
+mod peak;
+
 const PDR: &str = env!("CARGO_BIN_EXE_pdr");
 
 fn data_dir() -> PathBuf {
@@ -56,17 +59,13 @@ fn run(args: &[&str]) -> (f64, f64) {
     let t = Instant::now();
     let o = Command::new(PDR)
         .args(args)
-        .env("PDR_PEAK_MEMORY", "1")
+        .env(peak::PEAK_ENV, "1")
         .output()
         .expect("run pdr");
     let wall = t.elapsed().as_secs_f64();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{args:?}: {err}");
-    let kb: f64 = err
-        .lines()
-        .find_map(|l| l.strip_prefix("pdr: peak resident memory "))
-        .and_then(|v| v.trim_end_matches(" kB").trim().parse().ok())
-        .unwrap_or(f64::NAN);
+    let kb = peak::peak_kb(&err).unwrap_or(f64::NAN);
     (wall, kb / 1024.0)
 }
 

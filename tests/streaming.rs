@@ -138,16 +138,12 @@ fn peak_kb(dir: &Path, args: &[&str]) -> f64 {
     let o = Command::new(env!("CARGO_BIN_EXE_pdr"))
         .current_dir(dir)
         .args(args)
-        .env("PDR_PEAK_MEMORY", "1")
+        .env(common::peak::PEAK_ENV, "1")
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{args:?}: {err}");
-    let line = err
-        .lines()
-        .find_map(|l| l.strip_prefix("pdr: peak resident memory "))
-        .unwrap_or_else(|| panic!("no peak memory line: {err}"));
-    line.trim_end_matches(" kB").trim().parse().unwrap()
+    common::peak::peak_kb(&err).unwrap_or_else(|| panic!("no peak memory line: {err}"))
 }
 
 fn scenario(loops: u32) -> String {

@@ -150,11 +150,6 @@ impl AllanAccumulator {
         self.push_theta();
     }
 
-    /// Samples added.
-    pub fn samples(&self) -> usize {
-        self.n
-    }
-
     /// The curve: octave-spaced cluster times up to a quarter of the record.
     pub fn curve(&self) -> Vec<AllanPoint> {
         let n = self.n;

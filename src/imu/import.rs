@@ -207,14 +207,7 @@ impl Recording {
 /// Reads the recording of `spec`, its `file` resolved against `base_dir` (all of it,
 /// into memory: [`super::stream::open_recording`] streams it instead).
 pub fn load_recording(spec: &RecordingSpec, base_dir: &Path) -> Result<Recording, ImportError> {
-    let reader = super::stream::open_recording(spec, base_dir)?;
-    let path = reader.path().to_path_buf();
-    let (samples, stats) = super::stream::collect(reader)?;
-    Ok(Recording {
-        path,
-        samples,
-        stats,
-    })
+    super::stream::collect(super::stream::open_recording(spec, base_dir)?)
 }
 
 /// Parses recording text (exposed for tests and in-memory sources).
@@ -223,13 +216,11 @@ pub fn parse_recording(
     text: &str,
     path: &Path,
 ) -> Result<Recording, ImportError> {
-    let reader = super::stream::SampleReader::new(spec, text.as_bytes(), path)?;
-    let (samples, stats) = super::stream::collect(reader)?;
-    Ok(Recording {
-        path: path.to_path_buf(),
-        samples,
-        stats,
-    })
+    super::stream::collect(super::stream::SampleReader::new(
+        spec,
+        text.as_bytes(),
+        path,
+    )?)
 }
 
 #[cfg(test)]

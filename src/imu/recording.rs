@@ -283,15 +283,7 @@ pub const MAX_RECORDING_BYTES: u64 = 16 << 30;
 /// [`open_pdr_recording`] streams them instead).
 pub fn read_recording(path: &Path) -> Result<(RecordingHeader, Recording), ImportError> {
     let (header, reader) = open_pdr_recording(path)?;
-    let (samples, stats) = super::stream::collect(reader)?;
-    Ok((
-        header,
-        Recording {
-            path: path.to_path_buf(),
-            samples,
-            stats,
-        },
-    ))
+    Ok((header, super::stream::collect(reader)?))
 }
 
 /// A file reader of a `pdr` recording: its header, read, and its samples, to stream.
@@ -309,15 +301,7 @@ pub fn parse_pdr_recording(
     path: &Path,
 ) -> Result<(RecordingHeader, Recording), ImportError> {
     let (header, reader) = pdr_reader(text.as_bytes(), path)?;
-    let (samples, stats) = super::stream::collect(reader)?;
-    Ok((
-        header,
-        Recording {
-            path: path.to_path_buf(),
-            samples,
-            stats,
-        },
-    ))
+    Ok((header, super::stream::collect(reader)?))
 }
 
 /// Reads the header of a `pdr` recording from `input`; the reader of its rows follows.

@@ -17,7 +17,7 @@ use std::sync::mpsc;
 
 use nalgebra::Vector3;
 
-use super::import::{ImportError, ImportStats, Timeline};
+use super::import::{ImportError, ImportStats, Recording, Timeline};
 use super::manifest::{AccelUnit, Delimiter, GyroUnit, MagUnit, RecordingSpec};
 use crate::files::MAX_LINE;
 use crate::nav::{ImuSample, STANDARD_GRAVITY};
@@ -325,11 +325,6 @@ impl<R: BufRead> SampleReader<R> {
         }
     }
 
-    /// The counts so far.
-    pub fn stats(&self) -> &ImportStats {
-        &self.stats
-    }
-
     pub fn path(&self) -> &Path {
         self.lines.path()
     }
@@ -566,7 +561,8 @@ const BLOCKS_AHEAD: usize = 3;
 pub struct Prefetch {
     rx: Option<mpsc::Receiver<Vec<ImuSample>>>,
     block: std::vec::IntoIter<ImuSample>,
-    thread: Option<std::thread::JoinHandle<Result<ImportStats, ImportError>>>,
+    /// The reading thread, or why there is none.
+    thread: Result<std::thread::JoinHandle<Result<ImportStats, ImportError>>, std::io::Error>,
     path: PathBuf,
 }
 
@@ -574,7 +570,7 @@ impl Prefetch {
     pub fn start<R: BufRead + Send + 'static>(mut reader: SampleReader<R>) -> Self {
         let path = reader.path().to_path_buf();
         let (tx, rx) = mpsc::sync_channel::<Vec<ImuSample>>(BLOCKS_AHEAD);
-        let spawned = std::thread::Builder::new()
+        let thread = std::thread::Builder::new()
             .name("pdr-read".into())
             .spawn(move || {
                 loop {
@@ -589,35 +585,27 @@ impl Prefetch {
                 }
                 reader.finish()
             });
-        match spawned {
-            Ok(t) => Self {
-                rx: Some(rx),
-                block: Vec::new().into_iter(),
-                thread: Some(t),
-                path,
-            },
-            // No thread to be had: the stream ends with the error from finish.
-            Err(e) => Self {
-                rx: None,
-                block: Vec::new().into_iter(),
-                thread: None,
-                path: path.join(format!("(cannot start a reading thread: {e})")),
-            },
+        // Without a thread the stream is empty, and `finish` says why.
+        Self {
+            rx: thread.is_ok().then_some(rx),
+            block: Vec::new().into_iter(),
+            thread,
+            path,
         }
     }
 
     pub fn finish(mut self) -> Result<ImportStats, ImportError> {
         self.rx = None;
-        match self.thread.take() {
-            Some(t) => t.join().unwrap_or_else(|_| {
+        match self.thread {
+            Ok(t) => t.join().unwrap_or_else(|_| {
                 Err(ImportError::File {
                     path: self.path.clone(),
                     message: "the reading thread failed".into(),
                 })
             }),
-            None => Err(ImportError::File {
-                path: self.path.clone(),
-                message: "not read".into(),
+            Err(source) => Err(ImportError::Io {
+                path: self.path,
+                source,
             }),
         }
     }
@@ -651,13 +639,17 @@ pub fn open_recording(
     SampleReader::new(spec, input, &path)
 }
 
-/// Reads everything from a reader into a sample vector (tests, small inputs).
-pub fn collect<R: BufRead>(
-    mut reader: SampleReader<R>,
-) -> Result<(Vec<ImuSample>, ImportStats), ImportError> {
+/// Reads everything from a reader into memory (tests, small inputs, the calibration
+/// fits).
+pub fn collect<R: BufRead>(mut reader: SampleReader<R>) -> Result<Recording, ImportError> {
+    let path = reader.path().to_path_buf();
     let samples: Vec<ImuSample> = reader.by_ref().collect();
     let stats = reader.finish()?;
-    Ok((samples, stats))
+    Ok(Recording {
+        path,
+        samples,
+        stats,
+    })
 }
 
 #[cfg(test)]

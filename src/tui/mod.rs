@@ -90,6 +90,28 @@ pub enum Level {
     Alarm,
 }
 
+/// How bad the heading sigma, the position sigma and the age of the last bias update
+/// are, by the config's thresholds.
+pub fn drift_levels(sn: &crate::nav::NavSnapshot, c: &TuiConfig) -> [Level; 3] {
+    [
+        level(
+            sn.drift.heading_sigma_rad.to_degrees(),
+            c.heading_sigma_warn_deg,
+            c.heading_sigma_alarm_deg,
+        ),
+        level(
+            sn.drift.position_sigma_m,
+            c.position_sigma_warn_m,
+            c.position_sigma_alarm_m,
+        ),
+        level(
+            sn.drift.since_bias_update_s,
+            c.bias_age_warn_s,
+            c.bias_age_alarm_s,
+        ),
+    ]
+}
+
 /// The screen's drift word for a state ("DRIFT OK", "TRACK UNRELIABLE: ...",
 /// "STALE: ..."), and how bad it is. The team uplink sends the same word.
 pub fn drift_word(
@@ -98,12 +120,7 @@ pub fn drift_word(
     c: &TuiConfig,
 ) -> (String, Level) {
     use crate::live::LinkState;
-    let h_sig = sn.drift.heading_sigma_rad.to_degrees();
-    let p_sig = sn.drift.position_sigma_m;
-    let age = sn.drift.since_bias_update_s;
-    let lh = level(h_sig, c.heading_sigma_warn_deg, c.heading_sigma_alarm_deg);
-    let lp = level(p_sig, c.position_sigma_warn_m, c.position_sigma_alarm_m);
-    let la = level(age, c.bias_age_warn_s, c.bias_age_alarm_s);
+    let [lh, lp, la] = drift_levels(sn, c);
     let unreliable = sn.drift.unreliable.filter(|_| sn.aligned);
     let serial = l.source == "serial";
     // The link decides first: nothing heard yet is not aligning, and a link that went

@@ -33,15 +33,7 @@ fn letter(i: usize) -> char {
 
 /// Draws the post's state.
 pub fn draw(f: &mut Frame, st: &PostState, now_s: f64, cfg: &TeamConfig) {
-    let area = f.area();
-    let rows = Layout::default()
-        .direction(Direction::Vertical)
-        .constraints([
-            Constraint::Length(1),
-            Constraint::Min(5),
-            Constraint::Length(1),
-        ])
-        .split(area);
+    let rows = super::render::title_body_footer(f.area());
     let b = &st.board;
     let table = b.table(now_s, cfg);
     let alarms: Vec<String> = table
@@ -249,6 +241,15 @@ mod tests {
     use ratatui::Terminal;
     use ratatui::backend::TestBackend;
 
+    fn screen(term: &Terminal<TestBackend>) -> String {
+        term.backend()
+            .buffer()
+            .content()
+            .iter()
+            .map(|c| c.symbol())
+            .collect()
+    }
+
     #[test]
     fn the_post_shows_every_walker_and_the_alarms() {
         let mut st = PostState::default();
@@ -273,25 +274,13 @@ mod tests {
         let mut term = Terminal::new(TestBackend::new(120, 30)).unwrap();
         term.draw(|f| draw(f, &st, 1.0, &TeamConfig::default()))
             .unwrap();
-        let text: String = term
-            .backend()
-            .buffer()
-            .content()
-            .iter()
-            .map(|c| c.symbol())
-            .collect();
+        let text = screen(&term);
         assert!(text.contains("w1") && text.contains("w2"), "{text}");
         assert!(text.contains("ALARM: w2 TRACK UNRELIABLE"), "{text}");
         // Silent: no message for longer than silent_after_s.
         term.draw(|f| draw(f, &st, 60.0, &TeamConfig::default()))
             .unwrap();
-        let text: String = term
-            .backend()
-            .buffer()
-            .content()
-            .iter()
-            .map(|c| c.symbol())
-            .collect();
+        let text = screen(&term);
         assert!(text.contains("w1 SILENT 60 s"), "{text}");
     }
 }

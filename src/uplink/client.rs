@@ -320,11 +320,6 @@ impl Uplink {
         lock(&self.view).clone()
     }
 
-    /// A shared handle on the view (for a session's status).
-    pub fn view_handle(&self) -> Arc<Mutex<UplinkView>> {
-        Arc::clone(&self.view)
-    }
-
     /// Ends the uplink: what is queued is sent for up to `drain_s` (while the broker
     /// takes it), then "offline" is said; what is left stays on disk for the next
     /// session. `keep_going` is asked meanwhile (false: stop waiting).
@@ -348,6 +343,24 @@ impl Uplink {
 impl Drop for Uplink {
     fn drop(&mut self) {
         let _ = self.tx.try_send(Cmd::Stop);
+    }
+}
+
+/// What the session handed over: a message onto the queue (a failed write is counted
+/// as dropped), or the end (a closed channel is one too).
+fn take(
+    cmd: Option<Cmd>,
+    queue: &mut DiskQueue,
+    view: &Mutex<UplinkView>,
+    stopping: &mut Option<tokio::time::Instant>,
+) {
+    match cmd {
+        Some(Cmd::Msg(m)) => {
+            if queue.push(&m).is_err() {
+                lock(view).dropped += 1;
+            }
+        }
+        Some(Cmd::Stop) | None => *stopping = Some(tokio::time::Instant::now()),
     }
 }
 
@@ -394,14 +407,9 @@ impl Link {
             }
             if refused {
                 // Not retried: keep queueing what comes until asked to stop.
-                match rx.recv().await {
-                    Some(Cmd::Msg(m)) => {
-                        let _ = queue.push(&m);
-                        let _ = queue.save();
-                        set(&queue, delivered, None);
-                    }
-                    Some(Cmd::Stop) | None => stopping = Some(tokio::time::Instant::now()),
-                }
+                take(rx.recv().await, &mut queue, view, &mut stopping);
+                let _ = queue.save();
+                set(&queue, delivered, None);
                 continue;
             }
             set(&queue, delivered, Some(UplinkState::Connecting));
@@ -436,17 +444,11 @@ impl Link {
                     inflight += 1;
                 }
                 tokio::select! {
-                    cmd = rx.recv(), if stopping.is_none() => match cmd {
-                        Some(Cmd::Msg(m)) => {
-                            if queue.push(&m).is_err() {
-                                lock(view).dropped += 1;
-                            }
-                            if next < queue.front_index() {
-                                next = queue.front_index();
-                            }
-                        }
-                        Some(Cmd::Stop) | None => stopping = Some(tokio::time::Instant::now()),
-                    },
+                    cmd = rx.recv(), if stopping.is_none() => {
+                        take(cmd, &mut queue, view, &mut stopping);
+                        // A full queue may have dropped what was next.
+                        next = next.max(queue.front_index());
+                    }
                     ev = events.poll() => match ev {
                         Ok(Event::Incoming(Packet::ConnAck(_))) => {
                             connected = true;
@@ -513,15 +515,10 @@ impl Link {
             loop {
                 tokio::select! {
                     _ = &mut wait => break,
-                    cmd = rx.recv(), if stopping.is_none() => match cmd {
-                        Some(Cmd::Msg(m)) => {
-                            if queue.push(&m).is_err() {
-                                lock(view).dropped += 1;
-                            }
-                            set(&queue, delivered, None);
-                        }
-                        Some(Cmd::Stop) | None => stopping = Some(tokio::time::Instant::now()),
-                    },
+                    cmd = rx.recv(), if stopping.is_none() => {
+                        take(cmd, &mut queue, view, &mut stopping);
+                        set(&queue, delivered, None);
+                    }
                 }
             }
         }

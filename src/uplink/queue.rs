@@ -27,6 +27,8 @@ pub enum QueueError {
 
 pub struct DiskQueue {
     dir: PathBuf,
+    log_path: PathBuf,
+    acked_path: PathBuf,
     log: File,
     /// Messages not yet acknowledged, oldest first.
     pending: VecDeque<String>,
@@ -94,6 +96,8 @@ impl DiskQueue {
             .map_err(io(&log_path))?;
         let mut q = Self {
             dir: dir.to_path_buf(),
+            log_path,
+            acked_path,
             log,
             done_lines: 0,
             saved_done: 0,
@@ -105,17 +109,14 @@ impl DiskQueue {
         Ok(q)
     }
 
-    pub fn dir(&self) -> &Path {
-        &self.dir
-    }
-
     /// Appends a message (one JSON line).
     pub fn push(&mut self, json: &str) -> Result<(), QueueError> {
-        let path = self.dir.join("queue.jsonl");
         let mut line = String::with_capacity(json.len() + 1);
         line.push_str(json);
         line.push('\n');
-        self.log.write_all(line.as_bytes()).map_err(io(&path))?;
+        self.log
+            .write_all(line.as_bytes())
+            .map_err(io(&self.log_path))?;
         self.pending.push_back(json.to_string());
         self.enforce_bound();
         Ok(())
@@ -164,18 +165,17 @@ impl DiskQueue {
     /// Writes what is acknowledged, syncs the log, and starts it afresh when all of a
     /// long log is delivered.
     pub fn save(&mut self) -> Result<(), QueueError> {
-        let log_path = self.dir.join("queue.jsonl");
-        let acked_path = self.dir.join("queue.acked");
-        self.log.sync_data().map_err(io(&log_path))?;
+        let (log_path, acked_path) = (&self.log_path, &self.acked_path);
+        self.log.sync_data().map_err(io(log_path))?;
         if self.pending.is_empty() && self.done_lines >= COMPACT_AFTER_LINES {
             // The log first, then the count: a crash between the two leaves a count
             // past the log's end, which reads as all delivered.
-            self.log.set_len(0).map_err(io(&log_path))?;
+            self.log.set_len(0).map_err(io(log_path))?;
             self.done_lines = 0;
         }
         if self.done_lines != self.saved_done {
-            crate::files::write_atomic(&acked_path, |w| writeln!(w, "{}", self.done_lines))
-                .map_err(io(&acked_path))?;
+            crate::files::write_atomic(acked_path, |w| writeln!(w, "{}", self.done_lines))
+                .map_err(io(acked_path))?;
             self.saved_done = self.done_lines;
         }
         Ok(())
@@ -224,15 +224,13 @@ fn take_lock(dir: &Path) -> Result<(), QueueError> {
     })
 }
 
-/// Reads the bytes of every line in a queue file (for tests and debriefs).
-pub fn read_lines(path: &Path) -> std::io::Result<Vec<String>> {
-    let f = File::open(path)?;
-    BufReader::new(f).lines().collect()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn read_lines(path: &Path) -> std::io::Result<Vec<String>> {
+        BufReader::new(File::open(path)?).lines().collect()
+    }
 
     fn dir(name: &str) -> PathBuf {
         let d = std::env::temp_dir().join(format!("pdr-queue-{}-{name}", std::process::id()));

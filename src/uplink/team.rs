@@ -493,15 +493,16 @@ pub fn read_records(dir: &Path) -> Result<Vec<RecordedWalk>, String> {
     let mut by: BTreeMap<String, BTreeMap<String, BTreeMap<u64, StateMessage>>> = BTreeMap::new();
     let mut origins: BTreeMap<String, Origin> = BTreeMap::new();
     for f in files {
-        let text = crate::files::read_settings(&f)
-            .or_else(|_| std::fs::read_to_string(&f))
-            .map_err(|e| format!("{}: {e}", f.display()))?;
-        for (i, line) in text.lines().enumerate() {
-            if line.trim().is_empty() {
+        // Streamed a line at a time: a long team session's record may be large.
+        let file = crate::files::open_regular(&f).map_err(|e| format!("{}: {e}", f.display()))?;
+        let mut lines = crate::imu::stream::LineReader::new(std::io::BufReader::new(file), &f);
+        while lines.next_line().map_err(|e| e.to_string())?.is_some() {
+            let line = lines.current();
+            if line.iter().all(u8::is_ascii_whitespace) {
                 continue;
             }
-            let v: serde_json::Value = serde_json::from_str(line)
-                .map_err(|e| format!("{}:{}: {e}", f.display(), i + 1))?;
+            let v: serde_json::Value = serde_json::from_slice(line)
+                .map_err(|e| format!("{}:{}: {e}", f.display(), lines.line_number()))?;
             let topic = v["topic"].as_str().unwrap_or_default();
             if topic.ends_with("/status") {
                 if let Ok(s) = serde_json::from_value::<StatusMessage>(v["message"].clone())

@@ -214,21 +214,7 @@ impl Walk {
         if self.track_rate_hz == Some(rate_hz) {
             return self.track.clone();
         }
-        let mut out: Vec<(f64, Vector3<f64>)> = Vec::new();
-        for (t, p) in &self.track {
-            if out
-                .last()
-                .is_none_or(|(lt, _)| t - lt >= 1.0 / rate_hz - 1e-9)
-            {
-                out.push((*t, *p));
-            }
-        }
-        if let (Some(last), Some(o)) = (self.track.last(), out.last())
-            && last.0 != o.0
-        {
-            out.push(*last);
-        }
-        out
+        navigate::thin(&self.track, rate_hz)
     }
 
     /// The recording's start time (ISO 8601 UTC) from its header, if it has one.

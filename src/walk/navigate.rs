@@ -108,6 +108,16 @@ impl TrackBuilder {
     }
 }
 
+/// Track points thinned to at most `rate_hz` a second (the first and last kept), as a
+/// navigation that keeps its track at that rate would keep them.
+pub(super) fn thin(points: &[(f64, Vector3<f64>)], rate_hz: f64) -> Points {
+    let mut b = TrackBuilder::new(&TrackKeep::thinned(rate_hz));
+    for (t, p) in points {
+        b.push(*t, *p);
+    }
+    b.finish().0
+}
+
 /// Runs samples through a fresh navigation loop, keeping every sample's position (a
 /// walk with no recording behind it: `Walk::load` adds that).
 pub fn navigate(samples: &[ImuSample], cfg: &NavConfig, rate_hz: f64) -> Walk {

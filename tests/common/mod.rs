@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 pub mod gait;
+pub mod peak;
 
 use std::io::Write;
 use std::path::PathBuf;

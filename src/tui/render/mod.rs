@@ -34,12 +34,9 @@ fn clock(t: f64) -> String {
 /// The smallest terminal the screen is laid out for.
 pub const MIN_SIZE: (u16, u16) = (80, 24);
 
-pub fn draw(f: &mut Frame, app: &App, st: &LiveState) {
-    let area = f.area();
-    if area.width < MIN_SIZE.0 || area.height < MIN_SIZE.1 {
-        draw_too_small(f, app, st, area);
-        return;
-    }
+/// A screen's rows: a title line, the body, a footer line (the walker's screen and the
+/// command post's).
+pub fn title_body_footer(area: Rect) -> [Rect; 3] {
     let rows = Layout::default()
         .direction(Direction::Vertical)
         .constraints([
@@ -48,6 +45,16 @@ pub fn draw(f: &mut Frame, app: &App, st: &LiveState) {
             Constraint::Length(1),
         ])
         .split(area);
+    [rows[0], rows[1], rows[2]]
+}
+
+pub fn draw(f: &mut Frame, app: &App, st: &LiveState) {
+    let area = f.area();
+    if area.width < MIN_SIZE.0 || area.height < MIN_SIZE.1 {
+        draw_too_small(f, app, st, area);
+        return;
+    }
+    let rows = title_body_footer(area);
     draw_title(f, app, st, rows[0]);
     let left_w = if area.width >= 110 { 40 } else { 34 }.min(area.width / 2);
     let body = Layout::default()

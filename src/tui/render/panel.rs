@@ -89,9 +89,7 @@ pub(super) fn draw_panel(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
     let h_sig = sn.drift.heading_sigma_rad.to_degrees();
     let p_sig = sn.drift.position_sigma_m;
     let age = sn.drift.since_bias_update_s;
-    let lh = level(h_sig, c.heading_sigma_warn_deg, c.heading_sigma_alarm_deg);
-    let lp = level(p_sig, c.position_sigma_warn_m, c.position_sigma_alarm_m);
-    let la = level(age, c.bias_age_warn_s, c.bias_age_alarm_s);
+    let [lh, lp, la] = crate::tui::drift_levels(sn, c);
     let (word, worst) = crate::tui::drift_word(sn, &st.link, c);
     // The word never runs off the panel: a long reason goes on as many lines as it
     // needs.
