@@ -430,7 +430,13 @@ impl CommandPost {
                                 }
                             }
                         }
-                        tokio::time::sleep(Duration::from_secs_f64(backoff)).await;
+                        // The wait before trying again ends at once when asked to stop.
+                        let until = tokio::time::Instant::now() + Duration::from_secs_f64(backoff);
+                        while tokio::time::Instant::now() < until
+                            && !sp.load(std::sync::atomic::Ordering::Relaxed)
+                        {
+                            tokio::time::sleep(Duration::from_millis(50)).await;
+                        }
                         backoff = (backoff * 2.0).min(5.0);
                     }
                 });
