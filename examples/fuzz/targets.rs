@@ -159,7 +159,7 @@ fn manifest(b: &[u8]) -> bool {
         Ok(m) => {
             for spec in &m.recordings {
                 let _ =
-                    pdr::imu::import::parse_recording(spec, &DEMO[..20_000], Path::new("w.csv"));
+                    pdr::imu::stream::parse_recording(spec, &DEMO[..20_000], Path::new("w.csv"));
             }
             true
         }

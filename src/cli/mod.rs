@@ -25,6 +25,7 @@ mod report;
 mod session;
 pub mod signals;
 mod team;
+mod transmit;
 mod walks;
 
 use std::path::PathBuf;
@@ -82,6 +83,12 @@ pub fn run(cli: Cli) -> Result<()> {
 pub(crate) const DEMO_WALK: &str = include_str!("../../assets/demo/walk.csv");
 
 pub(crate) use signals::STOP;
+
+/// The screen, unless `--no-tui` or stdout is not a terminal.
+pub(crate) fn screen(no_tui: bool) -> bool {
+    use std::io::IsTerminal;
+    !no_tui && std::io::stdout().is_terminal()
+}
 
 /// The config file (or the defaults), with `--building` applied.
 pub(crate) fn load_config_building(path: Option<&PathBuf>, building: bool) -> Result<AppConfig> {

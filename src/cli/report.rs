@@ -78,18 +78,16 @@ pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
         nav,
     } = how;
     use pdr::nav::NavEvent;
-    let mut navigator = pdr::session::Navigator::new(nav.clone(), rate_hz);
+    let mut navigator = pdr::nav::Navigator::new(nav.clone(), rate_hz);
     let mut next_status = 0.0;
     let start = std::time::Instant::now();
     let mut t0 = None;
     let mut start_p = None;
     if let Some(u) = uplink.as_mut() {
-        u.composer.set_link(&pdr::live::LinkStatus::new(
-            pdr::live::LinkState::Connected,
-            "replay",
-            "",
-            pdr::imu::Protocol::Csv,
-        ));
+        u.composer.set_link(
+            pdr::live::LinkState::Connected.label(),
+            pdr::nav::drift::SourceHeard::Flowing,
+        );
     }
     for (i, s) in samples.by_ref().enumerate() {
         let t0 = *t0.get_or_insert(s.t_s);

@@ -26,7 +26,7 @@ pub(crate) fn replay(a: ReplayArgs) -> Result<()> {
         uplink,
     } = a;
     let mut cfg = load_config_building(config.as_ref(), building)?;
-    let mut tx = super::team::transmitter(&mut cfg, &uplink)?;
+    let mut tx = super::transmit::transmitter(&mut cfg, &uplink)?;
     let feed = tx.as_mut().and_then(|t| t.feed());
     let r = if screen(no_tui) {
         // The whole file is checked before the screen opens (a bad row is an error
@@ -82,7 +82,7 @@ pub(crate) fn live(a: LiveArgs) -> Result<()> {
     } else {
         Some(record.unwrap_or_else(|| cfg.live.data_dir()))
     };
-    let mut tx = super::team::transmitter(&mut cfg, &uplink)?;
+    let mut tx = super::transmit::transmitter(&mut cfg, &uplink)?;
     let feed = tx.as_mut().and_then(|t| t.feed());
     let r = run_live(cfg, record_dir, duration, screen(no_tui), feed);
     let done = tx.map_or(Ok(()), |t| t.finish());
@@ -101,12 +101,6 @@ pub(crate) fn feed(a: FeedArgs) -> Result<()> {
     } = a;
     let cfg = load_config(config.as_ref())?;
     run_feed(&port, protocol, baud, speed, &file, &cfg.live)
-}
-
-/// The screen, unless `--no-tui` or stdout is not a terminal.
-pub(crate) fn screen(no_tui: bool) -> bool {
-    use std::io::IsTerminal;
-    !no_tui && std::io::stdout().is_terminal()
 }
 
 /// Runs the screen on a source until the user quits.

@@ -4,7 +4,6 @@ use std::path::{Path, PathBuf};
 
 use thiserror::Error;
 
-use super::manifest::RecordingSpec;
 use crate::nav::ImuSample;
 
 #[derive(Debug, Error)]
@@ -201,109 +200,5 @@ impl Recording {
             (Some(a), Some(b)) => b.t_s - a.t_s,
             _ => 0.0,
         }
-    }
-}
-
-/// Reads the recording of `spec`, its `file` resolved against `base_dir` (all of it,
-/// into memory: [`super::stream::open_recording`] streams it instead).
-pub fn load_recording(spec: &RecordingSpec, base_dir: &Path) -> Result<Recording, ImportError> {
-    super::stream::collect(super::stream::open_recording(spec, base_dir)?)
-}
-
-/// Parses recording text (exposed for tests and in-memory sources).
-pub fn parse_recording(
-    spec: &RecordingSpec,
-    text: &str,
-    path: &Path,
-) -> Result<Recording, ImportError> {
-    super::stream::collect(super::stream::SampleReader::new(
-        spec,
-        text.as_bytes(),
-        path,
-    )?)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::imu::manifest::Manifest;
-    use crate::nav::STANDARD_GRAVITY;
-
-    fn spec(extra: &str) -> RecordingSpec {
-        let text = format!(
-            r#"
-[[recording]]
-name = "t"
-file = "t.csv"
-rate_hz = 100.0
-delimiter = ","
-skip_lines = 1
-min_fields = 7
-{extra}
-gyro = {{ columns = [1, 2, 3], unit = "deg/s" }}
-accel = {{ columns = [4, 5, 6], unit = "g" }}
-"#
-        );
-        Manifest::parse(&text, Path::new("m.toml"))
-            .unwrap()
-            .recordings
-            .remove(0)
-    }
-
-    #[test]
-    fn units_header_and_truncation() {
-        let s = spec(r#"time = { column = 0, unit = "ms" }"#);
-        let text = "t,gx,gy,gz,ax,ay,az\n1000,180,0,0,0,0,1\n1010,0,0,0,0,0,1\n\n1020,0,0";
-        let r = parse_recording(&s, text, Path::new("t.csv")).unwrap();
-        assert_eq!(r.samples.len(), 2);
-        assert_eq!(r.stats.truncated, 1);
-        assert_eq!(r.stats.blank, 1);
-        assert!((r.samples[0].gyro_rps.x - std::f64::consts::PI).abs() < 1e-12);
-        assert!((r.samples[1].t_s - 0.01).abs() < 1e-12);
-        assert!((r.samples[0].accel_mps2.z - STANDARD_GRAVITY).abs() < 1e-12);
-    }
-
-    #[test]
-    fn bad_number_names_file_and_line() {
-        let s = spec("");
-        let text = "h\n0,1,2,3,4,5,6\n0,1,x2,3,4,5,6\n0,1,2,3,4,5,6\n";
-        let e = parse_recording(&s, text, Path::new("walk.csv"))
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("walk.csv:3"), "{e}");
-        assert!(e.contains("gyro y"), "{e}");
-    }
-
-    #[test]
-    fn cut_last_line_is_truncation() {
-        let s = spec("");
-        let text = "h\n0,1,2,3,4,5,6\n0,1,2,3,4,5,-";
-        let r = parse_recording(&s, text, Path::new("walk.csv")).unwrap();
-        assert_eq!(r.samples.len(), 1);
-        assert_eq!(r.stats.truncated, 1);
-    }
-
-    #[test]
-    fn no_time_column_uses_rate() {
-        let s = spec("");
-        let text = "h\n0,0,0,0,0,0,1\n0,0,0,0,0,0,1\n0,0,0,0,0,0,1\n";
-        let r = parse_recording(&s, text, Path::new("w.csv")).unwrap();
-        assert!((r.samples[2].t_s - 0.02).abs() < 1e-12);
-    }
-
-    #[test]
-    fn unknown_unit_is_an_error() {
-        let text = r#"
-[[recording]]
-name = "t"
-file = "t.csv"
-rate_hz = 100.0
-gyro = { columns = [1, 2, 3], unit = "rpm" }
-accel = { columns = [4, 5, 6], unit = "g" }
-"#;
-        let e = Manifest::parse(text, Path::new("m.toml"))
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("m.toml") && e.contains("rpm"), "{e}");
     }
 }

@@ -3,18 +3,22 @@
 
 pub mod axes;
 pub mod import;
+pub mod lines;
 pub mod manifest;
+pub mod prefetch;
 pub mod profile;
 pub mod protocol;
 pub mod recorder;
 pub mod recording;
+mod row;
 pub mod stream;
 
-pub use import::{ImportError, ImportStats, Recording, load_recording};
+pub use import::{ImportError, ImportStats, Recording};
 pub use manifest::{Manifest, ManifestError, RecordingSpec, Truth};
+pub use prefetch::Prefetch;
 pub use profile::SensorProfile;
 pub use protocol::{Protocol, csvline, memsense, mip, xsens};
 pub use recording::{
     RecordingHeader, RecordingWriter, open_pdr_recording, read_recording, write_recording,
 };
-pub use stream::{Prefetch, SampleReader, open_recording};
+pub use stream::{SampleReader, load_recording, open_recording};

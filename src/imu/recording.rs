@@ -21,8 +21,9 @@ use std::io::{BufRead, Write};
 use std::path::Path;
 
 use super::import::{ImportError, Recording};
+use super::lines::{LineReader, MAX_RECORDING_BYTES, open_file};
 use super::manifest::{AccelUnit, GyroUnit, MagUnit, RecordingSpec, TimeSpec, TimeUnit, VecSpec};
-use super::stream::{LineReader, SampleReader};
+use super::stream::SampleReader;
 use crate::nav::ImuSample;
 
 pub const MAGIC: &str = "# pdr recording v1";
@@ -276,9 +277,6 @@ pub fn is_pdr_recording(text: &str) -> bool {
     text.starts_with(MAGIC)
 }
 
-/// The largest recording read (a day at 1 kHz is about 8 GB).
-pub const MAX_RECORDING_BYTES: u64 = 16 << 30;
-
 /// Reads a `pdr` recording: its header and samples (all of them, into memory:
 /// [`open_pdr_recording`] streams them instead).
 pub fn read_recording(path: &Path) -> Result<(RecordingHeader, Recording), ImportError> {
@@ -291,7 +289,7 @@ pub type FileReader = SampleReader<std::io::BufReader<std::fs::File>>;
 
 /// Opens a `pdr` recording: its header, and a reader of its samples.
 pub fn open_pdr_recording(path: &Path) -> Result<(RecordingHeader, FileReader), ImportError> {
-    let input = super::stream::open_file(path, MAX_RECORDING_BYTES)?;
+    let input = open_file(path, MAX_RECORDING_BYTES)?;
     pdr_reader(input, path)
 }
 

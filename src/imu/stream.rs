@@ -8,217 +8,16 @@
 //! number, a broken clock) and the whole-file checks (too many backward rows, a rate
 //! the timestamps disagree with, an accelerometer unit that is not 1 g at rest) come
 //! from [`SampleReader::finish`], which every caller calls after the last sample.
-//! [`Prefetch`] runs a reader on its own thread, one block of samples ahead, so
-//! parsing and navigation share the two cores.
+//! [`super::Prefetch`] runs a reader on its own thread, one block of samples ahead.
 
 use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
-use std::sync::mpsc;
-
-use nalgebra::Vector3;
+use std::path::Path;
 
 use super::import::{ImportError, ImportStats, Recording, Timeline};
-use super::manifest::{AccelUnit, Delimiter, GyroUnit, MagUnit, RecordingSpec};
-use crate::files::MAX_LINE;
+use super::lines::{LineReader, MAX_RECORDING_BYTES, open_file};
+use super::manifest::RecordingSpec;
+use super::row::{RowPlan, parse_row, split_fields};
 use crate::nav::{ImuSample, STANDARD_GRAVITY};
-
-/// Read buffer of a file reader, bytes.
-const READ_BUFFER: usize = 256 * 1024;
-
-/// Lines of at most [`MAX_LINE`] bytes from a reader, into one reused buffer.
-pub struct LineReader<R> {
-    input: R,
-    line: Vec<u8>,
-    /// 1-based number of the line in `line`.
-    number: usize,
-    path: PathBuf,
-}
-
-impl<R: BufRead> LineReader<R> {
-    pub fn new(input: R, path: &Path) -> Self {
-        Self {
-            input,
-            line: Vec::with_capacity(256),
-            number: 0,
-            path: path.to_path_buf(),
-        }
-    }
-
-    /// Reads the next line (then [`LineReader::current`], without its `\n` and `\r`);
-    /// whether it ended with a newline, or `None` at the end of the input.
-    pub fn next_line(&mut self) -> Result<Option<bool>, ImportError> {
-        self.line.clear();
-        let mut terminated = false;
-        loop {
-            let buf = match self.input.fill_buf() {
-                Ok(b) => b,
-                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
-                Err(source) => {
-                    return Err(ImportError::Io {
-                        path: self.path.clone(),
-                        source,
-                    });
-                }
-            };
-            if buf.is_empty() {
-                break;
-            }
-            let (take, done) = match memchr::memchr(b'\n', buf) {
-                Some(i) => (i, true),
-                None => (buf.len(), false),
-            };
-            if self.line.len() + take > MAX_LINE {
-                return Err(ImportError::Row {
-                    path: self.path.clone(),
-                    line: self.number + 1,
-                    message: format!("the line is longer than {} KiB", MAX_LINE / 1024),
-                });
-            }
-            self.line.extend_from_slice(&buf[..take]);
-            self.input.consume(take + usize::from(done));
-            if done {
-                terminated = true;
-                break;
-            }
-        }
-        if !terminated && self.line.is_empty() {
-            return Ok(None);
-        }
-        self.number += 1;
-        if self.line.last() == Some(&b'\r') {
-            self.line.pop();
-        }
-        Ok(Some(terminated))
-    }
-
-    /// The line last read.
-    pub fn current(&self) -> &[u8] {
-        &self.line
-    }
-
-    /// The number of the last line returned.
-    pub fn line_number(&self) -> usize {
-        self.number
-    }
-
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-}
-
-/// Opens a recording file for streaming: a regular file of at most `max` bytes.
-pub fn open_file(path: &Path, max: u64) -> Result<BufReader<std::fs::File>, ImportError> {
-    let io = |source| ImportError::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-    let f = crate::files::open_regular(path).map_err(io)?;
-    let len = f.metadata().map_err(io)?.len();
-    if len > max {
-        return Err(ImportError::File {
-            path: path.to_path_buf(),
-            message: format!("is {len} bytes, more than the {max} this reader takes"),
-        });
-    }
-    Ok(BufReader::with_capacity(READ_BUFFER, f))
-}
-
-/// What a row holds, resolved once from the manifest entry.
-#[derive(Debug, Clone)]
-struct RowPlan {
-    delim: Delimiter,
-    min_fields: usize,
-    gyro: [usize; 3],
-    gyro_scale: f64,
-    accel: [usize; 3],
-    accel_scale: f64,
-    /// Time column and its scale to seconds.
-    time: Option<(usize, f64)>,
-    mag: Option<([usize; 3], f64)>,
-    temp: Option<usize>,
-    rate_hz: f64,
-}
-
-impl RowPlan {
-    fn new(spec: &RecordingSpec, path: &Path) -> Result<Self, ImportError> {
-        let file_err = |message: String| ImportError::File {
-            path: path.to_path_buf(),
-            message,
-        };
-        let delim = spec.delimiter().map_err(file_err)?;
-        if !(crate::nav::validate::RATE_RANGE_HZ.contains(&spec.rate_hz)) {
-            return Err(file_err(format!(
-                "rate_hz {} is outside 1..10000 Hz",
-                crate::nav::validate::num(spec.rate_hz)
-            )));
-        }
-        let need = spec.max_column() + 1;
-        Ok(Self {
-            delim,
-            min_fields: spec.min_fields.unwrap_or(need).max(need),
-            gyro: spec.gyro.columns,
-            gyro_scale: match spec.gyro.unit {
-                GyroUnit::RadPerS => 1.0,
-                GyroUnit::DegPerS => std::f64::consts::PI / 180.0,
-            },
-            accel: spec.accel.columns,
-            accel_scale: match spec.accel.unit {
-                AccelUnit::MPerS2 => 1.0,
-                AccelUnit::G => STANDARD_GRAVITY,
-            },
-            time: spec.time.as_ref().map(|t| (t.column, t.unit.to_seconds())),
-            mag: spec.mag.as_ref().map(|m| {
-                let k = match m.unit {
-                    MagUnit::Gauss => 100.0,
-                    MagUnit::MicroTesla => 1.0,
-                    MagUnit::NanoTesla => 1e-3,
-                };
-                (m.columns, k)
-            }),
-            temp: spec.temperature,
-            rate_hz: spec.rate_hz,
-        })
-    }
-}
-
-/// Field boundaries of one line (start, end), trimmed of ASCII whitespace.
-fn split_fields(line: &[u8], d: Delimiter, out: &mut Vec<(u32, u32)>) {
-    out.clear();
-    match d {
-        Delimiter::Whitespace => {
-            let mut i = 0;
-            let n = line.len();
-            while i < n {
-                while i < n && line[i].is_ascii_whitespace() {
-                    i += 1;
-                }
-                let start = i;
-                while i < n && !line[i].is_ascii_whitespace() {
-                    i += 1;
-                }
-                if i > start {
-                    out.push((start as u32, i as u32));
-                }
-            }
-        }
-        Delimiter::Char(c) => {
-            // The delimiters a manifest allows are ASCII.
-            let c = u8::try_from(c).unwrap_or(b',');
-            let mut start = 0;
-            for i in memchr::memchr_iter(c, line).chain(std::iter::once(line.len())) {
-                let (mut a, mut b) = (start, i);
-                while a < b && line[a].is_ascii_whitespace() {
-                    a += 1;
-                }
-                while b > a && line[b - 1].is_ascii_whitespace() {
-                    b -= 1;
-                }
-                out.push((a as u32, b as u32));
-                start = i + 1;
-            }
-        }
-    }
-}
 
 /// A bounded sample of the accelerometer's magnitude for the unit check: every
 /// `step`-th sample, the step doubled (and every other kept value dropped) whenever
@@ -452,74 +251,6 @@ impl<R: BufRead> Iterator for SampleReader<R> {
     }
 }
 
-/// One row's sample (time as written, not yet relative to the first row).
-fn parse_row(
-    line: &[u8],
-    fields: &[(u32, u32)],
-    plan: &RowPlan,
-    index: usize,
-    line_no: usize,
-    path: &Path,
-) -> Result<ImuSample, ImportError> {
-    // `nan_ok`: a magnetometer column may say "no reading" with NaN.
-    let read = |c: usize, what: &str, nan_ok: bool| -> Result<f64, ImportError> {
-        let (a, b) = fields[c];
-        let f = &line[a as usize..b as usize];
-        match fast_float2::parse::<f64, _>(f) {
-            Ok(v) if v.is_finite() || (nan_ok && v.is_nan()) => Ok(v),
-            Ok(v) => Err(ImportError::Row {
-                path: path.to_path_buf(),
-                line: line_no,
-                message: format!("column {c} ({what}) is {v}, not a finite number"),
-            }),
-            Err(_) => Err(ImportError::Row {
-                path: path.to_path_buf(),
-                line: line_no,
-                message: format!(
-                    "column {c} ({what}) is not a number: {}",
-                    crate::files::quote(&String::from_utf8_lossy(f))
-                ),
-            }),
-        }
-    };
-    let num = |c: usize, what: &str| read(c, what, false);
-    let g = Vector3::new(
-        num(plan.gyro[0], "gyro x")?,
-        num(plan.gyro[1], "gyro y")?,
-        num(plan.gyro[2], "gyro z")?,
-    ) * plan.gyro_scale;
-    let a = Vector3::new(
-        num(plan.accel[0], "accel x")?,
-        num(plan.accel[1], "accel y")?,
-        num(plan.accel[2], "accel z")?,
-    ) * plan.accel_scale;
-    let t = match plan.time {
-        Some((c, k)) => num(c, "time")? * k,
-        None => index as f64 / plan.rate_hz,
-    };
-    let mag_ut = match plan.mag {
-        Some((cols, k)) => Some(
-            Vector3::new(
-                read(cols[0], "mag x", true)?,
-                read(cols[1], "mag y", true)?,
-                read(cols[2], "mag z", true)?,
-            ) * k,
-        ),
-        None => None,
-    };
-    let temp_c = match plan.temp {
-        Some(c) => Some(num(c, "temperature")?),
-        None => None,
-    };
-    Ok(ImuSample {
-        t_s: t,
-        gyro_rps: g,
-        accel_mps2: a,
-        mag_ut,
-        temp_c,
-    })
-}
-
 /// A boot-mounted accelerometer reads about 1 g at its median (the foot rests most of
 /// the time): far from that, the declared unit is wrong (m/s^2 read as g, or g as m/s^2).
 fn check_accel_unit(
@@ -550,81 +281,6 @@ fn check_accel_unit(
     })
 }
 
-/// Samples sent between the reading thread and the consumer.
-const BLOCK: usize = 4096;
-/// Blocks in flight (bounds the memory: about 0.4 MB a block).
-const BLOCKS_AHEAD: usize = 3;
-
-/// A [`SampleReader`] on its own thread, a few blocks of samples ahead of the consumer.
-/// The samples and their order are the reader's; [`Prefetch::finish`] returns its
-/// result.
-pub struct Prefetch {
-    rx: Option<mpsc::Receiver<Vec<ImuSample>>>,
-    block: std::vec::IntoIter<ImuSample>,
-    /// The reading thread, or why there is none.
-    thread: Result<std::thread::JoinHandle<Result<ImportStats, ImportError>>, std::io::Error>,
-    path: PathBuf,
-}
-
-impl Prefetch {
-    pub fn start<R: BufRead + Send + 'static>(mut reader: SampleReader<R>) -> Self {
-        let path = reader.path().to_path_buf();
-        let (tx, rx) = mpsc::sync_channel::<Vec<ImuSample>>(BLOCKS_AHEAD);
-        let thread = std::thread::Builder::new()
-            .name("pdr-read".into())
-            .spawn(move || {
-                loop {
-                    let block: Vec<ImuSample> = reader.by_ref().take(BLOCK).collect();
-                    let last = block.len() < BLOCK;
-                    if !block.is_empty() && tx.send(block).is_err() {
-                        break;
-                    }
-                    if last {
-                        break;
-                    }
-                }
-                reader.finish()
-            });
-        // Without a thread the stream is empty, and `finish` says why.
-        Self {
-            rx: thread.is_ok().then_some(rx),
-            block: Vec::new().into_iter(),
-            thread,
-            path,
-        }
-    }
-
-    pub fn finish(mut self) -> Result<ImportStats, ImportError> {
-        self.rx = None;
-        match self.thread {
-            Ok(t) => t.join().unwrap_or_else(|_| {
-                Err(ImportError::File {
-                    path: self.path.clone(),
-                    message: "the reading thread failed".into(),
-                })
-            }),
-            Err(source) => Err(ImportError::Io {
-                path: self.path,
-                source,
-            }),
-        }
-    }
-}
-
-impl Iterator for Prefetch {
-    type Item = ImuSample;
-
-    fn next(&mut self) -> Option<ImuSample> {
-        loop {
-            if let Some(s) = self.block.next() {
-                return Some(s);
-            }
-            let block = self.rx.as_ref()?.recv().ok()?;
-            self.block = block.into_iter();
-        }
-    }
-}
-
 /// Streams a manifest entry's recording from its file.
 pub fn open_recording(
     spec: &RecordingSpec,
@@ -635,7 +291,7 @@ pub fn open_recording(
     } else {
         base_dir.join(&spec.file)
     };
-    let input = open_file(&path, super::recording::MAX_RECORDING_BYTES)?;
+    let input = open_file(&path, MAX_RECORDING_BYTES)?;
     SampleReader::new(spec, input, &path)
 }
 
@@ -652,24 +308,25 @@ pub fn collect<R: BufRead>(mut reader: SampleReader<R>) -> Result<Recording, Imp
     })
 }
 
+/// Reads the recording of `spec`, its `file` resolved against `base_dir` (all of it,
+/// into memory: [`open_recording`] streams it instead).
+pub fn load_recording(spec: &RecordingSpec, base_dir: &Path) -> Result<Recording, ImportError> {
+    collect(open_recording(spec, base_dir)?)
+}
+
+/// Parses recording text (exposed for tests and in-memory sources).
+pub fn parse_recording(
+    spec: &RecordingSpec,
+    text: &str,
+    path: &Path,
+) -> Result<Recording, ImportError> {
+    collect(SampleReader::new(spec, text.as_bytes(), path)?)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn fields_are_split_and_trimmed() {
-        let mut f = Vec::new();
-        let line = b" 1, 2 ,,3";
-        split_fields(line, Delimiter::Char(','), &mut f);
-        let s: Vec<&[u8]> = f
-            .iter()
-            .map(|&(a, b)| &line[a as usize..b as usize])
-            .collect();
-        assert_eq!(s, vec![&b"1"[..], b"2", b"", b"3"]);
-        let line = b"  1\t2   3 ";
-        split_fields(line, Delimiter::Whitespace, &mut f);
-        assert_eq!(f.len(), 3);
-    }
+    use crate::imu::manifest::Manifest;
 
     #[test]
     fn the_spread_keeps_an_even_bounded_sample() {
@@ -682,11 +339,81 @@ mod tests {
         assert!((m - 50_000.0).abs() < 2_000.0, "{m}");
     }
 
+    fn spec(extra: &str) -> RecordingSpec {
+        let text = format!(
+            r#"
+[[recording]]
+name = "t"
+file = "t.csv"
+rate_hz = 100.0
+delimiter = ","
+skip_lines = 1
+min_fields = 7
+{extra}
+gyro = {{ columns = [1, 2, 3], unit = "deg/s" }}
+accel = {{ columns = [4, 5, 6], unit = "g" }}
+"#
+        );
+        Manifest::parse(&text, Path::new("m.toml"))
+            .unwrap()
+            .recordings
+            .remove(0)
+    }
+
     #[test]
-    fn long_lines_are_refused_as_they_are_read() {
-        let big = vec![b'1'; MAX_LINE + 10];
-        let mut r = LineReader::new(&big[..], Path::new("x.csv"));
-        let e = r.next_line().unwrap_err().to_string();
-        assert!(e.contains("x.csv:1") && e.contains("longer than"), "{e}");
+    fn units_header_and_truncation() {
+        let s = spec(r#"time = { column = 0, unit = "ms" }"#);
+        let text = "t,gx,gy,gz,ax,ay,az\n1000,180,0,0,0,0,1\n1010,0,0,0,0,0,1\n\n1020,0,0";
+        let r = parse_recording(&s, text, Path::new("t.csv")).unwrap();
+        assert_eq!(r.samples.len(), 2);
+        assert_eq!(r.stats.truncated, 1);
+        assert_eq!(r.stats.blank, 1);
+        assert!((r.samples[0].gyro_rps.x - std::f64::consts::PI).abs() < 1e-12);
+        assert!((r.samples[1].t_s - 0.01).abs() < 1e-12);
+        assert!((r.samples[0].accel_mps2.z - STANDARD_GRAVITY).abs() < 1e-12);
+    }
+
+    #[test]
+    fn bad_number_names_file_and_line() {
+        let s = spec("");
+        let text = "h\n0,1,2,3,4,5,6\n0,1,x2,3,4,5,6\n0,1,2,3,4,5,6\n";
+        let e = parse_recording(&s, text, Path::new("walk.csv"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("walk.csv:3"), "{e}");
+        assert!(e.contains("gyro y"), "{e}");
+    }
+
+    #[test]
+    fn cut_last_line_is_truncation() {
+        let s = spec("");
+        let text = "h\n0,1,2,3,4,5,6\n0,1,2,3,4,5,-";
+        let r = parse_recording(&s, text, Path::new("walk.csv")).unwrap();
+        assert_eq!(r.samples.len(), 1);
+        assert_eq!(r.stats.truncated, 1);
+    }
+
+    #[test]
+    fn no_time_column_uses_rate() {
+        let s = spec("");
+        let text = "h\n0,0,0,0,0,0,1\n0,0,0,0,0,0,1\n0,0,0,0,0,0,1\n";
+        let r = parse_recording(&s, text, Path::new("w.csv")).unwrap();
+        assert!((r.samples[2].t_s - 0.02).abs() < 1e-12);
+    }
+
+    #[test]
+    fn unknown_unit_is_an_error() {
+        let text = r#"
+[[recording]]
+name = "t"
+file = "t.csv"
+rate_hz = 100.0
+gyro = { columns = [1, 2, 3], unit = "rpm" }
+accel = { columns = [4, 5, 6], unit = "g" }
+"#;
+        let e = Manifest::parse(text, Path::new("m.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("m.toml") && e.contains("rpm"), "{e}");
     }
 }

@@ -20,8 +20,10 @@
 mod compensation;
 mod config;
 mod detector;
+pub mod drift;
 mod eskf;
 pub mod heading;
+mod navigator;
 mod pipeline;
 pub mod strapdown;
 mod types;
@@ -35,6 +37,7 @@ pub use config::{
 pub use detector::{SegmentDetector, ShoeDetector};
 pub use eskf::{Cov15, ErrorStateFilter};
 pub use heading::{HeadingAidStatus, HeadingConfig, HeadingMode};
+pub use navigator::Navigator;
 pub use pipeline::Pipeline;
 pub use types::{
     DriftStatus, Footfall, ImuSample, InputCounters, MotionClass, NavEvent, NavSnapshot,

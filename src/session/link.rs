@@ -70,6 +70,21 @@ pub struct LinkStatus {
 }
 
 impl LinkStatus {
+    /// Whether the source is being heard, as the drift word tells it: a serial port
+    /// heard from nothing yet is waiting, one gone quiet makes the word stale.
+    pub fn heard(&self) -> crate::nav::drift::SourceHeard {
+        use crate::nav::drift::SourceHeard;
+        if self.source != "serial" {
+            SourceHeard::Flowing
+        } else if self.samples == 0 {
+            SourceHeard::Waiting(self.port.clone())
+        } else if matches!(self.state, LinkState::Lost | LinkState::NoData) {
+            SourceHeard::Quiet
+        } else {
+            SourceHeard::Flowing
+        }
+    }
+
     /// A link with nothing counted yet.
     pub fn new(state: LinkState, source: &str, port: &str, protocol: Protocol) -> Self {
         Self {

@@ -15,13 +15,13 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use super::{
-    LinkState, LinkStatus, LiveConfig, LiveState, Navigator, Outbox, StateSource, is_recording,
+    LinkState, LinkStatus, LiveConfig, LiveState, Outbox, StateSource, is_recording,
     rate_from_timestamps, refresh_from,
 };
 use crate::imu::protocol::Decoder;
 use crate::imu::recorder::{ReservedRecording, SessionRecorder, utc_stamps};
 use crate::imu::recording::{RecordingHeader, round_like_file};
-use crate::nav::{ImuSample, NavConfig};
+use crate::nav::{ImuSample, NavConfig, Navigator};
 
 /// Something that gives bytes: the serial port, or anything else in tests.
 pub trait ByteSource: Send {

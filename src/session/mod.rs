@@ -5,18 +5,16 @@
 mod config;
 mod link;
 mod live;
-mod navigator;
 mod replay;
 
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 pub use crate::imu::protocol::Protocol;
-use crate::nav::{Footfall, ImuSample, NavSnapshot};
+use crate::nav::{Footfall, ImuSample, NavSnapshot, Navigator};
 pub use config::LiveConfig;
 pub use link::{DEGRADED_SHARE, LinkAlert, LinkState, LinkStatus};
 pub use live::{ByteSource, LiveSession, Opener, SessionSetup, serial_opener};
-pub use navigator::Navigator;
 pub use replay::ReplaySession;
 
 /// The latest state of a session.
@@ -175,7 +173,7 @@ impl Outbox {
         }
         g.link = link.clone();
         if let Some(u) = self.uplink.as_mut() {
-            u.composer.set_link(link);
+            u.composer.set_link(link.state.label(), link.heard());
             let v = u.uplink.view();
             u.composer.set_queued(v.queued);
             g.link.uplink = Some(v);

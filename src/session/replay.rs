@@ -4,10 +4,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use super::{
-    LinkState, LinkStatus, LiveState, Navigator, Outbox, Protocol, StateSource, refresh_from,
-};
-use crate::nav::{ImuSample, NavConfig};
+use super::{LinkState, LinkStatus, LiveState, Outbox, Protocol, StateSource, refresh_from};
+use crate::nav::{ImuSample, NavConfig, Navigator};
 
 /// A recording played back through the pipeline at its own pace (times `speed`; 0 is
 /// as fast as possible), in a thread, with pause.

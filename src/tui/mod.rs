@@ -14,6 +14,8 @@ use serde::{Deserialize, Serialize};
 pub use effects::Action;
 
 use crate::live::{LiveState, StateSource};
+use crate::nav::drift::DriftThresholds;
+pub use crate::nav::drift::{Level, level};
 use crate::nav::validate::{Invalid, check_range};
 
 /// Frames a second the screen may draw at (`tui.fps`).
@@ -39,20 +41,33 @@ pub struct TuiConfig {
 
 impl Default for TuiConfig {
     fn default() -> Self {
+        let d = DriftThresholds::default();
         Self {
             fps: 15.0,
-            heading_sigma_warn_deg: 3.0,
-            heading_sigma_alarm_deg: 10.0,
-            position_sigma_warn_m: 2.0,
-            position_sigma_alarm_m: 5.0,
-            bias_age_warn_s: 300.0,
-            bias_age_alarm_s: 900.0,
+            heading_sigma_warn_deg: d.heading_sigma_warn_deg,
+            heading_sigma_alarm_deg: d.heading_sigma_alarm_deg,
+            position_sigma_warn_m: d.position_sigma_warn_m,
+            position_sigma_alarm_m: d.position_sigma_alarm_m,
+            bias_age_warn_s: d.bias_age_warn_s,
+            bias_age_alarm_s: d.bias_age_alarm_s,
             log_file: String::new(),
         }
     }
 }
 
 impl TuiConfig {
+    /// The drift word's thresholds.
+    pub fn drift(&self) -> DriftThresholds {
+        DriftThresholds {
+            heading_sigma_warn_deg: self.heading_sigma_warn_deg,
+            heading_sigma_alarm_deg: self.heading_sigma_alarm_deg,
+            position_sigma_warn_m: self.position_sigma_warn_m,
+            position_sigma_alarm_m: self.position_sigma_alarm_m,
+            bias_age_warn_s: self.bias_age_warn_s,
+            bias_age_alarm_s: self.bias_age_alarm_s,
+        }
+    }
+
     pub fn validate(&self) -> Result<(), Invalid> {
         check_range("tui.fps", self.fps, FPS_RANGE)?;
         for (wk, w, ak, a) in [
@@ -79,83 +94,6 @@ impl TuiConfig {
             check_range(ak, a, w..=1e9).map_err(|e| e.within("tui"))?;
         }
         Ok(())
-    }
-}
-
-/// Green, amber, red.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-pub enum Level {
-    Ok,
-    Warn,
-    Alarm,
-}
-
-/// How bad the heading sigma, the position sigma and the age of the last bias update
-/// are, by the config's thresholds.
-pub fn drift_levels(sn: &crate::nav::NavSnapshot, c: &TuiConfig) -> [Level; 3] {
-    [
-        level(
-            sn.drift.heading_sigma_rad.to_degrees(),
-            c.heading_sigma_warn_deg,
-            c.heading_sigma_alarm_deg,
-        ),
-        level(
-            sn.drift.position_sigma_m,
-            c.position_sigma_warn_m,
-            c.position_sigma_alarm_m,
-        ),
-        level(
-            sn.drift.since_bias_update_s,
-            c.bias_age_warn_s,
-            c.bias_age_alarm_s,
-        ),
-    ]
-}
-
-/// The screen's drift word for a state ("DRIFT OK", "TRACK UNRELIABLE: ...",
-/// "STALE: ..."), and how bad it is. The team uplink sends the same word.
-pub fn drift_word(
-    sn: &crate::nav::NavSnapshot,
-    l: &crate::live::LinkStatus,
-    c: &TuiConfig,
-) -> (String, Level) {
-    use crate::live::LinkState;
-    let [lh, lp, la] = drift_levels(sn, c);
-    let unreliable = sn.drift.unreliable.filter(|_| sn.aligned);
-    let serial = l.source == "serial";
-    // The link decides first: nothing heard yet is not aligning, and a link that went
-    // quiet makes the drift word stale.
-    let never_heard = serial && l.samples == 0;
-    let quiet = serial && matches!(l.state, LinkState::Lost | LinkState::NoData);
-    let mut worst = if unreliable.is_some() {
-        Level::Alarm
-    } else if sn.aligned {
-        lh.max(lp).max(la)
-    } else {
-        Level::Warn
-    };
-    let mut word = match (sn.aligned, unreliable, worst) {
-        _ if never_heard => format!("WAITING FOR DATA on {}", l.port),
-        (false, _, _) => "ALIGNING: STAND STILL".to_string(),
-        (true, Some(u), _) => format!("TRACK UNRELIABLE: {u}"),
-        (true, None, Level::Ok) => "DRIFT OK".to_string(),
-        (true, None, Level::Warn) => "DRIFT: CHECK".to_string(),
-        (true, None, Level::Alarm) => "DRIFT: POOR".to_string(),
-    };
-    if quiet && !never_heard {
-        word = format!("STALE: {word}");
-        worst = worst.max(Level::Warn);
-    }
-    (word, worst)
-}
-
-pub fn level(v: f64, warn: f64, alarm: f64) -> Level {
-    if !v.is_finite() || v >= alarm {
-        Level::Alarm
-    } else if v >= warn {
-        Level::Warn
-    } else {
-        Level::Ok
     }
 }
 

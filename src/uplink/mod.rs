@@ -249,7 +249,7 @@ pub struct StatusMessage {
 /// pipeline and hands what it composes to `send`.
 pub struct Composer {
     cfg: UplinkConfig,
-    tui: crate::tui::TuiConfig,
+    drift: crate::nav::drift::DriftThresholds,
     origin: Option<crate::walk::geo::Origin>,
     session: String,
     started_epoch_s: f64,
@@ -258,35 +258,39 @@ pub struct Composer {
     t0: Option<f64>,
     seq: u64,
     last_sent_t: f64,
-    link: crate::live::LinkStatus,
+    link_label: String,
+    heard: crate::nav::drift::SourceHeard,
     queued: u64,
 }
 
 impl Composer {
     pub fn new(
         cfg: &UplinkConfig,
-        tui: &crate::tui::TuiConfig,
+        drift: &crate::nav::drift::DriftThresholds,
         origin: Option<crate::walk::geo::Origin>,
         session: &str,
         started_epoch_s: f64,
     ) -> Self {
         Self {
             cfg: cfg.clone(),
-            tui: tui.clone(),
+            drift: *drift,
             origin,
             session: session.into(),
             started_epoch_s,
             t0: None,
             seq: 0,
             last_sent_t: f64::NEG_INFINITY,
-            link: crate::live::LinkStatus::default(),
+            link_label: "connecting".into(),
+            heard: Default::default(),
             queued: 0,
         }
     }
 
-    /// The link status the messages report (and the screen's drift word uses).
-    pub fn set_link(&mut self, link: &crate::live::LinkStatus) {
-        self.link.clone_from(link);
+    /// How the session's link stands: its state's label, and whether the source is
+    /// heard (the drift word says so, as on the screen).
+    pub fn set_link(&mut self, label: &str, heard: crate::nav::drift::SourceHeard) {
+        label.clone_into(&mut self.link_label);
+        self.heard = heard;
     }
 
     /// The queue's length, reported in the messages.
@@ -363,7 +367,7 @@ impl Composer {
     ) -> StateMessage {
         self.seq += 1;
         let t0 = *self.t0.get_or_insert(sn.start_t_s);
-        let (word, _) = crate::tui::drift_word(sn, &self.link, &self.tui);
+        let (word, _) = crate::nav::drift::drift_word(sn, &self.heard, &self.drift);
         // The navigation frame starts at the walk's start: positions are relative to it.
         let rel = *p;
         let geo = self.origin.map(|o| o.geodetic(&rel));
@@ -384,7 +388,7 @@ impl Composer {
             pos_sigma_m: sn.drift.position_sigma_m,
             drift: word,
             motion: sn.motion.to_string(),
-            link: self.link.state.label().to_string(),
+            link: self.link_label.clone(),
             queued: self.queued,
             lat: geo.map(|g| g.0),
             lon: geo.map(|g| g.1),
@@ -446,7 +450,7 @@ mod tests {
             ..UplinkConfig::default()
         };
         let mut c = Composer::new(&cfg, &Default::default(), None, "s", 0.0);
-        let mut nav = crate::session::Navigator::new(Default::default(), h.rate_hz);
+        let mut nav = crate::nav::Navigator::new(Default::default(), h.rate_hz);
         let mut out = Vec::new();
         for s in &rec.samples {
             let ev = nav.push(s).to_vec();

@@ -7,8 +7,8 @@ use nalgebra::Vector3;
 
 use super::{Walk, describe_compensation};
 use crate::imu::recording::RecordingHeader;
+use crate::nav::Navigator;
 use crate::nav::{Footfall, ImuSample, MotionClass, NavConfig, NavEvent};
-use crate::session::Navigator;
 
 /// What of the track a navigation keeps: every sample's position, or a thinned track,
 /// plus the exact positions at times asked for in advance (marks, truth waypoints).

@@ -89,8 +89,9 @@ pub(super) fn draw_panel(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
     let h_sig = sn.drift.heading_sigma_rad.to_degrees();
     let p_sig = sn.drift.position_sigma_m;
     let age = sn.drift.since_bias_update_s;
-    let [lh, lp, la] = crate::tui::drift_levels(sn, c);
-    let (word, worst) = crate::tui::drift_word(sn, &st.link, c);
+    let th = c.drift();
+    let [lh, lp, la] = crate::nav::drift::drift_levels(sn, &th);
+    let (word, worst) = crate::nav::drift::drift_word(sn, &st.link.heard(), &th);
     // The word never runs off the panel: a long reason goes on as many lines as it
     // needs.
     for chunk in wrap_words(&word, inner_w.max(1)) {

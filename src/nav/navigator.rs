@@ -3,7 +3,7 @@
 //! evaluation all run this; they differ only in where samples come from and what they
 //! do with the state.
 
-use crate::nav::{Footfall, ImuSample, NavConfig, NavEvent, Pipeline};
+use super::{Footfall, ImuSample, NavConfig, NavEvent, Pipeline};
 
 pub struct Navigator {
     pipeline: Pipeline,
