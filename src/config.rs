@@ -168,6 +168,10 @@ impl AppConfig {
         if !shown.uplink.password.is_empty() {
             shown.uplink.password = "(set, not shown)".into();
         }
+        // The directory actually used, not the empty "default" it stands for.
+        if shown.live.data_dir.is_empty() {
+            shown.live.data_dir = cfg.live.data_dir().display().to_string();
+        }
         let table = toml::Table::try_from(&shown).map_err(|e| ConfigError::Parse {
             path: origin.path().map(Path::to_path_buf).unwrap_or_default(),
             message: e.to_string(),

@@ -197,6 +197,19 @@ pub fn quote(line: &str) -> String {
     }
 }
 
+/// Text safe to print on a terminal: control characters (escape sequences, BEL,
+/// carriage returns) become `?`, so what someone else sent cannot drive the screen.
+pub fn printable(s: &str) -> std::borrow::Cow<'_, str> {
+    if s.chars().any(char::is_control) {
+        s.chars()
+            .map(|c| if c.is_control() { '?' } else { c })
+            .collect::<String>()
+            .into()
+    } else {
+        s.into()
+    }
+}
+
 /// Opens an input that must be a regular file (a FIFO would block, a device never
 /// end, a directory is no recording).
 pub fn open_regular(path: &Path) -> std::io::Result<std::fs::File> {

@@ -463,6 +463,7 @@ fn the_uplink_is_shown_when_the_tablet_transmits() {
             queued,
             delivered: 40,
             dropped,
+            ..UplinkView::default()
         });
         st
     };
@@ -514,4 +515,21 @@ fn the_uplink_is_shown_when_the_tablet_transmits() {
     );
     let t = render(&with(UplinkState::Connected, 100, 7), 120, 40, true);
     assert!(text(&t).contains("queue full: 7 oldest"), "{}", text(&t));
+    // A queue the disk refused is said, in red, with what is held in memory only.
+    let mut st = with(UplinkState::Connected, 5, 0);
+    if let Some(u) = st.link.uplink.as_mut() {
+        u.disk_error = Some("No space left on device".into());
+        u.memory_only = 5;
+    }
+    let t = render(&st, 120, 40, true);
+    let s = text(&t);
+    assert!(
+        s.contains("QUEUE NOT ON DISK") && s.contains("5 in memory"),
+        "{s}"
+    );
+    assert!(
+        cell_colors(&t, "UPLINK sending")
+            .iter()
+            .all(|c| *c == Color::Red)
+    );
 }

@@ -130,6 +130,23 @@ pub(crate) fn show(
     Ok(())
 }
 
+/// The bundled walk copied to `DATA_DIR/demo/walk.csv` (once), so that the demo's
+/// marks, loop table and export are saved somewhere a user can find them.
+fn demo_copy(cfg: &AppConfig) -> Option<PathBuf> {
+    let dir = cfg.live.data_dir().join("demo");
+    let path = dir.join("walk.csv");
+    let same = std::fs::read(&path).is_ok_and(|b| b == DEMO_WALK.as_bytes());
+    if !same {
+        let written = std::fs::create_dir_all(&dir)
+            .and_then(|()| pdr::files::write_output(&path, |w| w.write_all(DEMO_WALK.as_bytes())));
+        if let Err(e) = written {
+            tracing::warn!("the demo's copy {}: {e}", path.display());
+            return None;
+        }
+    }
+    Some(path)
+}
+
 /// Plays the bundled demo walk through the live pipeline.
 pub(crate) fn play_demo(speed: Option<f64>, on_screen: bool) -> Result<()> {
     super::signals::stops_by_itself();
@@ -145,7 +162,11 @@ pub(crate) fn play_demo(speed: Option<f64>, on_screen: bool) -> Result<()> {
             "assets/demo/walk.csv",
             None,
         )?;
-        return show(&cfg, &src, None);
+        // The demo's marks, loops and exports are kept beside a copy of the walk in
+        // the data directory (where a live session's would be); without one, the
+        // screen says there is nothing to export.
+        let copy = demo_copy(&cfg);
+        return show(&cfg, &src, copy);
     }
     let speed = speed.unwrap_or(0.0);
     let mut out = std::io::stdout().lock();

@@ -48,7 +48,8 @@ pub(crate) fn team(a: TeamArgs) -> Result<()> {
     };
     if !a.no_tui && super::screen(false) {
         let r = pdr::tui::team::run_terminal(&post, &cfg.team, &STOP, a.duration);
-        return r.context("the screen failed");
+        r.context("the screen failed")?;
+        return finish_post(&post);
     }
     let mut out = std::io::stdout().lock();
     let mut next = 0.0;
@@ -66,21 +67,23 @@ pub(crate) fn team(a: TeamArgs) -> Result<()> {
             }
             let now = post.now_s();
             let rows = g.board.table(now, &cfg.team);
-            let mut s = format!(
-                "{t:6.1} s  team {}: {} walkers, {} messages ({} repeated)\n",
-                g.board.team,
-                rows.len(),
-                g.board.received,
-                g.board.duplicates
-            );
+            let mut s = format!("{t:6.1} s  {}\n", headline(&g.board));
             for r in rows {
+                let r = r.map(|c| pdr::files::printable(&c).into_owned());
                 s.push_str(&format!(
                     "  {:<12} steps {:>5}  {:>8} m  {:<24} {:<8} age {:>5} s  queued {}  {}\n",
                     r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7]
                 ));
             }
+            if let Some(why) = &g.board.last_refusal {
+                s.push_str(&format!("  last refused: {}\n", pdr::files::printable(why)));
+            }
             if let Some(e) = &g.record_error {
-                s.push_str(&format!("  RECORDING FAILED: {e}\n"));
+                s.push_str(&format!(
+                    "  RECORDING FAILED: {} ({} messages not recorded)\n",
+                    pdr::files::printable(e),
+                    g.record_failed
+                ));
             }
             std::io::Write::write_all(&mut out, s.as_bytes())?;
             std::io::Write::flush(&mut out)?;
@@ -89,6 +92,41 @@ pub(crate) fn team(a: TeamArgs) -> Result<()> {
             break;
         }
         std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    finish_post(&post)
+}
+
+/// The board in one line: walkers, messages, repeats and refusals by reason.
+fn headline(b: &pdr::uplink::team::TeamBoard) -> String {
+    let mut s = format!(
+        "team {}: {} walkers, {} messages ({} repeated",
+        b.team,
+        b.walkers.len(),
+        b.received,
+        b.duplicates
+    );
+    if b.refused_total() > 0 {
+        let by: Vec<String> = b.refused.iter().map(|(k, n)| format!("{n} {k}")).collect();
+        s.push_str(&format!(
+            ", {} refused: {}",
+            b.refused_total(),
+            by.join(", ")
+        ));
+    }
+    s.push(')');
+    s
+}
+
+/// After the post: what it heard, and a record that lost messages is an error.
+pub(crate) fn finish_post(post: &CommandPost) -> Result<()> {
+    let g = post.lock();
+    eprintln!("pdr: {}", pdr::files::printable(&headline(&g.board)));
+    if g.record_failed > 0 {
+        anyhow::bail!(
+            "the record lost {} messages: {}",
+            g.record_failed,
+            g.record_error.as_deref().unwrap_or("write failed")
+        );
     }
     Ok(())
 }
@@ -105,15 +143,24 @@ fn team_export(
         }
         None => None,
     };
-    let walks = pdr::uplink::team::read_records(dir).map_err(anyhow::Error::msg)?;
+    let debrief = pdr::uplink::team::read_records(dir).map_err(anyhow::Error::msg)?;
+    if let Some(s) = debrief.summary() {
+        eprintln!("pdr: {s}");
+    }
+    let walks = &debrief.walks;
     let mut failed = None;
     let r = pdr::files::write_output(output, |w| {
-        pdr::uplink::team::export_team(&walks, format == TeamFormat::GeoJson, origin, w).map_err(
-            |m| {
-                failed = Some(m);
-                std::io::Error::other("export failed")
-            },
+        pdr::uplink::team::export_team(
+            walks,
+            debrief.teams,
+            format == TeamFormat::GeoJson,
+            origin,
+            w,
         )
+        .map_err(|m| {
+            failed = Some(m);
+            std::io::Error::other("export failed")
+        })
     });
     if let Some(m) = failed {
         anyhow::bail!("{m}");

@@ -54,6 +54,23 @@ impl Transmitter {
         if let UplinkState::Refused(why) = &v.state {
             anyhow::bail!("the uplink was refused: {why}");
         }
+        // Every loss is said, and the exit status says it too.
+        if v.lost() > 0 {
+            let mut why = Vec::new();
+            if v.dropped > 0 {
+                why.push(format!("{} dropped from a full queue", v.dropped));
+            }
+            if v.oversized > 0 {
+                why.push(format!("{} too large to send", v.oversized));
+            }
+            if v.disk_error.is_some() && v.memory_only > 0 {
+                why.push(format!(
+                    "{} held in memory only (the disk refused them) and never delivered",
+                    v.memory_only
+                ));
+            }
+            anyhow::bail!("the uplink lost {} messages: {}", v.lost(), why.join(", "));
+        }
         Ok(())
     }
 }

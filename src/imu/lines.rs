@@ -13,6 +13,16 @@ pub const MAX_RECORDING_BYTES: u64 = 16 << 30;
 /// Read buffer of a file reader, bytes.
 const READ_BUFFER: usize = 256 * 1024;
 
+/// What [`LineReader::next_record`] read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Line {
+    /// A line within the limit (then [`LineReader::current`]); whether it ended with a
+    /// newline.
+    Whole(bool),
+    /// A line over the limit, passed over.
+    TooLong,
+}
+
 /// Lines of at most [`MAX_LINE`] bytes from a reader, into one reused buffer.
 pub struct LineReader<R> {
     input: R,
@@ -33,10 +43,31 @@ impl<R: BufRead> LineReader<R> {
     }
 
     /// Reads the next line (then [`LineReader::current`], without its `\n` and `\r`);
-    /// whether it ended with a newline, or `None` at the end of the input.
+    /// whether it ended with a newline, or `None` at the end of the input. A line over
+    /// the limit is an error.
     pub fn next_line(&mut self) -> Result<Option<bool>, ImportError> {
+        match self.read(false)? {
+            Some(Line::Whole(t)) => Ok(Some(t)),
+            Some(Line::TooLong) => Err(ImportError::Row {
+                path: self.path.clone(),
+                line: self.number,
+                message: format!("the line is longer than {} KiB", MAX_LINE / 1024),
+            }),
+            None => Ok(None),
+        }
+    }
+
+    /// Like [`LineReader::next_line`], but a line over the limit is passed over to its
+    /// end and said ([`Line::TooLong`], its number counted) instead of ending the read:
+    /// for files whose lines are independent records.
+    pub fn next_record(&mut self) -> Result<Option<Line>, ImportError> {
+        self.read(true)
+    }
+
+    fn read(&mut self, skip_long: bool) -> Result<Option<Line>, ImportError> {
         self.line.clear();
         let mut terminated = false;
+        let mut too_long = false;
         loop {
             let buf = match self.input.fill_buf() {
                 Ok(b) => b,
@@ -55,19 +86,25 @@ impl<R: BufRead> LineReader<R> {
                 Some(i) => (i, true),
                 None => (buf.len(), false),
             };
-            if self.line.len() + take > MAX_LINE {
-                return Err(ImportError::Row {
-                    path: self.path.clone(),
-                    line: self.number + 1,
-                    message: format!("the line is longer than {} KiB", MAX_LINE / 1024),
-                });
+            if !too_long && self.line.len() + take > MAX_LINE {
+                too_long = true;
+                self.line.clear();
+                if !skip_long {
+                    break;
+                }
             }
-            self.line.extend_from_slice(&buf[..take]);
+            if !too_long {
+                self.line.extend_from_slice(&buf[..take]);
+            }
             self.input.consume(take + usize::from(done));
             if done {
                 terminated = true;
                 break;
             }
+        }
+        if too_long {
+            self.number += 1;
+            return Ok(Some(Line::TooLong));
         }
         if !terminated && self.line.is_empty() {
             return Ok(None);
@@ -76,7 +113,7 @@ impl<R: BufRead> LineReader<R> {
         if self.line.last() == Some(&b'\r') {
             self.line.pop();
         }
-        Ok(Some(terminated))
+        Ok(Some(Line::Whole(terminated)))
     }
 
     /// The line last read.
@@ -121,5 +158,22 @@ mod tests {
         let mut r = LineReader::new(&big[..], Path::new("x.csv"));
         let e = r.next_line().unwrap_err().to_string();
         assert!(e.contains("x.csv:1") && e.contains("longer than"), "{e}");
+    }
+
+    #[test]
+    fn a_record_reader_passes_over_a_long_line() {
+        let mut text = b"a\n".to_vec();
+        text.extend(vec![b'x'; MAX_LINE + 10]);
+        text.extend_from_slice(b"\nb\nc");
+        let mut r = LineReader::new(&text[..], Path::new("x.jsonl"));
+        assert_eq!(r.next_record().unwrap(), Some(Line::Whole(true)));
+        assert_eq!(r.current(), b"a");
+        assert_eq!(r.next_record().unwrap(), Some(Line::TooLong));
+        assert_eq!(r.line_number(), 2);
+        assert_eq!(r.next_record().unwrap(), Some(Line::Whole(true)));
+        assert_eq!(r.current(), b"b");
+        assert_eq!(r.next_record().unwrap(), Some(Line::Whole(false)));
+        assert_eq!((r.current(), r.line_number()), (&b"c"[..], 4));
+        assert_eq!(r.next_record().unwrap(), None);
     }
 }

@@ -1,6 +1,11 @@
 //! The command post's screen: every walker's track on one canvas (its own colour and
-//! letter, the start shared), a table of walker, steps, distance, drift word, motion,
+//! mark, the start shared), a table of walker, steps, distance, drift word, motion,
 //! age of the last message and queued backlog, and the alarms in red.
+//!
+//! The map fits the bulk of the team (a position far from everyone else does not
+//! shrink the rest to a dot: it is drawn at the map's edge and counted), zooms and
+//! pans; the table scrolls. Every walker has a mark of its own however many there
+//! are (A..Z, then AA, AB, ...); colours repeat, marks never.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -26,13 +31,101 @@ const COLOURS: [Color; 8] = [
     Color::LightGreen,
 ];
 
-/// The letter a walker's marker shows: A, B, ... in the table's order.
-fn letter(i: usize) -> char {
-    (b'A' + (i % 26) as u8) as char
+/// The mark a walker shows, in the table's order: A..Z, AA..AZ, BA, ... (unique).
+pub fn mark(i: usize) -> String {
+    let mut n = i + 1;
+    let mut out = Vec::new();
+    while n > 0 {
+        n -= 1;
+        out.push(b'A' + (n % 26) as u8);
+        n /= 26;
+    }
+    out.reverse();
+    String::from_utf8(out).unwrap_or_default()
+}
+
+/// What the operator has done to the screen: the map's zoom and pan, the table's
+/// scroll.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PostView {
+    /// 1: fitted to the team; 2: twice as close.
+    pub zoom: f64,
+    /// The map's centre moved by this, m (east, north).
+    pub pan_m: (f64, f64),
+    /// The first table row shown.
+    pub scroll: usize,
+}
+
+impl Default for PostView {
+    fn default() -> Self {
+        Self {
+            zoom: 1.0,
+            pan_m: (0.0, 0.0),
+            scroll: 0,
+        }
+    }
+}
+
+impl PostView {
+    /// A key; false when it asks to leave.
+    pub fn on_key(&mut self, code: KeyCode, walkers: usize, span_m: f64) -> bool {
+        let step = span_m / self.zoom / 8.0;
+        match code {
+            KeyCode::Char('q') | KeyCode::Esc => return false,
+            KeyCode::Char('+') | KeyCode::Char('=') => self.zoom = (self.zoom * 1.5).min(1e4),
+            KeyCode::Char('-') => self.zoom = (self.zoom / 1.5).max(1e-3),
+            KeyCode::Char('f') | KeyCode::Char('0') => {
+                self.zoom = 1.0;
+                self.pan_m = (0.0, 0.0);
+            }
+            KeyCode::Left => self.pan_m.0 -= step,
+            KeyCode::Right => self.pan_m.0 += step,
+            KeyCode::Up => self.pan_m.1 += step,
+            KeyCode::Down => self.pan_m.1 -= step,
+            KeyCode::Char('j') => self.scroll = (self.scroll + 1).min(walkers.saturating_sub(1)),
+            KeyCode::Char('k') => self.scroll = self.scroll.saturating_sub(1),
+            KeyCode::PageDown => self.scroll = (self.scroll + 10).min(walkers.saturating_sub(1)),
+            KeyCode::PageUp => self.scroll = self.scroll.saturating_sub(10),
+            KeyCode::Home => self.scroll = 0,
+            KeyCode::End => self.scroll = walkers.saturating_sub(1),
+            _ => {}
+        }
+        true
+    }
+}
+
+/// The bounds that fit the bulk of the points: each axis from its 2nd to its 98th
+/// percentile (all of them when there are few), widened to at least 10 m.
+pub fn fit_bounds(points: &[(f64, f64)]) -> (f64, f64, f64, f64) {
+    let mut xs: Vec<f64> = points
+        .iter()
+        .map(|p| p.0)
+        .filter(|v| v.is_finite())
+        .collect();
+    let mut ys: Vec<f64> = points
+        .iter()
+        .map(|p| p.1)
+        .filter(|v| v.is_finite())
+        .collect();
+    let range = |v: &mut Vec<f64>| -> (f64, f64) {
+        if v.is_empty() {
+            return (-5.0, 5.0);
+        }
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        let cut = if n >= 50 { n / 50 } else { 0 };
+        let (lo, hi) = (v[cut], v[n - 1 - cut]);
+        let c = (lo + hi) / 2.0;
+        let half = ((hi - lo) / 2.0).max(5.0);
+        (c - half, c + half)
+    };
+    let (x0, x1) = range(&mut xs);
+    let (y0, y1) = range(&mut ys);
+    (x0, x1, y0, y1)
 }
 
 /// Draws the post's state.
-pub fn draw(f: &mut Frame, st: &PostState, now_s: f64, cfg: &TeamConfig) {
+pub fn draw(f: &mut Frame, st: &PostState, now_s: f64, cfg: &TeamConfig, view: &PostView) {
     let rows = super::render::title_body_footer(f.area());
     let b = &st.board;
     let table = b.table(now_s, cfg);
@@ -53,7 +146,10 @@ pub fn draw(f: &mut Frame, st: &PostState, now_s: f64, cfg: &TeamConfig) {
             Style::default().add_modifier(Modifier::BOLD | Modifier::REVERSED),
         ),
         Span::raw(format!("  {} walkers  ", b.walkers.len())),
-        Span::styled(link.0, Style::default().fg(link.1)),
+        Span::styled(
+            crate::files::printable(&link.0).into_owned(),
+            Style::default().fg(link.1),
+        ),
     ];
     if !alarms.is_empty() {
         title.push(Span::styled(
@@ -68,16 +164,64 @@ pub fn draw(f: &mut Frame, st: &PostState, now_s: f64, cfg: &TeamConfig) {
         .direction(Direction::Horizontal)
         .constraints([Constraint::Percentage(50), Constraint::Percentage(50)])
         .split(rows[1]);
-    draw_tracks(f, st, body[0]);
-    let header = Row::new(
-        [
-            "", "walker", "steps", "dist m", "drift", "motion", "age s", "queued",
-        ]
-        .map(|h| Cell::from(h).style(Style::default().add_modifier(Modifier::BOLD))),
-    );
-    let trs: Vec<Row> = table
+    draw_tracks(f, st, body[0], view);
+    draw_table(f, &table, body[1], view);
+    let mut foot = vec![Span::raw(format!(
+        " q quit  +/- zoom  f fit  arrows pan  j/k PgUp/PgDn scroll   {} messages, {} repeated",
+        b.received, b.duplicates
+    ))];
+    if b.refused_total() > 0 {
+        foot.push(Span::styled(
+            format!(", {} refused", b.refused_total()),
+            Style::default().fg(Color::Yellow),
+        ));
+    }
+    if let Some(e) = &st.record_error {
+        foot.push(Span::styled(
+            format!(
+                "  RECORDING FAILED: {} ({} not recorded)",
+                crate::files::printable(e),
+                st.record_failed
+            ),
+            Style::default().fg(Color::Red),
+        ));
+    }
+    f.render_widget(Paragraph::new(Line::from(foot)), rows[2]);
+}
+
+fn draw_table(f: &mut Frame, table: &[[String; 8]], r: Rect, view: &PostView) {
+    let head = [
+        "", "walker", "steps", "dist m", "drift", "motion", "age s", "queued",
+    ];
+    let visible = r.height.saturating_sub(3) as usize;
+    let first = view.scroll.min(table.len().saturating_sub(visible.max(1)));
+    let shown: Vec<(usize, &[String; 8])> =
+        table.iter().enumerate().skip(first).take(visible).collect();
+    // Columns as wide as what they show (the drift word takes the rest).
+    let width = |k: usize, h: &str| -> u16 {
+        let w = shown
+            .iter()
+            .map(|(_, row)| row[k].chars().count())
+            .max()
+            .unwrap_or(0);
+        w.max(h.chars().count()).min(40) as u16
+    };
+    let mark_w = shown.iter().map(|(i, _)| mark(*i).len()).max().unwrap_or(1) as u16;
+    let widths = [
+        Constraint::Length(mark_w),
+        Constraint::Length(width(0, head[1])),
+        Constraint::Length(width(1, head[2])),
+        Constraint::Length(width(2, head[3])),
+        // The drift word gives way first: every count stays whole.
+        Constraint::Fill(1),
+        Constraint::Length(width(4, head[5])),
+        Constraint::Length(width(5, head[6])),
+        Constraint::Length(width(6, head[7])),
+    ];
+    let header =
+        Row::new(head.map(|h| Cell::from(h).style(Style::default().add_modifier(Modifier::BOLD))));
+    let trs: Vec<Row> = shown
         .iter()
-        .enumerate()
         .map(|(i, r)| {
             let alarm = !r[7].is_empty();
             let style = if alarm {
@@ -85,93 +229,99 @@ pub fn draw(f: &mut Frame, st: &PostState, now_s: f64, cfg: &TeamConfig) {
             } else {
                 Style::default()
             };
-            let drift = if alarm { r[7].clone() } else { r[3].clone() };
+            let drift = if alarm { &r[7] } else { &r[3] };
+            let cell = |s: &str| Cell::from(crate::files::printable(s).into_owned());
             Row::new(vec![
-                Cell::from(letter(i).to_string())
-                    .style(Style::default().fg(COLOURS[i % COLOURS.len()])),
-                Cell::from(r[0].clone()),
-                Cell::from(r[1].clone()),
-                Cell::from(r[2].clone()),
-                Cell::from(drift),
-                Cell::from(r[4].clone()),
-                Cell::from(r[5].clone()),
-                Cell::from(r[6].clone()),
+                Cell::from(mark(*i)).style(Style::default().fg(COLOURS[i % COLOURS.len()])),
+                cell(&r[0]),
+                cell(&r[1]),
+                cell(&r[2]),
+                cell(drift),
+                cell(&r[4]),
+                cell(&r[5]),
+                cell(&r[6]),
             ])
             .style(style)
         })
         .collect();
-    let t = Table::new(
-        trs,
-        [
-            Constraint::Length(1),
-            Constraint::Length(10),
-            Constraint::Length(6),
-            Constraint::Length(8),
-            Constraint::Min(12),
-            Constraint::Length(7),
-            Constraint::Length(6),
-            Constraint::Length(6),
-        ],
-    )
-    .header(header)
-    .block(Block::default().borders(Borders::ALL).title(" walkers "));
-    f.render_widget(t, body[1]);
-    let footer = match &st.record_error {
-        Some(e) => Span::styled(
-            format!(" RECORDING FAILED: {e}"),
-            Style::default().fg(Color::Red),
-        ),
-        None => Span::raw(format!(
-            " q quit   {} messages, {} repeated (left out)",
-            b.received, b.duplicates
-        )),
+    let title = if table.len() > shown.len() {
+        format!(
+            " walkers {}-{} of {} ",
+            first + 1,
+            first + shown.len(),
+            table.len()
+        )
+    } else {
+        " walkers ".to_string()
     };
-    f.render_widget(Paragraph::new(Line::from(footer)), rows[2]);
+    let t = Table::new(trs, widths)
+        .header(header)
+        .block(Block::default().borders(Borders::ALL).title(title));
+    f.render_widget(t, r);
 }
 
-/// A walker on the canvas: its track, colour, last position and letter.
-type WalkerTrack = (Vec<(f64, f64)>, Color, (f64, f64), char);
+/// A walker on the canvas: its track, colour, last position and mark.
+type WalkerTrack = (Vec<(f64, f64)>, Color, (f64, f64), String);
 
-fn draw_tracks(f: &mut Frame, st: &PostState, r: Rect) {
+/// The span of the fitted map, m (what a pan step is a part of).
+fn fitted(st: &PostState) -> (f64, f64, f64, f64) {
+    let pts: Vec<(f64, f64)> = st
+        .board
+        .walkers
+        .values()
+        .flat_map(|w| w.track.iter().copied())
+        .collect();
+    fit_bounds(&pts)
+}
+
+fn draw_tracks(f: &mut Frame, st: &PostState, r: Rect, view: &PostView) {
     let b = &st.board;
-    let (mut x0, mut x1, mut y0, mut y1) = (-5.0f64, 5.0f64, -5.0f64, 5.0f64);
-    for w in b.walkers.values() {
-        for (x, y) in &w.track {
-            x0 = x0.min(*x);
-            x1 = x1.max(*x);
-            y0 = y0.min(*y);
-            y1 = y1.max(*y);
-        }
-    }
+    let (x0, x1, y0, y1) = fitted(st);
     // Equal metres both ways: a cell is about twice as tall as wide.
     let (cols, rows) = (
         r.width.saturating_sub(2).max(1) as f64,
         r.height.saturating_sub(2).max(1) as f64,
     );
-    let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
-    let per_col = ((x1 - x0) / cols).max((y1 - y0) / (rows * 2.0)) * 1.1;
+    let (cx, cy) = (
+        (x0 + x1) / 2.0 + view.pan_m.0,
+        (y0 + y1) / 2.0 + view.pan_m.1,
+    );
+    let per_col = ((x1 - x0) / cols).max((y1 - y0) / (rows * 2.0)) * 1.1 / view.zoom;
     let (hw, hh) = (per_col * cols / 2.0, per_col * rows);
+    let (bx, by) = ((cx - hw, cx + hw), (cy - hh, cy + hh));
+    let inside = |p: &(f64, f64)| (bx.0..=bx.1).contains(&p.0) && (by.0..=by.1).contains(&p.1);
+    let mut off_map = 0;
     let tracks: Vec<WalkerTrack> = b
         .walkers
         .values()
         .enumerate()
         .map(|(i, w)| {
+            let last = w.track.last().copied().unwrap_or((0.0, 0.0));
+            if !inside(&last) {
+                off_map += 1;
+            }
+            // A walker off the map is drawn at its edge, toward where it is.
+            let at = (last.0.clamp(bx.0, bx.1), last.1.clamp(by.0, by.1));
             (
-                w.track.clone(),
+                w.track.iter().copied().filter(inside).collect(),
                 COLOURS[i % COLOURS.len()],
-                w.track.last().copied().unwrap_or((0.0, 0.0)),
-                letter(i),
+                at,
+                mark(i),
             )
         })
         .collect();
-    let canvas = Canvas::default()
-        .block(
-            Block::default()
-                .borders(Borders::ALL)
-                .title(" tracks (m from the shared start) "),
+    let title = if off_map > 0 {
+        format!(" tracks (m from the shared start), {off_map} off the map at its edge ")
+    } else {
+        format!(
+            " tracks (m from the shared start), {:.0} m across ",
+            2.0 * hw
         )
-        .x_bounds([cx - hw, cx + hw])
-        .y_bounds([cy - hh, cy + hh])
+    };
+    let canvas = Canvas::default()
+        .block(Block::default().borders(Borders::ALL).title(title))
+        .x_bounds([bx.0, bx.1])
+        .y_bounds([by.0, by.1])
         .paint(move |ctx| {
             for (pts, c, _, _) in &tracks {
                 ctx.draw(&Points {
@@ -190,7 +340,7 @@ fn draw_tracks(f: &mut Frame, st: &PostState, r: Rect) {
                     *x,
                     *y,
                     Span::styled(
-                        l.to_string(),
+                        l.clone(),
                         Style::default().fg(*c).add_modifier(Modifier::BOLD),
                     ),
                 );
@@ -208,15 +358,18 @@ pub fn run_terminal(
 ) -> std::io::Result<()> {
     let mut terminal = ratatui::try_init()?;
     let start = Instant::now();
+    let mut view = PostView::default();
     let r = (|| -> std::io::Result<()> {
         loop {
-            {
+            let (walkers, span) = {
                 let g = post.lock();
                 let now = post.now_s();
                 terminal
-                    .draw(|f| draw(f, &g, now, cfg))
+                    .draw(|f| draw(f, &g, now, cfg, &view))
                     .map_err(|e| std::io::Error::other(e.to_string()))?;
-            }
+                let (x0, x1, y0, y1) = fitted(&g);
+                (g.board.walkers.len(), (x1 - x0).max(y1 - y0))
+            };
             if stop.load(Ordering::Relaxed)
                 || duration.is_some_and(|d| start.elapsed().as_secs_f64() >= d)
             {
@@ -225,7 +378,7 @@ pub fn run_terminal(
             if event::poll(Duration::from_millis(250))?
                 && let Event::Key(k) = event::read()?
                 && k.kind == KeyEventKind::Press
-                && matches!(k.code, KeyCode::Char('q') | KeyCode::Esc)
+                && !view.on_key(k.code, walkers, span)
             {
                 return Ok(());
             }
@@ -272,15 +425,111 @@ mod tests {
             }
         }
         let mut term = Terminal::new(TestBackend::new(120, 30)).unwrap();
-        term.draw(|f| draw(f, &st, 1.0, &TeamConfig::default()))
+        term.draw(|f| draw(f, &st, 1.0, &TeamConfig::default(), &PostView::default()))
             .unwrap();
         let text = screen(&term);
         assert!(text.contains("w1") && text.contains("w2"), "{text}");
         assert!(text.contains("ALARM: w2 TRACK UNRELIABLE"), "{text}");
         // Silent: no message for longer than silent_after_s.
-        term.draw(|f| draw(f, &st, 60.0, &TeamConfig::default()))
+        term.draw(|f| draw(f, &st, 60.0, &TeamConfig::default(), &PostView::default()))
             .unwrap();
         let text = screen(&term);
         assert!(text.contains("w1 SILENT 60 s"), "{text}");
+    }
+
+    fn state_msg(w: &str, seq: u64, x: f64, y: f64) -> Vec<u8> {
+        serde_json::json!({
+            "walker": w, "team": "t", "session": "s", "seq": seq, "kind": "footfall",
+            "t_utc": "2026-12-16T12:00:00.000Z", "t_s": seq as f64, "steps": seq,
+            "distance_m": seq as f64, "x_m": x, "y_m": y, "z_m": 0.0,
+            "heading_deg": 0.0, "pos_sigma_m": 0.1, "drift": "DRIFT OK", "motion": "walk",
+            "link": "ok", "queued": 0
+        })
+        .to_string()
+        .into_bytes()
+    }
+
+    #[test]
+    fn marks_are_unique_for_any_number_of_walkers() {
+        assert_eq!(
+            (mark(0), mark(25), mark(26), mark(27), mark(701), mark(702)),
+            (
+                "A".into(),
+                "Z".into(),
+                "AA".into(),
+                "AB".into(),
+                "ZZ".into(),
+                "AAA".into()
+            )
+        );
+        let all: std::collections::HashSet<String> = (0..5000).map(mark).collect();
+        assert_eq!(all.len(), 5000);
+    }
+
+    #[test]
+    fn an_outlier_does_not_blank_the_map_and_the_table_scrolls() {
+        let mut st = PostState::default();
+        st.board.team = "t".into();
+        for k in 0..40u64 {
+            let w = format!("w{k:02}");
+            for seq in 1..=5 {
+                st.board.on_message(
+                    &format!("pdr/v1/t/{w}/state"),
+                    &state_msg(&w, seq, seq as f64, k as f64 * 0.1),
+                    0.0,
+                );
+            }
+        }
+        // One walker a thousand kilometres away.
+        st.board.on_message(
+            "pdr/v1/t/far/state",
+            &state_msg("far", 1, 999_000.0, 0.0),
+            0.0,
+        );
+        let mut term = Terminal::new(TestBackend::new(120, 30)).unwrap();
+        let mut view = PostView::default();
+        term.draw(|f| draw(f, &st, 1.0, &TeamConfig::default(), &view))
+            .unwrap();
+        let text = screen(&term);
+        assert!(text.contains("1 off the map"), "{text}");
+        // The team is drawn (Braille dots), not squeezed into one cell.
+        let dots = text
+            .chars()
+            .filter(|c| ('\u{2801}'..='\u{28ff}').contains(c))
+            .count();
+        assert!(dots > 10, "{dots} dots: {text}");
+        assert!(text.contains("walkers 1-"), "{text}");
+        assert!(!text.contains("w39"), "{text}");
+        // Scrolled to the end: the last walkers show, with their two-letter marks
+        // never needed here but the table's own.
+        for _ in 0..50 {
+            view.on_key(KeyCode::Char('j'), 41, 10.0);
+        }
+        term.draw(|f| draw(f, &st, 1.0, &TeamConfig::default(), &view))
+            .unwrap();
+        let text = screen(&term);
+        assert!(text.contains("AO w39"), "{text}");
+        // Zoom and fit.
+        assert!(view.on_key(KeyCode::Char('+'), 41, 10.0));
+        assert!(view.zoom > 1.0);
+        view.on_key(KeyCode::Left, 41, 10.0);
+        view.on_key(KeyCode::Char('f'), 41, 10.0);
+        assert_eq!((view.zoom, view.pan_m), (1.0, (0.0, 0.0)));
+        assert!(!view.on_key(KeyCode::Char('q'), 41, 10.0));
+    }
+
+    #[test]
+    fn the_missing_count_is_not_cut() {
+        let mut st = PostState::default();
+        st.board.team = "t".into();
+        st.board
+            .on_message("pdr/v1/t/w1/state", &state_msg("w1", 1, 0.0, 0.0), 0.0);
+        st.board
+            .on_message("pdr/v1/t/w1/state", &state_msg("w1", 100, 1.0, 0.0), 0.0);
+        let mut term = Terminal::new(TestBackend::new(120, 20)).unwrap();
+        term.draw(|f| draw(f, &st, 1.0, &TeamConfig::default(), &PostView::default()))
+            .unwrap();
+        let text = screen(&term);
+        assert!(text.contains("0 (98 missing)"), "{text}");
     }
 }

@@ -16,7 +16,7 @@ use rumqttc::{
 use tokio::sync::mpsc;
 
 use super::queue::{DiskQueue, QueueError};
-use super::{BrokerUrl, StateMessage, StatusMessage, UplinkConfig};
+use super::{BrokerUrl, MAX_MESSAGE_BYTES, StateMessage, StatusMessage, UplinkConfig};
 
 /// Messages in flight (sent, not yet acknowledged) at most.
 const WINDOW: usize = 32;
@@ -60,44 +60,75 @@ pub struct UplinkView {
     /// Dropped: the queue was full (oldest first), or the hand-over to the uplink
     /// thread was.
     pub dropped: u64,
+    /// Dropped: larger than any receiver takes.
+    pub oversized: u64,
+    /// Why the queue is not on disk, when it is not (a full disk): what waits is held
+    /// in memory, `memory_only` of it, lost if pdr ends before it is delivered.
+    pub disk_error: Option<String>,
+    pub memory_only: u64,
 }
 
 impl UplinkView {
-    /// One line: "UPLINK ok: transmitting to HOST:PORT", "UPLINK queued 42: ...".
+    /// One line: "UPLINK ok: transmitting to HOST:PORT", "UPLINK queued 42: ...",
+    /// with every loss and a queue off the disk said after it.
     pub fn line(&self) -> String {
-        let dropped = if self.dropped > 0 {
-            format!(", queue full: {} oldest dropped", self.dropped)
-        } else {
-            String::new()
-        };
+        let mut losses = String::new();
+        if self.dropped > 0 {
+            losses.push_str(&format!(", queue full: {} oldest dropped", self.dropped));
+        }
+        if self.oversized > 0 {
+            losses.push_str(&format!(", {} oversized dropped", self.oversized));
+        }
+        if let Some(e) = &self.disk_error {
+            losses.push_str(&format!(
+                ", QUEUE NOT ON DISK ({e}): {} in memory only",
+                self.memory_only
+            ));
+        }
         match &self.state {
             UplinkState::Connected if self.queued == 0 => {
-                format!("UPLINK ok: transmitting to {}{dropped}", self.broker)
+                format!("UPLINK ok: transmitting to {}{losses}", self.broker)
             }
             UplinkState::Connected => format!(
-                "UPLINK sending {} queued to {}{dropped}",
+                "UPLINK sending {} queued to {}{losses}",
                 self.queued, self.broker
             ),
             UplinkState::Connecting => format!(
-                "UPLINK connecting to {} ({} queued){dropped}",
+                "UPLINK connecting to {} ({} queued){losses}",
                 self.broker, self.queued
             ),
             UplinkState::Down(why) => {
-                format!("UPLINK queued {}: {why}{dropped}", self.queued)
+                format!("UPLINK queued {}: {why}{losses}", self.queued)
             }
             UplinkState::Refused(why) => {
-                format!("UPLINK REFUSED: {why} ({} queued){dropped}", self.queued)
+                format!("UPLINK REFUSED: {why} ({} queued){losses}", self.queued)
             }
             UplinkState::Stopped => format!(
-                "UPLINK stopped ({} delivered, {} left queued)",
+                "UPLINK stopped ({} delivered, {} left queued){losses}",
                 self.delivered, self.queued
             ),
         }
     }
 
+    /// Messages lost for good: dropped, oversized, and (once the uplink has stopped)
+    /// those left waiting in memory only.
+    pub fn lost(&self) -> u64 {
+        let stranded = if self.state == UplinkState::Stopped
+            || matches!(self.state, UplinkState::Refused(_))
+        {
+            self.memory_only
+        } else {
+            0
+        };
+        self.dropped + self.oversized + stranded
+    }
+
     /// A state the walker must see in red.
     pub fn alarming(&self) -> bool {
-        matches!(self.state, UplinkState::Refused(_)) || self.dropped > 0
+        matches!(self.state, UplinkState::Refused(_))
+            || self.dropped > 0
+            || self.oversized > 0
+            || self.disk_error.is_some()
     }
 }
 
@@ -186,14 +217,17 @@ fn options(cfg: &UplinkConfig, url: &BrokerUrl, will: &str) -> Result<MqttOption
     o.set_keep_alive(Duration::from_secs_f64(cfg.keepalive_s.max(1.0)));
     o.set_clean_session(true);
     o.set_inflight(WINDOW as u16 + 4);
+    // Room for any message a receiver takes (the queue drops larger ones): a message
+    // the client refuses would be retried for ever.
+    o.set_max_packet_size(1 << 16, 2 * MAX_MESSAGE_BYTES);
     o.set_last_will(LastWill::new(
         cfg.status_topic(),
         will.to_string(),
         QoS::AtLeastOnce,
         true,
     ));
-    if !cfg.username.is_empty() {
-        o.set_credentials(cfg.username.clone(), cfg.password.clone());
+    if let Some((u, p)) = url.credentials(cfg) {
+        o.set_credentials(u, p);
     }
     if url.tls {
         let tls = tls_client_config(cfg)?;
@@ -266,11 +300,21 @@ impl Uplink {
         .unwrap_or_default();
         let online = serde_json::to_string(status).unwrap_or_default();
         let opts = options(cfg, &url, &offline).map_err(UplinkError::Config)?;
-        let queue = DiskQueue::open(&queue_dir(data_dir, cfg), cfg.queue_max)?;
+        let mut queue = DiskQueue::open(&queue_dir(data_dir, cfg), cfg.queue_max)?;
+        if let Some(w) = queue.take_warning() {
+            tracing::warn!("uplink: {w}");
+            eprintln!("pdr: uplink: {w}");
+        }
+        if let Some(e) = queue.disk_error() {
+            tracing::warn!("uplink: the queue is not on disk ({e}): it is kept in memory");
+        }
         let view = Arc::new(Mutex::new(UplinkView {
             broker: format!("{}:{}", url.host, url.port),
             topic: cfg.state_topic(),
             queued: queue.len() as u64,
+            oversized: queue.oversized(),
+            disk_error: queue.disk_error().map(str::to_string),
+            memory_only: queue.memory_only(),
             ..UplinkView::default()
         }));
         let (tx, rx) = mpsc::channel(65_536);
@@ -346,20 +390,11 @@ impl Drop for Uplink {
     }
 }
 
-/// What the session handed over: a message onto the queue (a failed write is counted
-/// as dropped), or the end (a closed channel is one too).
-fn take(
-    cmd: Option<Cmd>,
-    queue: &mut DiskQueue,
-    view: &Mutex<UplinkView>,
-    stopping: &mut Option<tokio::time::Instant>,
-) {
+/// What the session handed over: a message onto the queue (which never loses it
+/// without counting it), or the end (a closed channel is one too).
+fn take(cmd: Option<Cmd>, queue: &mut DiskQueue, stopping: &mut Option<tokio::time::Instant>) {
     match cmd {
-        Some(Cmd::Msg(m)) => {
-            if queue.push(&m).is_err() {
-                lock(view).dropped += 1;
-            }
-        }
+        Some(Cmd::Msg(m)) => queue.push(&m),
         Some(Cmd::Stop) | None => *stopping = Some(tokio::time::Instant::now()),
     }
 }
@@ -395,6 +430,9 @@ impl Link {
             g.queued = queue.len() as u64;
             g.delivered = delivered;
             g.dropped = g.dropped.max(queue.dropped());
+            g.oversized = queue.oversized();
+            g.disk_error = queue.disk_error().map(str::to_string);
+            g.memory_only = queue.memory_only();
             if let Some(s) = state {
                 g.state = s;
             }
@@ -407,8 +445,8 @@ impl Link {
             }
             if refused {
                 // Not retried: keep queueing what comes until asked to stop.
-                take(rx.recv().await, &mut queue, view, &mut stopping);
-                let _ = queue.save();
+                take(rx.recv().await, &mut queue, &mut stopping);
+                queue.save();
                 set(&queue, delivered, None);
                 continue;
             }
@@ -445,7 +483,7 @@ impl Link {
                 }
                 tokio::select! {
                     cmd = rx.recv(), if stopping.is_none() => {
-                        take(cmd, &mut queue, view, &mut stopping);
+                        take(cmd, &mut queue, &mut stopping);
                         // A full queue may have dropped what was next.
                         next = next.max(queue.front_index());
                     }
@@ -473,7 +511,7 @@ impl Link {
                         Ok(_) => {}
                         Err(e) => {
                             let (why, retry) = classify_error(&e);
-                            let _ = queue.save();
+                            queue.save();
                             if !retry {
                                 refused = true;
                                 set(&queue, delivered, Some(UplinkState::Refused(why)));
@@ -484,7 +522,7 @@ impl Link {
                         }
                     },
                     _ = tick.tick() => {
-                        let _ = queue.save();
+                        queue.save();
                         set(&queue, delivered, None);
                         if let Some(since) = stopping
                             && (queue.is_empty() || since.elapsed() >= self.drain)
@@ -516,13 +554,13 @@ impl Link {
                 tokio::select! {
                     _ = &mut wait => break,
                     cmd = rx.recv(), if stopping.is_none() => {
-                        take(cmd, &mut queue, view, &mut stopping);
+                        take(cmd, &mut queue, &mut stopping);
                         set(&queue, delivered, None);
                     }
                 }
             }
         }
-        let _ = queue.save();
+        queue.save();
         // A refusal stays what the walker is told.
         set(
             &queue,

@@ -15,6 +15,7 @@
 //! track, steps and drift word, de-duplicated by `(session, seq)`.
 
 pub mod client;
+pub mod message;
 pub mod queue;
 pub mod team;
 
@@ -24,6 +25,7 @@ use crate::nav::validate::{Invalid, check_range};
 use crate::nav::{NavEvent, NavSnapshot, Pipeline};
 
 pub use client::{Uplink, UplinkState, UplinkView};
+pub use message::{MAX_MESSAGE_BYTES, Refusal, StateMessage, StatusMessage, check_name};
 
 /// The topic prefix and version of the message schema.
 pub const TOPIC_ROOT: &str = "pdr/v1";
@@ -79,26 +81,6 @@ impl Default for UplinkConfig {
     }
 }
 
-/// A topic level: what MQTT and a file name both take.
-fn check_name(key: &str, v: &str) -> Result<(), Invalid> {
-    let ok = !v.is_empty()
-        && v.len() <= 64
-        && v.chars()
-            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
-        && !v.starts_with('.');
-    if ok {
-        Ok(())
-    } else {
-        Err(Invalid::new(
-            key,
-            format!(
-                "must be 1-64 letters, digits, '-', '_' or '.' (a topic level and a file name), got {}",
-                crate::files::quote(v)
-            ),
-        ))
-    }
-}
-
 impl UplinkConfig {
     pub fn enabled(&self) -> bool {
         !self.broker.is_empty()
@@ -148,16 +130,55 @@ pub fn state_topic(team: &str, walker: &str) -> String {
     format!("{TOPIC_ROOT}/{team}/{walker}/state")
 }
 
-/// A broker address: `mqtt://HOST[:PORT]` (1883) or `mqtts://HOST[:PORT]` (TLS, 8883).
+/// A broker address: `mqtt://[USER[:PASSWORD]@]HOST[:PORT]` (1883) or `mqtts://...`
+/// (TLS, 8883). HOST is an IPv4 address, an IPv6 address in brackets, or a DNS name;
+/// anything else is refused at once (never retried, never looked up).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct BrokerUrl {
     pub host: String,
     pub port: u16,
     pub tls: bool,
+    /// From the address's user information (percent-decoded), if it has any.
+    pub username: Option<String>,
+    pub password: Option<String>,
+}
+
+/// `%XX` decoded (user information may carry `@`, `:` and `/` so).
+fn percent_decode(s: &str) -> Result<String, String> {
+    let b = s.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        if b[i] == b'%' {
+            let hex = s
+                .get(i + 1..i + 3)
+                .and_then(|h| u8::from_str_radix(h, 16).ok())
+                .ok_or("a % not followed by two hex digits")?;
+            out.push(hex);
+            i += 3;
+        } else {
+            out.push(b[i]);
+            i += 1;
+        }
+    }
+    String::from_utf8(out).map_err(|_| "not UTF-8 once decoded".to_string())
+}
+
+/// A DNS name: labels of letters, digits and '-', 1-63 characters each, 253 in all.
+fn is_dns_name(h: &str) -> bool {
+    h.len() <= 253
+        && h.split('.').all(|l| {
+            !l.is_empty()
+                && l.len() <= 63
+                && !l.starts_with('-')
+                && !l.ends_with('-')
+                && l.bytes().all(|c| c.is_ascii_alphanumeric() || c == b'-')
+        })
 }
 
 impl BrokerUrl {
     pub fn parse(url: &str) -> Result<Self, String> {
+        let q = || crate::files::quote(url);
         let (tls, rest) = if let Some(r) = url.strip_prefix("mqtts://") {
             (true, r)
         } else if let Some(r) = url.strip_prefix("mqtt://") {
@@ -165,83 +186,95 @@ impl BrokerUrl {
         } else {
             return Err(format!(
                 "{} is not mqtt://HOST:PORT or mqtts://HOST:PORT",
-                crate::files::quote(url)
+                q()
             ));
         };
-        let rest = rest.trim_end_matches('/');
-        if rest.is_empty() || rest.starts_with(':') {
-            return Err(format!("{} has no host", crate::files::quote(url)));
+        let rest = rest.strip_suffix('/').unwrap_or(rest);
+        if rest.contains(['/', '?', '#']) {
+            return Err(format!("{} has a path: give mqtt://HOST:PORT", q()));
         }
-        let (host, port) = match rest.rsplit_once(':') {
-            Some((h, p)) if !h.is_empty() => (
-                h,
-                p.parse::<u16>()
-                    .ok()
-                    .filter(|p| *p > 0)
-                    .ok_or_else(|| format!("port {} is not 1-65535", crate::files::quote(p)))?,
-            ),
-            _ => (rest, if tls { 8883 } else { 1883 }),
+        let (userinfo, hostport) = match rest.rsplit_once('@') {
+            Some((u, h)) => (Some(u), h),
+            None => (None, rest),
         };
-        if host.is_empty() || host.contains('/') {
-            return Err(format!("{} has no host", crate::files::quote(url)));
-        }
+        let (username, password) = match userinfo {
+            Some(u) => {
+                let (name, pw) = match u.split_once(':') {
+                    Some((n, p)) => (n, Some(p)),
+                    None => (u, None),
+                };
+                let dec = |x: &str| {
+                    percent_decode(x).map_err(|e| format!("{}: the user information is {e}", q()))
+                };
+                let name = dec(name)?;
+                if name.is_empty() {
+                    return Err(format!("{} has an empty user name before '@'", q()));
+                }
+                (Some(name), pw.map(dec).transpose()?)
+            }
+            None => (None, None),
+        };
+        let default_port = if tls { 8883 } else { 1883 };
+        let (host, port) = if let Some(v6) = hostport.strip_prefix('[') {
+            let (h, after) = v6
+                .split_once(']')
+                .ok_or_else(|| format!("{}: an IPv6 address needs its closing ']'", q()))?;
+            if h.parse::<std::net::Ipv6Addr>().is_err() {
+                return Err(format!("{}: [{h}] is not an IPv6 address", q()));
+            }
+            let port = match after {
+                "" => default_port,
+                p => parse_port(
+                    p.strip_prefix(':')
+                        .ok_or_else(|| format!("{}: text after ']'", q()))?,
+                )?,
+            };
+            (h.to_string(), port)
+        } else {
+            let (h, port) = match hostport.split_once(':') {
+                Some((h, p)) => (h, parse_port(p)?),
+                None => (hostport, default_port),
+            };
+            if h.is_empty() {
+                return Err(format!("{} has no host", q()));
+            }
+            let ipv4_like = h.bytes().all(|c| c.is_ascii_digit() || c == b'.');
+            if ipv4_like && h.parse::<std::net::Ipv4Addr>().is_err() {
+                return Err(format!("{}: {h} is not an IPv4 address", q()));
+            }
+            if !ipv4_like && !is_dns_name(h) {
+                return Err(format!(
+                    "{}: {} is not a host name or an IP address",
+                    q(),
+                    crate::files::quote(h)
+                ));
+            }
+            (h.to_string(), port)
+        };
         Ok(Self {
-            host: host.trim_start_matches('[').trim_end_matches(']').into(),
+            host,
             port,
             tls,
+            username,
+            password,
         })
+    }
+
+    /// The login to use: the address's own, else the config's (none when neither).
+    pub fn credentials(&self, cfg: &UplinkConfig) -> Option<(String, String)> {
+        match &self.username {
+            Some(u) => Some((u.clone(), self.password.clone().unwrap_or_default())),
+            None if !cfg.username.is_empty() => Some((cfg.username.clone(), cfg.password.clone())),
+            None => None,
+        }
     }
 }
 
-/// One walker's state, as sent on `pdr/v1/TEAM/WALKER/state`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct StateMessage {
-    pub walker: String,
-    pub team: String,
-    /// The session this message belongs to (its start, UTC, and the process): a
-    /// restarted pdr is a new session, and `seq` starts again.
-    pub session: String,
-    /// Strictly increasing within the session, from 1.
-    pub seq: u64,
-    /// Why it was sent: "footfall" or "heartbeat".
-    pub kind: String,
-    pub t_utc: String,
-    /// Time on the walk's clock, s.
-    pub t_s: f64,
-    pub steps: u64,
-    pub distance_m: f64,
-    pub x_m: f64,
-    pub y_m: f64,
-    pub z_m: f64,
-    pub heading_deg: f64,
-    pub pos_sigma_m: f64,
-    /// The screen's drift word.
-    pub drift: String,
-    pub motion: String,
-    pub link: String,
-    /// Messages waiting in this walker's queue when this one was made.
-    pub queued: u64,
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub lat: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub lon: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub alt_m: Option<f64>,
-}
-
-/// The retained `pdr/v1/TEAM/WALKER/status`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct StatusMessage {
-    pub walker: String,
-    pub team: String,
-    /// "online"; "signed-off" when the session ended; "offline" (the last will) when
-    /// the walker's pdr vanished without one.
-    pub state: String,
-    pub session: String,
-    pub started_utc: String,
-    /// "LAT,LON,ALT_M,HEADING_DEG" of the walk's start, when one is set.
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub origin: Option<String>,
+fn parse_port(p: &str) -> Result<u16, String> {
+    p.parse::<u16>()
+        .ok()
+        .filter(|p| *p > 0)
+        .ok_or_else(|| format!("port {} is not 1-65535", crate::files::quote(p)))
 }
 
 /// Turns the navigation loop's events into uplink messages: one per footfall, and a
@@ -304,7 +337,7 @@ impl Composer {
             team: self.cfg.team.clone(),
             state: state.into(),
             session: self.session.clone(),
-            started_utc: crate::walk::export::iso_ms(self.started_epoch_s),
+            started_utc: crate::walk::time::iso_ms(self.started_epoch_s),
             origin: self
                 .origin
                 .map(|o| format!("{},{},{},{}", o.lat_deg, o.lon_deg, o.alt_m, o.heading_deg)),
@@ -377,7 +410,7 @@ impl Composer {
             session: self.session.clone(),
             seq: self.seq,
             kind: kind.into(),
-            t_utc: crate::walk::export::iso_ms(self.started_epoch_s + (t_s - t0).max(0.0)),
+            t_utc: crate::walk::time::iso_ms(self.started_epoch_s + (t_s - t0).max(0.0)),
             t_s,
             steps,
             distance_m,
@@ -401,7 +434,7 @@ impl Composer {
 pub fn session_id(started_epoch_s: f64) -> String {
     format!(
         "{}-{}",
-        crate::walk::export::iso_ms(started_epoch_s).replace([':', '.'], ""),
+        crate::walk::time::iso_ms(started_epoch_s).replace([':', '.'], ""),
         std::process::id()
     )
 }
@@ -426,6 +459,29 @@ mod tests {
         assert!(BrokerUrl::parse("http://x").is_err());
         assert!(BrokerUrl::parse("mqtt://x:0").is_err());
         assert!(BrokerUrl::parse("mqtt://:80").is_err());
+        // User information is a login, not part of the host.
+        let u = BrokerUrl::parse("mqtt://user:p%40ss@127.0.0.1:1884").unwrap();
+        assert_eq!(u.host, "127.0.0.1");
+        assert_eq!(
+            u.credentials(&UplinkConfig::default()),
+            Some(("user".into(), "p@ss".into()))
+        );
+        let u = BrokerUrl::parse("mqtt://[::1]:1884").unwrap();
+        assert_eq!((u.host.as_str(), u.port), ("::1", 1884));
+        // Refused at once, never looked up as host names.
+        for bad in [
+            "mqtt://127.0.0.1:18840:1",
+            "mqtt://127.0.0.1.5:1883",
+            "mqtt://host name:1883",
+            "mqtt://a_b:1883",
+            "mqtt://@host",
+            "mqtt://[::1",
+            "mqtt://[zz]:1",
+            "mqtt://host/path",
+            "mqtt://u:%zz@host",
+        ] {
+            assert!(BrokerUrl::parse(bad).is_err(), "{bad}");
+        }
     }
 
     #[test]

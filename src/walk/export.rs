@@ -9,6 +9,7 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use super::geo::Origin;
+use super::time::{iso_ms, parse_iso};
 use super::{Walk, WalkError, write_output};
 use crate::nav::validate::{Invalid, check_range};
 
@@ -79,40 +80,24 @@ pub fn xml_escape(s: &str) -> String {
     esc(s)
 }
 
+/// Escaped for XML text and attributes; control characters (which XML 1.0 cannot
+/// carry even escaped) are dropped.
 fn esc(s: &str) -> String {
+    let s: std::borrow::Cow<str> = if s
+        .chars()
+        .any(|c| c.is_control() && !matches!(c, '\t' | '\n'))
+    {
+        s.chars()
+            .filter(|c| !c.is_control() || matches!(c, '\t' | '\n'))
+            .collect::<String>()
+            .into()
+    } else {
+        s.into()
+    };
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")
         .replace('"', "&quot;")
-}
-
-/// Seconds since the epoch of `YYYY-MM-DDTHH:MM:SSZ`.
-pub fn parse_iso(s: &str) -> Option<f64> {
-    let b = s.as_bytes();
-    if b.len() < 20 || b[4] != b'-' || b[10] != b'T' || !s.ends_with('Z') {
-        return None;
-    }
-    let num = |r: std::ops::Range<usize>| s.get(r)?.parse::<i64>().ok();
-    let (y, m, d) = (num(0..4)?, num(5..7)?, num(8..10)?);
-    let (hh, mm, ss) = (num(11..13)?, num(14..16)?, num(17..19)?);
-    // days_from_civil (Howard Hinnant).
-    let y2 = if m <= 2 { y - 1 } else { y };
-    let era = y2.div_euclid(400);
-    let yoe = y2 - era * 400;
-    let mp = (m + 9) % 12;
-    let doy = (153 * mp + 2) / 5 + d - 1;
-    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
-    let days = era * 146_097 + doe - 719_468;
-    Some((days * 86_400 + hh * 3600 + mm * 60 + ss) as f64)
-}
-
-/// ISO 8601 UTC with milliseconds.
-pub fn iso_ms(epoch_s: f64) -> String {
-    let whole = epoch_s.floor();
-    let ms = ((epoch_s - whole) * 1000.0).round().min(999.0) as u32;
-    let t = std::time::UNIX_EPOCH + std::time::Duration::from_secs(whole.max(0.0) as u64);
-    let (_, iso) = crate::imu::recorder::utc_stamps(t);
-    format!("{}.{ms:03}Z", iso.trim_end_matches('Z'))
 }
 
 struct Ctx {

@@ -211,7 +211,8 @@ pub fn format_loops(rows: &[(String, LoopResult)]) -> String {
     } else {
         format!("average ({} loops)", loops.len())
     };
-    s.push_str(&format!("{label:<59}{ea:>9.2} {er:>9.2}\n"));
+    // Under the E_a and E_r columns.
+    s.push_str(&format!("{label:<69}{ea:>9.2} {er:>9.2}\n"));
     s
 }
 
@@ -239,5 +240,34 @@ mod tests {
         );
         assert_eq!(l.direction, Turn::Cw);
         assert!((l.e_a_m - 0.5).abs() < 1e-12 && (l.e_r_pct - 100.0 * 0.5 / 30.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_average_sits_under_its_columns() {
+        let l = loop_result(
+            0.0,
+            1.0,
+            Vector3::zeros(),
+            Vector3::new(0.3, -0.4, 0.0),
+            &[
+                Vector2::new(0.0, 0.0),
+                Vector2::new(10.0, 0.0),
+                Vector2::new(10.0, 5.0),
+            ],
+            30.0,
+        );
+        let t = format_loops(&[("a".into(), l.clone()), ("b".into(), l)]);
+        let lines: Vec<&str> = t.lines().collect();
+        let end = |s: &str, w: &str| s.find(w).map(|i| i + w.len()).unwrap();
+        // The header's E_a and E_r end where the average's numbers end.
+        let avg = lines[3];
+        let last_end = avg.trim_end().len();
+        assert_eq!(end(lines[0], "E_r [%]"), last_end, "{t}");
+        let ea_end = avg[..last_end]
+            .trim_end_matches(|c: char| !c.is_whitespace())
+            .trim_end()
+            .len();
+        assert_eq!(end(lines[0], "E_a [m]"), ea_end, "{t}");
+        assert_eq!(end(lines[1], &format!("{:.2}", 0.5)), ea_end, "{t}");
     }
 }

@@ -7,6 +7,7 @@ pub mod geometry;
 pub mod loops;
 mod navigate;
 pub mod plot;
+pub mod time;
 
 pub use navigate::{TrackKeep, navigate, navigate_stream, odometer_at};
 

@@ -1,6 +1,7 @@
 //! Helpers shared by the integration tests (each test file uses some of them).
 #![allow(dead_code)]
 
+pub mod broker;
 pub mod gait;
 pub mod peak;
 

@@ -110,22 +110,18 @@ fn draw_title(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
     f.render_widget(Paragraph::new(Line::from(spans)), r);
 }
 
-/// The keys of this mode, as many as the width holds (`? help` always).
-fn key_bar(live: bool, width: usize) -> String {
+/// The keys of this mode, as many as the width holds (`? help` always); `e` only
+/// where there is a recording to export.
+fn key_bar(live: bool, can_export: bool, width: usize) -> String {
     let mut keys: Vec<&str> = vec!["q quit"];
     if !live {
         keys.push("space pause");
     }
-    keys.extend([
-        "m mark",
-        "l loops",
-        "e export",
-        "+/- zoom",
-        "arrows pan",
-        "f fit",
-        "c centre",
-        "r origin",
-    ]);
+    keys.extend(["m mark", "l loops"]);
+    if can_export {
+        keys.push("e export");
+    }
+    keys.extend(["+/- zoom", "arrows pan", "f fit", "c centre", "r origin"]);
     let mut s = String::new();
     for k in keys {
         if s.chars().count() + k.len() + 2 + "  ? help".len() > width {
@@ -166,7 +162,7 @@ fn draw_too_small(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
 fn draw_footer(f: &mut Frame, app: &App, live: bool, r: Rect) {
     let text = match &app.message {
         Some(m) => m.clone(),
-        None => key_bar(live, r.width as usize),
+        None => key_bar(live, app.recording.is_some(), r.width as usize),
     };
     f.render_widget(
         Paragraph::new(Line::from(Span::styled(text, fg(app, Color::Gray)))),

@@ -72,11 +72,10 @@ pub(super) fn draw_loops(f: &mut Frame, app: &App, area: Rect) {
     }
     let (ea, er) = crate::walk::loops::averages(&app.loops);
     lines.push(Line::from(Span::styled(
+        // Under the E_a and E_r columns, whatever the count's width.
         format!(
-            "average ({})            {:>6.2} {:>6.2}",
-            app.loops.len(),
-            ea,
-            er
+            "{:<29}{ea:>6.2} {er:>6.2}",
+            format!("average ({})", app.loops.len())
         ),
         bold(),
     )));

@@ -6,20 +6,81 @@ use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+use crate::imu::lines::Line;
+use crate::uplink::message::{TopicKind, parse_topic};
 use crate::uplink::{StateMessage, StatusMessage};
 use crate::walk::geo::Origin;
 
 /// One walker's recorded walk: its messages, de-duplicated, in order.
 #[derive(Debug, Clone)]
 pub struct RecordedWalk {
+    pub team: String,
     pub walker: String,
     /// Sessions in the order they began, each its messages by seq.
     pub sessions: Vec<(String, Vec<StateMessage>)>,
     pub origin: Option<Origin>,
 }
 
-/// Reads a command post's records (`team-*.jsonl` in `dir`).
-pub fn read_records(dir: &Path) -> Result<Vec<RecordedWalk>, String> {
+impl RecordedWalk {
+    /// The walk's name in an export: the walker's, with the team when the records
+    /// hold more than one team.
+    pub fn label(&self, teams: usize) -> String {
+        if teams > 1 {
+            format!("{}/{}", self.team, self.walker)
+        } else {
+            self.walker.clone()
+        }
+    }
+}
+
+/// What the records held, and what of them was passed over (and why).
+#[derive(Debug, Clone, Default)]
+pub struct Debrief {
+    pub walks: Vec<RecordedWalk>,
+    /// Teams among the walks.
+    pub teams: usize,
+    /// Lines read, and the lines passed over by reason (broken: not JSON or cut by a
+    /// full disk; too long; refused: a message not believed, see
+    /// [`crate::uplink::message`]).
+    pub lines: u64,
+    pub skipped: BTreeMap<&'static str, u64>,
+    /// The first few passed-over lines, `file:line: why`.
+    pub examples: Vec<String>,
+}
+
+impl Debrief {
+    fn skip(&mut self, reason: &'static str, at: String) {
+        *self.skipped.entry(reason).or_insert(0) += 1;
+        if self.examples.len() < 5 {
+            self.examples.push(at);
+        }
+    }
+
+    /// One line for the user: what was passed over, if anything.
+    pub fn summary(&self) -> Option<String> {
+        if self.skipped.is_empty() {
+            return None;
+        }
+        let by: Vec<String> = self
+            .skipped
+            .iter()
+            .map(|(k, n)| format!("{n} {k}"))
+            .collect();
+        Some(format!(
+            "passed over {} of {} record lines ({}): {}",
+            self.skipped.values().sum::<u64>(),
+            self.lines,
+            by.join(", "),
+            self.examples.join("; ")
+        ))
+    }
+}
+
+/// Reads a command post's records (`team-*.jsonl` in `dir`). A message counts for the
+/// walker and team of the topic it came on, and only if it says so itself and is
+/// within range (as the live board checks it); a line that is broken, too long or
+/// refused is passed over and counted, never the end of the read.
+pub fn read_records(dir: &Path) -> Result<Debrief, String> {
     let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
         .map_err(|e| format!("{}: {e}", dir.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -36,58 +97,98 @@ pub fn read_records(dir: &Path) -> Result<Vec<RecordedWalk>, String> {
             dir.display()
         ));
     }
-    let mut by: BTreeMap<String, BTreeMap<String, BTreeMap<u64, StateMessage>>> = BTreeMap::new();
-    let mut origins: BTreeMap<String, Origin> = BTreeMap::new();
+    type Key = (String, String);
+    let mut by: BTreeMap<Key, BTreeMap<String, BTreeMap<u64, StateMessage>>> = BTreeMap::new();
+    let mut origins: BTreeMap<Key, Origin> = BTreeMap::new();
+    let mut d = Debrief::default();
     for f in files {
         // Streamed a line at a time: a long team session's record may be large.
         let file = crate::files::open_regular(&f).map_err(|e| format!("{}: {e}", f.display()))?;
         let mut lines = crate::imu::lines::LineReader::new(std::io::BufReader::new(file), &f);
-        while lines.next_line().map_err(|e| e.to_string())?.is_some() {
+        while let Some(l) = lines.next_record().map_err(|e| e.to_string())? {
+            let at = |why: &str| format!("{}:{}: {why}", f.display(), lines.line_number());
+            d.lines += 1;
+            if l == Line::TooLong {
+                d.skip("too long", at("longer than 64 KiB"));
+                continue;
+            }
             let line = lines.current();
             if line.iter().all(u8::is_ascii_whitespace) {
+                d.lines -= 1;
                 continue;
             }
-            let v: serde_json::Value = serde_json::from_slice(line)
-                .map_err(|e| format!("{}:{}: {e}", f.display(), lines.line_number()))?;
-            let topic = v["topic"].as_str().unwrap_or_default();
-            if topic.ends_with("/status") {
-                if let Ok(s) = serde_json::from_value::<StatusMessage>(v["message"].clone())
-                    && let Some(o) = s.origin.as_deref().and_then(|o| Origin::parse(o).ok())
-                {
-                    origins.insert(s.walker, o);
-                }
-                continue;
-            }
-            let Ok(m) = serde_json::from_value::<StateMessage>(v["message"].clone()) else {
+            let Ok(v) = serde_json::from_slice::<serde_json::Value>(line) else {
+                d.skip(
+                    "broken",
+                    at("not a JSON line (cut by a full disk or a crash?)"),
+                );
                 continue;
             };
-            by.entry(m.walker.clone())
-                .or_default()
-                .entry(m.session.clone())
-                .or_default()
-                .insert(m.seq, m);
+            if v.get("refused").is_some() {
+                d.skip("refused", at("refused by the post when it came"));
+                continue;
+            }
+            let topic = v["topic"].as_str().unwrap_or_default();
+            let (team, walker, kind) = match parse_topic(topic) {
+                Ok(t) => t,
+                Err(r) => {
+                    d.skip("refused", at(&r.to_string()));
+                    continue;
+                }
+            };
+            let key = (team.to_string(), walker.to_string());
+            // The message as it came: re-read from its JSON, checked as the board does.
+            let payload = v["message"].to_string();
+            match kind {
+                TopicKind::Status => match StatusMessage::receive(team, walker, payload.as_bytes())
+                {
+                    Ok(s) => {
+                        if let Some(o) = s.origin() {
+                            origins.insert(key, o);
+                        }
+                    }
+                    Err(r) => d.skip("refused", at(&r.to_string())),
+                },
+                TopicKind::State => match StateMessage::receive(team, walker, payload.as_bytes()) {
+                    Ok(m) => {
+                        by.entry(key)
+                            .or_default()
+                            .entry(m.session.clone())
+                            .or_default()
+                            .insert(m.seq, m);
+                    }
+                    Err(r) => d.skip("refused", at(&r.to_string())),
+                },
+            }
         }
     }
-    Ok(by
+    d.teams = by
+        .keys()
+        .map(|(t, _)| t.as_str())
+        .collect::<std::collections::BTreeSet<_>>()
+        .len();
+    d.walks = by
         .into_iter()
-        .map(|(walker, sessions)| {
+        .map(|(key, sessions)| {
             let mut s: Vec<(String, Vec<StateMessage>)> = sessions
                 .into_iter()
                 .map(|(k, m)| (k, m.into_values().collect()))
                 .collect();
             s.sort_by(|a, b| {
                 let t = |x: &(String, Vec<StateMessage>)| {
-                    x.1.first().map(|m| m.t_utc.clone()).unwrap_or_default()
+                    x.1.first().map_or(0.0, StateMessage::epoch_s)
                 };
-                t(a).cmp(&t(b))
+                t(a).total_cmp(&t(b))
             });
             RecordedWalk {
-                origin: origins.get(&walker).copied(),
-                walker,
+                origin: origins.get(&key).copied(),
+                team: key.0,
+                walker: key.1,
                 sessions: s,
             }
         })
-        .collect())
+        .collect();
+    Ok(d)
 }
 
 /// A message's latitude and longitude: its own, else through `origin`.
@@ -104,6 +205,7 @@ fn lat_lon(m: &StateMessage, origin: Option<&Origin>) -> Option<(f64, f64, f64)>
 /// the walker's status gave).
 pub fn export_team(
     walks: &[RecordedWalk],
+    teams: usize,
     geojson: bool,
     origin: Option<Origin>,
     out: &mut dyn Write,
@@ -117,7 +219,7 @@ pub fn export_team(
             .flat_map(|(_, m)| m)
             .any(|m| lat_lon(m, o.as_ref()).is_none());
         if any {
-            missing.push(w.walker.clone());
+            missing.push(w.label(teams));
         }
     }
     if !missing.is_empty() {
@@ -142,6 +244,7 @@ pub fn export_team(
                     "type": "Feature",
                     "properties": {
                         "walker": w.walker,
+                        "team": w.team,
                         "session": session,
                         "messages": msgs.len(),
                         "steps": last.map(|m| m.steps),
@@ -166,7 +269,7 @@ pub fn export_team(
         let o = origin.or(w.origin);
         s.push_str(&format!(
             "  <trk>\n    <name>{}</name>\n",
-            crate::walk::export::xml_escape(&w.walker)
+            crate::walk::export::xml_escape(&w.label(teams))
         ));
         for (_, msgs) in &w.sessions {
             s.push_str("    <trkseg>\n");
@@ -184,4 +287,113 @@ pub fn export_team(
     }
     s.push_str("</gpx>\n");
     out.write_all(s.as_bytes()).map_err(io)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::uplink::team::post::RecordFile;
+
+    fn dir(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("pdr-debrief-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    fn state(walker: &str, team: &str, seq: u64, x: f64) -> Vec<u8> {
+        serde_json::json!({
+            "walker": walker, "team": team, "session": "s", "seq": seq, "kind": "footfall",
+            "t_utc": "2026-12-17T12:00:00.000Z", "t_s": seq as f64, "steps": seq,
+            "distance_m": seq as f64, "x_m": x, "y_m": 0.0, "z_m": 0.0,
+            "heading_deg": 0.0, "pos_sigma_m": 0.1, "drift": "DRIFT OK", "motion": "walk",
+            "link": "ok", "queued": 0
+        })
+        .to_string()
+        .into_bytes()
+    }
+
+    #[test]
+    fn broken_long_and_forged_lines_are_passed_over_and_said() {
+        let d = dir("skip");
+        let mut r = RecordFile::open(&d, "t").unwrap();
+        r.append("pdr/v1/t/w1/state", &state("w1", "t", 1, 1.0), 0.0)
+            .unwrap();
+        // A full disk cut the next line.
+        let path = r.path().to_path_buf();
+        drop(r);
+        let mut f = std::fs::OpenOptions::new()
+            .append(true)
+            .open(&path)
+            .unwrap();
+        f.write_all(b"{\"received_utc\":\"2026-12-").unwrap();
+        drop(f);
+        // Reopened, the record closes the cut line first; the next lines read.
+        let mut r = RecordFile::open(&d, "t").unwrap();
+        r.append("pdr/v1/t/w1/state", &state("w1", "t", 2, 2.0), 0.0)
+            .unwrap();
+        r.append("pdr/v1/t/evil/state", &state("w1", "t", 3, 5000.0), 0.0)
+            .unwrap();
+        r.append("pdr/v1/t/w1/state", &state("w1", "t", 4, 1e308), 0.0)
+            .unwrap();
+        r.append("pdr/v1/u/w1/state", &state("w1", "u", 1, 9.0), 0.0)
+            .unwrap();
+        r.append("pdr/v1/t/w1/state", &vec![b' '; 3 << 20], 0.0)
+            .unwrap();
+        drop(r);
+        let mut f = std::fs::OpenOptions::new()
+            .append(true)
+            .open(&path)
+            .unwrap();
+        f.write_all(&vec![b'x'; 100_000]).unwrap();
+        f.write_all(b"\n").unwrap();
+        drop(f);
+        let db = read_records(&d).unwrap();
+        assert_eq!(db.teams, 2);
+        let w1t = db.walks.iter().find(|w| w.team == "t").unwrap();
+        let seqs: Vec<u64> = w1t.sessions[0].1.iter().map(|m| m.seq).collect();
+        assert_eq!(seqs, [1, 2]);
+        let w1u = db.walks.iter().find(|w| w.team == "u").unwrap();
+        assert_eq!(w1u.label(db.teams), "u/w1");
+        assert_eq!(db.skipped.get("broken"), Some(&1));
+        assert_eq!(db.skipped.get("too long"), Some(&1));
+        // evil claiming w1, an impossible position, the oversized one (kept as a size).
+        assert_eq!(db.skipped.get("refused"), Some(&3));
+        let s = db.summary().unwrap();
+        assert!(s.contains("passed over 5 of 8 record lines"), "{s}");
+        // The export is of what was believed; names and times escape cleanly.
+        let mut out = Vec::new();
+        export_team(
+            &db.walks,
+            db.teams,
+            false,
+            Some(Origin::parse("52,13,0,0").unwrap()),
+            &mut out,
+        )
+        .unwrap();
+        let g = String::from_utf8(out).unwrap();
+        assert!(
+            g.contains("<name>t/w1</name>") && g.contains("<name>u/w1</name>"),
+            "{g}"
+        );
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn a_failed_write_leaves_the_next_line_whole() {
+        let d = dir("full");
+        let mut r = RecordFile::open(&d, "t").unwrap();
+        r.swap_file_for_test(
+            std::fs::OpenOptions::new()
+                .append(true)
+                .open("/dev/full")
+                .unwrap(),
+        );
+        assert!(
+            r.append("pdr/v1/t/w1/state", &state("w1", "t", 1, 1.0), 0.0)
+                .is_err()
+        );
+        assert!(r.is_cut());
+        std::fs::remove_dir_all(&d).unwrap();
+    }
 }

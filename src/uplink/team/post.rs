@@ -10,7 +10,7 @@ use std::time::Duration;
 use rumqttc::{AsyncClient, Event, MqttOptions, Packet, QoS};
 
 use super::{TeamBoard, TeamConfig};
-use crate::uplink::{BrokerUrl, TOPIC_ROOT, UplinkConfig};
+use crate::uplink::{BrokerUrl, MAX_MESSAGE_BYTES, TOPIC_ROOT, UplinkConfig};
 
 /// Where the post listens.
 #[derive(Debug, Clone)]
@@ -37,6 +37,104 @@ pub struct PostState {
     pub board: TeamBoard,
     pub link: PostLink,
     pub record_error: Option<String>,
+    /// Records written, and those the disk refused (each said in `record_error`).
+    pub recorded: u64,
+    pub record_failed: u64,
+}
+
+/// The largest packet MQTT can carry: the post takes any message the broker sends
+/// (so no message can wedge its persistent session by being re-sent for ever), and
+/// believes and records only those under [`MAX_MESSAGE_BYTES`].
+const MQTT_MAX_PACKET: usize = 268_435_455;
+
+/// The record of every message, `team-TEAM.jsonl`: one JSON line each. A line cut by
+/// a full disk is closed by the next write's leading newline, so the record stays
+/// readable line by line (the reader skips and reports the cut one).
+pub struct RecordFile {
+    path: PathBuf,
+    file: std::fs::File,
+    /// The last write may have left a partial line.
+    cut: bool,
+}
+
+impl RecordFile {
+    pub fn open(dir: &std::path::Path, team: &str) -> Result<Self, String> {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        let path = dir.join(format!("team-{team}.jsonl"));
+        let mut file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .read(true)
+            .open(&path)
+            .map_err(|e| format!("cannot open {}: {e}", path.display()))?;
+        // A record a crash or a full disk left mid-line is closed first.
+        let cut = {
+            use std::io::{Read, Seek, SeekFrom};
+            let len = file.metadata().map(|m| m.len()).unwrap_or(0);
+            let mut last = [b'\n'];
+            len > 0
+                && file.seek(SeekFrom::Start(len - 1)).is_ok()
+                && file.read_exact(&mut last).is_ok()
+                && last[0] != b'\n'
+        };
+        Ok(Self { path, file, cut })
+    }
+
+    pub fn path(&self) -> &std::path::Path {
+        &self.path
+    }
+
+    /// Whether the next write starts with a newline (the last one may have been cut).
+    pub fn is_cut(&self) -> bool {
+        self.cut
+    }
+
+    #[cfg(test)]
+    pub(crate) fn swap_file_for_test(&mut self, f: std::fs::File) {
+        self.file = f;
+    }
+
+    /// Appends one message: as it came when it is small enough to believe, else
+    /// only its size (a 2 MB message is not kept).
+    pub fn append(
+        &mut self,
+        topic: &str,
+        payload: &[u8],
+        received_epoch_s: f64,
+    ) -> Result<(), String> {
+        let received = crate::walk::time::iso_ms(received_epoch_s);
+        let v = if payload.len() > MAX_MESSAGE_BYTES {
+            serde_json::json!({
+                "received_utc": received,
+                "topic": topic,
+                "refused": format!("oversized: {} bytes", payload.len()),
+            })
+        } else {
+            serde_json::json!({
+                "received_utc": received,
+                "topic": topic,
+                "message": serde_json::from_slice::<serde_json::Value>(payload)
+                    .unwrap_or_else(|_| serde_json::Value::String(String::from_utf8_lossy(payload).into_owned())),
+            })
+        };
+        let mut line = Vec::with_capacity(512);
+        if self.cut {
+            line.push(b'\n');
+        }
+        line.extend_from_slice(v.to_string().as_bytes());
+        line.push(b'\n');
+        match self.file.write_all(&line) {
+            Ok(()) => {
+                self.cut = false;
+                Ok(())
+            }
+            Err(e) => {
+                self.cut = true;
+                Err(format!("{}: {e}", self.path.display()))
+            }
+        }
+    }
 }
 
 /// A running command post: a thread subscribed to the team's topics.
@@ -72,9 +170,9 @@ impl CommandPost {
         o.set_keep_alive(Duration::from_secs_f64(cfg.keepalive_s.max(1.0)));
         // A persistent session: the broker queues what comes while the post is away.
         o.set_clean_session(false);
-        o.set_max_packet_size(1 << 20, 1 << 20);
-        if !cfg.username.is_empty() {
-            o.set_credentials(cfg.username.clone(), cfg.password.clone());
+        o.set_max_packet_size(MQTT_MAX_PACKET, 1 << 16);
+        if let Some((u, p)) = url.credentials(cfg) {
+            o.set_credentials(u, p);
         }
         if url.tls {
             let tls = crate::uplink::client::tls_client_config(cfg)?;
@@ -83,17 +181,7 @@ impl CommandPost {
             ));
         }
         let mut record = match &setup.record_dir {
-            Some(d) => {
-                std::fs::create_dir_all(d)
-                    .map_err(|e| format!("cannot create {}: {e}", d.display()))?;
-                let p = d.join(format!("team-{}.jsonl", cfg.team));
-                let f = std::fs::OpenOptions::new()
-                    .create(true)
-                    .append(true)
-                    .open(&p)
-                    .map_err(|e| format!("cannot open {}: {e}", p.display()))?;
-                Some((p, f))
-            }
+            Some(d) => Some(RecordFile::open(d, &cfg.team)?),
             None => None,
         };
         let state = Arc::new(Mutex::new(PostState {
@@ -130,7 +218,9 @@ impl CommandPost {
                                 let _ = client.disconnect().await;
                                 return;
                             }
-                            let ev = tokio::time::timeout(Duration::from_millis(200), events.poll()).await;
+                            let ev =
+                                tokio::time::timeout(Duration::from_millis(200), events.poll())
+                                    .await;
                             let Ok(ev) = ev else { continue };
                             match ev {
                                 Ok(Event::Incoming(Packet::SubAck(_))) => {
@@ -141,15 +231,17 @@ impl CommandPost {
                                     let now = started.elapsed().as_secs_f64();
                                     let mut g = lock(&st);
                                     g.board.on_message(&p.topic, &p.payload, now);
-                                    if let Some((path, f)) = record.as_mut() {
-                                        let line = serde_json::json!({
-                                            "received_utc": crate::walk::export::iso_ms(crate::uplink::now_epoch_s()),
-                                            "topic": p.topic,
-                                            "message": serde_json::from_slice::<serde_json::Value>(&p.payload)
-                                                .unwrap_or_else(|_| serde_json::Value::String(String::from_utf8_lossy(&p.payload).into_owned())),
-                                        });
-                                        if let Err(e) = writeln!(f, "{line}") {
-                                            g.record_error = Some(format!("{}: {e}", path.display()));
+                                    if let Some(r) = record.as_mut() {
+                                        match r.append(
+                                            &p.topic,
+                                            &p.payload,
+                                            crate::uplink::now_epoch_s(),
+                                        ) {
+                                            Ok(()) => g.recorded += 1,
+                                            Err(e) => {
+                                                g.record_failed += 1;
+                                                g.record_error = Some(e);
+                                            }
                                         }
                                     }
                                 }

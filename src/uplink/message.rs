@@ -1,0 +1,307 @@
+//! The messages on the team's topics, and what a receiver checks before it stores,
+//! shows or exports one. Anyone who can publish to the broker can send anything; a
+//! message is believed only when it is well formed, its numbers and strings are
+//! within what pdr ever sends, and it says it is from the walker (and team) whose
+//! topic it came on. The command post and the debrief apply the same checks.
+
+use serde::{Deserialize, Serialize};
+
+use super::TOPIC_ROOT;
+use crate::nav::validate::Invalid;
+use crate::walk::geo::Origin;
+
+/// The largest message a receiver takes, bytes (pdr's own are under 1 KiB).
+pub const MAX_MESSAGE_BYTES: usize = 16 * 1024;
+
+/// The longest free-text field (the drift word with its reason), characters.
+const MAX_TEXT: usize = 160;
+/// The longest session id, characters.
+const MAX_SESSION: usize = 64;
+/// The largest seq believed: JSON numbers are exact below 2^53.
+pub const MAX_SEQ: u64 = 1 << 53;
+/// Local positions and distances within this of the start, m (two days at a run).
+const MAX_LOCAL_M: f64 = 1e6;
+
+/// Why a message was not believed (counted by the receiver under [`Refusal::reason`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Refusal {
+    /// Larger than [`MAX_MESSAGE_BYTES`].
+    Oversized(usize),
+    /// Not on `pdr/v1/TEAM/WALKER/state|status`, or another team's.
+    Topic(String),
+    /// Not JSON of the message's shape.
+    Unreadable(String),
+    /// Its `walker` or `team` is not its topic's.
+    Forged(String),
+    /// A field out of range, or a string with control characters.
+    Invalid(String),
+}
+
+impl Refusal {
+    /// The counter it goes under.
+    pub fn reason(&self) -> &'static str {
+        match self {
+            Refusal::Oversized(_) => "oversized",
+            Refusal::Topic(_) => "topic",
+            Refusal::Unreadable(_) => "unreadable",
+            Refusal::Forged(_) => "forged",
+            Refusal::Invalid(_) => "invalid",
+        }
+    }
+}
+
+impl std::fmt::Display for Refusal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Refusal::Oversized(n) => write!(f, "{n} bytes, over the {MAX_MESSAGE_BYTES} taken"),
+            Refusal::Topic(t)
+            | Refusal::Unreadable(t)
+            | Refusal::Forged(t)
+            | Refusal::Invalid(t) => f.write_str(t),
+        }
+    }
+}
+
+/// A topic level: what MQTT and a file name both take.
+pub fn check_name(key: &str, v: &str) -> Result<(), Invalid> {
+    let ok = !v.is_empty()
+        && v.len() <= 64
+        && v.chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+        && !v.starts_with('.');
+    if ok {
+        Ok(())
+    } else {
+        Err(Invalid::new(
+            key,
+            format!(
+                "must be 1-64 letters, digits, '-', '_' or '.' (a topic level and a file name), got {}",
+                crate::files::quote(v)
+            ),
+        ))
+    }
+}
+
+/// What a topic says: its team, its walker, and whether it carries state or status.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TopicKind {
+    State,
+    Status,
+}
+
+/// Splits `pdr/v1/TEAM/WALKER/state|status`; the names must be what a walker's config
+/// may hold.
+pub fn parse_topic(topic: &str) -> Result<(&str, &str, TopicKind), Refusal> {
+    let bad = || Refusal::Topic(format!("topic {}", crate::files::quote(topic)));
+    let rest = topic
+        .strip_prefix(TOPIC_ROOT)
+        .and_then(|r| r.strip_prefix('/'))
+        .ok_or_else(bad)?;
+    let mut it = rest.split('/');
+    let (Some(team), Some(walker), Some(kind), None) = (it.next(), it.next(), it.next(), it.next())
+    else {
+        return Err(bad());
+    };
+    let kind = match kind {
+        "state" => TopicKind::State,
+        "status" => TopicKind::Status,
+        _ => return Err(bad()),
+    };
+    if check_name("team", team).is_err() || check_name("walker", walker).is_err() {
+        return Err(bad());
+    }
+    Ok((team, walker, kind))
+}
+
+/// A string a receiver may store and show: at most `max` characters, none of them
+/// a control character (no escape sequence reaches a terminal, no XML is broken).
+fn check_text(what: &str, v: &str, max: usize) -> Result<(), Refusal> {
+    if v.chars().count() > max {
+        return Err(Refusal::Invalid(format!(
+            "{what} is longer than {max} characters"
+        )));
+    }
+    if v.chars().any(char::is_control) {
+        return Err(Refusal::Invalid(format!("{what} holds control characters")));
+    }
+    Ok(())
+}
+
+fn check_num(what: &str, v: f64, lo: f64, hi: f64) -> Result<(), Refusal> {
+    if v.is_finite() && (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        // 1e308 as 1e308, not its 309 digits.
+        let v = if v.is_finite() && v.abs() < 1e9 {
+            format!("{v}")
+        } else {
+            format!("{v:e}")
+        };
+        Err(Refusal::Invalid(format!(
+            "{what} {v} is not within {lo}..{hi}"
+        )))
+    }
+}
+
+fn check_source(team: &str, walker: &str, m_team: &str, m_walker: &str) -> Result<(), Refusal> {
+    if m_walker != walker || m_team != team {
+        return Err(Refusal::Forged(format!(
+            "a message of {}/{} on {team}/{walker}'s topic",
+            crate::files::quote(m_team),
+            crate::files::quote(m_walker)
+        )));
+    }
+    Ok(())
+}
+
+/// One walker's state, as sent on `pdr/v1/TEAM/WALKER/state`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StateMessage {
+    pub walker: String,
+    pub team: String,
+    /// The session this message belongs to (its start, UTC, and the process): a
+    /// restarted pdr is a new session, and `seq` starts again.
+    pub session: String,
+    /// Strictly increasing within the session, from 1.
+    pub seq: u64,
+    /// Why it was sent: "footfall" or "heartbeat".
+    pub kind: String,
+    pub t_utc: String,
+    /// Time on the walk's clock, s.
+    pub t_s: f64,
+    pub steps: u64,
+    pub distance_m: f64,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub z_m: f64,
+    pub heading_deg: f64,
+    pub pos_sigma_m: f64,
+    /// The screen's drift word.
+    pub drift: String,
+    pub motion: String,
+    pub link: String,
+    /// Messages waiting in this walker's queue when this one was made.
+    pub queued: u64,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub lat: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub lon: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub alt_m: Option<f64>,
+}
+
+/// The retained `pdr/v1/TEAM/WALKER/status`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StatusMessage {
+    pub walker: String,
+    pub team: String,
+    /// "online"; "signed-off" when the session ended; "offline" (the last will) when
+    /// the walker's pdr vanished without one.
+    pub state: String,
+    pub session: String,
+    pub started_utc: String,
+    /// "LAT,LON,ALT_M,HEADING_DEG" of the walk's start, when one is set.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub origin: Option<String>,
+}
+
+impl StateMessage {
+    /// A state message from `payload`, believed only if it is from `team`/`walker` (its
+    /// topic's) and within range (see the module docs).
+    pub fn receive(team: &str, walker: &str, payload: &[u8]) -> Result<Self, Refusal> {
+        if payload.len() > MAX_MESSAGE_BYTES {
+            return Err(Refusal::Oversized(payload.len()));
+        }
+        let m: StateMessage =
+            serde_json::from_slice(payload).map_err(|e| Refusal::Unreadable(e.to_string()))?;
+        check_source(team, walker, &m.team, &m.walker)?;
+        m.check()?;
+        Ok(m)
+    }
+
+    /// Every field within what pdr sends.
+    pub fn check(&self) -> Result<(), Refusal> {
+        check_text("session", &self.session, MAX_SESSION)?;
+        if self.session.is_empty() {
+            return Err(Refusal::Invalid("session is empty".into()));
+        }
+        if self.seq == 0 || self.seq > MAX_SEQ {
+            return Err(Refusal::Invalid(format!(
+                "seq {} is not within 1..2^53",
+                self.seq
+            )));
+        }
+        check_text("kind", &self.kind, 16)?;
+        if crate::walk::time::parse_iso(&self.t_utc).is_none() {
+            return Err(Refusal::Invalid(format!(
+                "t_utc {} is not a UTC time",
+                crate::files::quote(&self.t_utc)
+            )));
+        }
+        check_num("t_s", self.t_s, -1e7, 1e7)?;
+        if self.steps > 1_000_000_000 || self.queued > 1_000_000_000 {
+            return Err(Refusal::Invalid("steps or queued over 1e9".into()));
+        }
+        check_num("distance_m", self.distance_m, 0.0, 1e7)?;
+        for (k, v) in [("x_m", self.x_m), ("y_m", self.y_m), ("z_m", self.z_m)] {
+            check_num(k, v, -MAX_LOCAL_M, MAX_LOCAL_M)?;
+        }
+        check_num("heading_deg", self.heading_deg, -720.0, 720.0)?;
+        check_num("pos_sigma_m", self.pos_sigma_m, 0.0, 1e7)?;
+        check_text("drift", &self.drift, MAX_TEXT)?;
+        check_text("motion", &self.motion, 32)?;
+        check_text("link", &self.link, 32)?;
+        if let Some(v) = self.lat {
+            check_num("lat", v, -90.0, 90.0)?;
+        }
+        if let Some(v) = self.lon {
+            check_num("lon", v, -180.0, 180.0)?;
+        }
+        if let Some(v) = self.alt_m {
+            check_num("alt_m", v, -12_000.0, 100_000.0)?;
+        }
+        if self.lat.is_some() != self.lon.is_some() {
+            return Err(Refusal::Invalid(
+                "lat without lon, or lon without lat".into(),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The message's time, s since 1970 (checked when received).
+    pub fn epoch_s(&self) -> f64 {
+        crate::walk::time::parse_iso(&self.t_utc).unwrap_or(0.0)
+    }
+}
+
+impl StatusMessage {
+    /// A status from `payload`, believed as [`StateMessage::receive`] believes a state.
+    pub fn receive(team: &str, walker: &str, payload: &[u8]) -> Result<Self, Refusal> {
+        if payload.len() > MAX_MESSAGE_BYTES {
+            return Err(Refusal::Oversized(payload.len()));
+        }
+        let s: StatusMessage =
+            serde_json::from_slice(payload).map_err(|e| Refusal::Unreadable(e.to_string()))?;
+        check_source(team, walker, &s.team, &s.walker)?;
+        if !matches!(s.state.as_str(), "online" | "signed-off" | "offline") {
+            return Err(Refusal::Invalid(format!(
+                "state {} is not online, signed-off or offline",
+                crate::files::quote(&s.state)
+            )));
+        }
+        check_text("session", &s.session, MAX_SESSION)?;
+        if crate::walk::time::parse_iso(&s.started_utc).is_none() {
+            return Err(Refusal::Invalid("started_utc is not a UTC time".into()));
+        }
+        if let Some(o) = &s.origin {
+            check_text("origin", o, 96)?;
+            Origin::parse(o).map_err(|e| Refusal::Invalid(format!("origin: {e}")))?;
+        }
+        Ok(s)
+    }
+
+    /// The origin it names, if any.
+    pub fn origin(&self) -> Option<Origin> {
+        self.origin.as_deref().and_then(|o| Origin::parse(o).ok())
+    }
+}

@@ -1,0 +1,222 @@
+//! A Mosquitto of a test's own on a free loopback port, and pdr walkers and posts
+//! around it (the uplink's tests).
+
+use std::io::Read;
+use std::net::TcpStream;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+pub const PDR: &str = env!("CARGO_BIN_EXE_pdr");
+pub const DEMO: &str = "assets/demo/walk.csv";
+/// The demo walk's footfalls.
+pub const DEMO_STEPS: u64 = 88;
+
+pub fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+pub fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pdr-uplink-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+pub fn tool(name: &str) -> Option<PathBuf> {
+    for dir in ["/usr/sbin", "/usr/bin", "/usr/local/sbin", "/usr/local/bin"] {
+        let p = Path::new(dir).join(name);
+        if p.exists() {
+            return Some(p);
+        }
+    }
+    None
+}
+
+/// Mosquitto, or None (said as SKIPPED; in CI it must be there).
+pub fn mosquitto(test: &str) -> Option<PathBuf> {
+    match tool("mosquitto") {
+        Some(p) => Some(p),
+        None if std::env::var_os("CI").is_some() => {
+            panic!("mosquitto is missing: .ci/run installs it (Debian's mosquitto)")
+        }
+        None => {
+            super::skipped(
+                test,
+                "mosquitto not installed (apt-get install mosquitto mosquitto-clients)",
+            );
+            None
+        }
+    }
+}
+
+pub fn running_as_root() -> bool {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("Uid:"))
+                .map(|v| v.split_whitespace().next() == Some("0"))
+        })
+        .unwrap_or(false)
+}
+
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// A Mosquitto of the test's own.
+pub struct Broker {
+    pub bin: PathBuf,
+    pub conf: PathBuf,
+    pub port: u16,
+    pub child: Option<Child>,
+}
+
+impl Broker {
+    /// `extra`: more config lines (TLS, passwords, ACL); `listener` is written here.
+    pub fn start(bin: PathBuf, dir: &Path, extra: &str) -> Broker {
+        Self::start_on(bin, dir, extra, free_port())
+    }
+
+    pub fn start_on(bin: PathBuf, dir: &Path, extra: &str, port: u16) -> Broker {
+        let conf = dir.join("mosquitto.conf");
+        // As docs/mosquitto/mosquitto.conf: the post's backlog may be long (the
+        // default of 1000 queued messages per client drops the rest).
+        let mut text = format!(
+            "listener {port} 127.0.0.1\npersistence true\npersistence_location {d}/\nautosave_interval 1\nmax_queued_messages 100000\nlog_dest file {d}/mosquitto.log\n",
+            d = dir.display()
+        );
+        if running_as_root() {
+            // Mosquitto started as root drops to user "mosquitto", who cannot read
+            // the test's files.
+            text.push_str("user root\n");
+        }
+        if extra.is_empty() {
+            text.push_str("allow_anonymous true\n");
+        } else {
+            text.push_str(extra);
+        }
+        std::fs::write(&conf, text).unwrap();
+        let mut b = Broker {
+            bin,
+            conf,
+            port,
+            child: None,
+        };
+        b.run();
+        b
+    }
+
+    pub fn run(&mut self) {
+        let child = Command::new(&self.bin)
+            .arg("-c")
+            .arg(&self.conf)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("start mosquitto");
+        self.child = Some(child);
+        let t = Instant::now();
+        while TcpStream::connect(("127.0.0.1", self.port)).is_err() {
+            if t.elapsed() > Duration::from_secs(10) {
+                let mut err = String::new();
+                if let Some(c) = self.child.as_mut() {
+                    let _ = c.kill();
+                    if let Some(mut e) = c.stderr.take() {
+                        let _ = e.read_to_string(&mut err);
+                    }
+                }
+                panic!("mosquitto did not listen on {}: {err}", self.port);
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// Stops it (SIGTERM: it saves its sessions).
+    pub fn stop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = Command::new("kill")
+                .arg("-TERM")
+                .arg(c.id().to_string())
+                .status();
+            let _ = c.wait();
+        }
+    }
+
+    pub fn url(&self, tls: bool) -> String {
+        format!(
+            "{}://127.0.0.1:{}",
+            if tls { "mqtts" } else { "mqtt" },
+            self.port
+        )
+    }
+}
+
+impl Drop for Broker {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// pdr, in `dir` (its queues under dir/data, no user config).
+pub fn pdr(dir: &Path) -> Command {
+    let mut c = Command::new(PDR);
+    c.current_dir(repo())
+        .env("XDG_DATA_HOME", dir.join("data"))
+        .env("XDG_CONFIG_HOME", dir.join("config"))
+        .env_remove("PDR_CONFIG");
+    c
+}
+
+pub fn walker(dir: &Path, url: &str, name: &str, speed: &str, extra: &[&str]) -> Command {
+    let mut c = pdr(dir);
+    c.args([
+        "replay",
+        DEMO,
+        "--no-tui",
+        "--speed",
+        speed,
+        "--publish",
+        url,
+        "--team",
+        "t",
+        "--walker",
+        name,
+    ])
+    .args(extra);
+    c
+}
+
+pub fn post(dir: &Path, url: &str, seconds: f64, extra: &[&str]) -> Child {
+    pdr(dir)
+        .args([
+            "team", "--broker", url, "--team", "t", "--no-tui", "--record",
+        ])
+        .arg(dir.join("rec"))
+        .args(["--duration", &seconds.to_string()])
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("pdr team")
+}
+
+pub fn out(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+pub fn wait_out(c: Child) -> String {
+    out(&c.wait_with_output().unwrap())
+}
