@@ -23,6 +23,7 @@ pub struct AppConfig {
     pub export: ExportConfig,
     pub uplink: crate::uplink::UplinkConfig,
     pub team: crate::uplink::team::TeamConfig,
+    pub cot: crate::uplink::cot::CotConfig,
 }
 
 impl AppConfig {
@@ -72,7 +73,8 @@ impl AppConfig {
         self.tui.validate().map_err(invalid)?;
         self.export.validate().map_err(invalid)?;
         self.uplink.validate().map_err(invalid)?;
-        self.team.validate().map_err(invalid)
+        self.team.validate().map_err(invalid)?;
+        self.cot.validate().map_err(invalid)
     }
 }
 

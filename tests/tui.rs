@@ -44,6 +44,7 @@ fn link(source: &str, state: LinkState) -> LinkStatus {
         session_s: 61.0,
         rate_mismatch: None,
         uplink: None,
+        cot: None,
     }
 }
 

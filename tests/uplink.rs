@@ -170,8 +170,9 @@ fn a_replay_publishes_one_state_per_footfall() {
     std::fs::remove_dir_all(&d).unwrap();
 }
 
-/// Navigation is the same with and without the uplink, and without `--publish` pdr
-/// opens no network connection at all (strace lists every socket it makes).
+/// Navigation is the same with and without the uplink, and without `--publish` (or
+/// `--cot`) pdr opens no network connection at all (strace lists every socket it
+/// makes).
 #[test]
 fn the_uplink_changes_nothing_and_is_off_by_default() {
     let Some(bin) = mosquitto("the_uplink_changes_nothing_and_is_off_by_default") else {
@@ -220,6 +221,22 @@ fn the_uplink_changes_nothing_and_is_off_by_default() {
                 .args(["--team", "t", "--walker", "w9"])
                 .current_dir(repo())
                 .env("XDG_DATA_HOME", d.join("data"))
+                .env("XDG_CONFIG_HOME", d.join("config"))
+                .output()
+                .unwrap();
+            assert!(o.status.success(), "{}", out(&o));
+            assert!(std::fs::read_to_string(&trace).unwrap().contains("AF_INET"));
+            // The TAK map likewise: `--cot` opens its socket, nothing else does.
+            let u = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+            let o = Command::new(tool("strace").unwrap())
+                .args(["-f", "-e", "trace=socket,connect", "-o"])
+                .arg(&trace)
+                .arg(PDR)
+                .args([
+                    "replay", DEMO, "--no-tui", "--speed", "0", "--walker", "w9", "--cot",
+                ])
+                .arg(format!("udp://{}", u.local_addr().unwrap()))
+                .current_dir(repo())
                 .env("XDG_CONFIG_HOME", d.join("config"))
                 .output()
                 .unwrap();

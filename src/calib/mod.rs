@@ -313,12 +313,12 @@ pub enum AllanError {
 /// Allan deviation and noise terms of a static `pdr` recording, streamed twice from
 /// its file: memory does not grow with the recording.
 pub fn characterise_file(path: &std::path::Path) -> Result<AllanReport, AllanError> {
-    use crate::imu::{Prefetch, open_pdr_recording};
+    use crate::imu::{Prefetch, open_any};
     let refused = |message: String| AllanError::Refused {
         path: path.to_path_buf(),
         message,
     };
-    let (header, reader) = open_pdr_recording(path)?;
+    let (header, reader) = open_any(path)?;
     let mut survey = AllanSurvey::new();
     let mut samples = Prefetch::start(reader);
     for s in samples.by_ref() {
@@ -326,7 +326,7 @@ pub fn characterise_file(path: &std::path::Path) -> Result<AllanReport, AllanErr
     }
     samples.finish()?;
     let mut sums = survey.finish(header.rate_hz).map_err(refused)?;
-    let (_, reader) = open_pdr_recording(path)?;
+    let (_, reader) = open_any(path)?;
     let mut samples = Prefetch::start(reader);
     for s in samples.by_ref() {
         sums.add(&s).map_err(refused)?;

@@ -175,6 +175,46 @@ pub(crate) fn allan(a: AllanArgs) -> Result<()> {
     })
 }
 
+/// `pdr import`.
+pub(crate) fn import(a: ImportArgs) -> Result<()> {
+    let ImportArgs {
+        manifest,
+        name,
+        output,
+        allow_outside,
+    } = a;
+    let done =
+        pdr::imu::convert::import_manifest(&manifest, name.as_deref(), allow_outside, &output)?;
+    for c in &done {
+        let s = &c.stats;
+        let mut notes = Vec::new();
+        if s.truncated > 0 {
+            notes.push(format!("{} truncated rows skipped", s.truncated));
+        }
+        if s.backwards > 0 {
+            notes.push(format!("{} rows with time going back dropped", s.backwards));
+        }
+        let notes = if notes.is_empty() {
+            String::new()
+        } else {
+            format!(" ({})", notes.join(", "))
+        };
+        say!(
+            "{}: {} samples -> {}{notes}",
+            c.name,
+            s.rows,
+            c.file.display()
+        );
+    }
+    say!(
+        "wrote {} recordings and {}; evaluate with pdr eval {}",
+        done.len(),
+        output.join("manifest.toml").display(),
+        output.join("manifest.toml").display()
+    );
+    Ok(())
+}
+
 /// `pdr calibrate`.
 pub(crate) fn calibrate(a: CalibrateArgs) -> Result<()> {
     let CalibrateArgs { what } = a;

@@ -98,6 +98,15 @@ pdr export walk.csv -f gpx -o walk.gpx --origin 45.07,7.68,240,0\n  pdr export w
         after_help = "Examples:\n  pdr simulate config/scenarios/demo.toml -o sim\n  pdr simulate my.toml -o sim --seed 4"
     )]
     Simulate(SimulateArgs),
+    /// Convert recordings a manifest describes (a vendor's CSV) into the project's
+    /// format: DIR/NAME.csv each (SI units, the manifest's rate, sensor and source), and
+    /// DIR/manifest.toml describing them with their truth.
+    #[command(
+        after_help = "Examples:\n  pdr import logs/manifest.toml -o converted\n  pdr import logs/manifest.toml --name walk-3 -o converted\n\n\
+Every command that reads a recording also takes MANIFEST#NAME directly, without converting:\n  \
+pdr export logs/manifest.toml#walk-3 -f gpx -o walk.gpx"
+    )]
+    Import(ImportArgs),
     /// Regenerate the seed paper's closed-loop experiments (Tables 2-6) on simulated walks.
     #[command(
         after_help = "Examples:\n  pdr paper\n  pdr paper --filter 'table-6' --sensor siimu01 --json"
@@ -191,14 +200,24 @@ pub struct UplinkArgs {
     /// The team (a topic level: letters, digits, '-', '_', '.'; overrides `uplink.team`)
     #[arg(long, value_name = "NAME")]
     pub team: Option<String>,
-    /// This walker's name in the team (overrides `uplink.walker`)
+    /// This walker's name in the team (overrides `uplink.walker`; the TAK callsign
+    /// unless `cot.callsign` says otherwise)
     #[arg(long, value_name = "NAME")]
     pub walker: Option<String>,
+    /// Put this walker on the TAK map: tcp://HOST:PORT (a TAK server, usually 8087),
+    /// tls://HOST:PORT (8089), udp://HOST:PORT (mesh SA; overrides `cot.url`)
+    #[arg(long, value_name = "URL")]
+    pub cot: Option<String>,
+    /// LAT,LON,ALT_M,HEADING_DEG of the start: places the walk on the earth for the
+    /// uplink's lat/lon and the TAK map (overrides `export.origin`)
+    #[arg(long, value_name = "ORIGIN")]
+    pub origin: Option<String>,
 }
 
 #[derive(Args)]
 pub struct ReplayArgs {
-    /// The recording (the project's format, e.g. from `pdr live` or `pdr simulate`).
+    /// The recording: the project's format (from `pdr live`, `pdr simulate` or `pdr
+    /// import`), or MANIFEST#NAME for one a manifest describes.
     pub file: PathBuf,
     /// Playback speed relative to real time, 0.001-100000 (0 = as fast as possible;
     /// default 1 on the screen, 0 with status lines).
@@ -267,6 +286,10 @@ pub struct TeamArgs {
     /// Stop after this many seconds (default: until Ctrl-C or q)
     #[arg(long, value_parser = duration_s, value_name = "S")]
     pub duration: Option<f64>,
+    /// A TAK gateway: every walker heard, on the TAK map (tcp://HOST:PORT,
+    /// tls://HOST:PORT or udp://HOST:PORT; overrides `cot.url`)
+    #[arg(long, value_name = "URL")]
+    pub cot: Option<String>,
     #[arg(long, help = CONFIG_HELP)]
     pub config: Option<PathBuf>,
     #[command(subcommand)]
@@ -301,11 +324,14 @@ pub enum TeamFormat {
     /// GeoJSON: a LineString per walker and session
     #[value(name = "geojson")]
     GeoJson,
+    /// KML 2.2 (ATAK, Google Earth): a folder per walker
+    Kml,
 }
 
 #[derive(Args)]
 pub struct ExportArgs {
-    /// The recording (the project's format).
+    /// The recording: the project's format, or MANIFEST#NAME for one a manifest
+    /// describes.
     pub recording: PathBuf,
     /// The format to write.
     #[arg(short, long, value_enum)]
@@ -326,7 +352,8 @@ pub struct ExportArgs {
 
 #[derive(Args)]
 pub struct LoopsArgs {
-    /// Recordings (the project's format); their marks files are read beside them.
+    /// Recordings (the project's format, or MANIFEST#NAME); their marks files are read
+    /// beside them.
     #[arg(required = true)]
     pub recordings: Vec<PathBuf>,
     /// Print exactly one JSON object on stdout.
@@ -338,7 +365,8 @@ pub struct LoopsArgs {
 
 #[derive(Args)]
 pub struct PlotArgs {
-    /// The recording (the project's format).
+    /// The recording: the project's format, or MANIFEST#NAME for one a manifest
+    /// describes.
     pub recording: PathBuf,
     /// The picture to write: .svg or .png (`-`: SVG on standard output).
     #[arg(short, long, value_name = "FILE")]
@@ -352,7 +380,8 @@ pub struct PlotArgs {
 
 #[derive(Args)]
 pub struct AllanArgs {
-    /// A static recording (the project's format): minutes to hours of the IMU lying still.
+    /// A static recording (the project's format, or MANIFEST#NAME): minutes to hours of
+    /// the IMU lying still.
     pub recording: PathBuf,
     /// Print exactly one JSON object on stdout.
     #[arg(long)]
@@ -382,10 +411,26 @@ pub struct FeedArgs {
     /// Playback speed relative to real time, 0.001-100000.
     #[arg(long, default_value_t = 1.0, value_parser = feed_speed)]
     pub speed: f64,
-    /// The recording to send (the project's format).
+    /// The recording to send (the project's format, or MANIFEST#NAME).
     pub file: PathBuf,
     #[arg(long, help = CONFIG_HELP)]
     pub config: Option<PathBuf>,
+}
+
+#[derive(Args)]
+pub struct ImportArgs {
+    /// Manifest (TOML) describing the recordings (the schema: the README's "Manifest
+    /// schema").
+    pub manifest: PathBuf,
+    /// Only the recording of this name.
+    #[arg(long, value_name = "NAME")]
+    pub name: Option<String>,
+    /// Output folder (created if needed).
+    #[arg(short, long, value_name = "DIR")]
+    pub output: PathBuf,
+    /// Let the manifest name files outside its own folder.
+    #[arg(long)]
+    pub allow_outside: bool,
 }
 
 #[derive(Args)]

@@ -44,6 +44,7 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Some(Command::Eval(a)) => analysis::eval(a),
         Some(Command::Simulate(a)) => analysis::simulate(a),
+        Some(Command::Import(a)) => analysis::import(a),
         Some(Command::Paper(a)) => analysis::paper(a),
         Some(Command::Demo(a)) => session::demo(a),
         Some(Command::Replay(a)) => session::replay(a),

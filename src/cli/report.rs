@@ -141,9 +141,14 @@ pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
                 integrity_note(&sn)
             )?;
             if let Some(u) = uplink.as_mut() {
-                let v = u.uplink.view();
-                u.composer.set_queued(v.queued);
-                writeln!(out, "          {}", v.line())?;
+                let (up, cot) = u.views();
+                if let Some(v) = up {
+                    u.composer.set_queued(v.queued);
+                    writeln!(out, "          {}", v.line())?;
+                }
+                if let Some(v) = cot {
+                    writeln!(out, "          {}", v.line())?;
+                }
             }
         }
     }

@@ -31,9 +31,9 @@ pub(crate) fn replay(a: ReplayArgs) -> Result<()> {
     let r = if screen(no_tui) {
         // The whole file is checked before the screen opens (a bad row is an error
         // here, not a replay that stops half way), then streamed through the screen.
-        let (header, reader) = pdr::imu::open_pdr_recording(&file)?;
+        let (header, reader) = pdr::imu::open_any(&file)?;
         reader.finish()?;
-        let (_, reader) = pdr::imu::open_pdr_recording(&file)?;
+        let (_, reader) = pdr::imu::open_any(&file)?;
         let src = pdr::live::ReplaySession::start(
             pdr::imu::Prefetch::start(reader),
             header.rate_hz,
@@ -293,6 +293,9 @@ pub(crate) fn run_live(
         if let Some(u) = &l.uplink {
             writeln!(out, "        {}", u.line())?;
         }
+        if let Some(c) = &l.cot {
+            writeln!(out, "        {}", c.line())?;
+        }
     }
     let st = session.stop();
     let sn = &st.snapshot;
@@ -400,7 +403,7 @@ pub(crate) fn run_feed(
 ) -> Result<()> {
     super::signals::stops_by_itself();
     use std::io::Write as _;
-    let (_h, reader) = pdr::imu::open_pdr_recording(file)?;
+    let (_h, reader) = pdr::imu::open_any(file)?;
     let mut p = serialport::new(port, baud)
         .timeout(std::time::Duration::from_secs(2))
         .open()
@@ -437,7 +440,7 @@ pub(crate) fn run_replay(
     let mut out = std::io::stdout().lock();
     // Streamed: the samples flow from the file through the pipeline, so a walk of any
     // length replays in the same memory; what the file holds is told at the end.
-    let (header, reader) = pdr::imu::open_pdr_recording(file)?;
+    let (header, reader) = pdr::imu::open_any(file)?;
     writeln!(
         out,
         "{}: {} Hz, sensor {}",

@@ -25,6 +25,10 @@ pub(crate) fn team(a: TeamArgs) -> Result<()> {
     if let Some(t) = a.team {
         cfg.uplink.team = t;
     }
+    if let Some(c) = a.cot {
+        cfg.cot.url = c;
+        cfg.cot.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
     if cfg.uplink.broker.is_empty() || cfg.uplink.team.is_empty() {
         anyhow::bail!(
             "pdr team needs the broker and the team: --broker URL --team NAME (or uplink.broker, uplink.team)"
@@ -38,6 +42,7 @@ pub(crate) fn team(a: TeamArgs) -> Result<()> {
         uplink: cfg.uplink.clone(),
         team: cfg.team.clone(),
         record_dir: a.record.clone(),
+        cot: cfg.cot.enabled().then(|| cfg.cot.clone()),
     })
     .map_err(anyhow::Error::msg)?;
     let start = std::time::Instant::now();
@@ -74,6 +79,9 @@ pub(crate) fn team(a: TeamArgs) -> Result<()> {
                     "  {:<12} steps {:>5}  {:>8} m  {:<24} {:<8} age {:>5} s  queued {}  {}\n",
                     r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7]
                 ));
+            }
+            if let Some(c) = &g.cot {
+                s.push_str(&format!("  {}\n", pdr::files::printable(&c.line())));
             }
             if let Some(why) = &g.board.last_refusal {
                 s.push_str(&format!("  last refused: {}\n", pdr::files::printable(why)));
@@ -153,7 +161,11 @@ fn team_export(
         pdr::uplink::team::export_team(
             walks,
             debrief.teams,
-            format == TeamFormat::GeoJson,
+            match format {
+                TeamFormat::Gpx => pdr::uplink::team::TeamExport::Gpx,
+                TeamFormat::GeoJson => pdr::uplink::team::TeamExport::GeoJson,
+                TeamFormat::Kml => pdr::uplink::team::TeamExport::Kml,
+            },
             origin,
             w,
         )

@@ -1,17 +1,20 @@
-//! What a session transmits: the team uplink (`--publish` on replay and live),
-//! started before the session and drained after it.
+//! What a session transmits: the team uplink (`--publish` on replay and live) and
+//! the TAK map (`--cot`), started before the session and drained after it.
 
 use std::sync::Arc;
 
 use anyhow::Result;
 use pdr::config::AppConfig;
+use pdr::uplink::cot::{CotEmitter, CotSender};
 use pdr::uplink::{Composer, Uplink, UplinkState, now_epoch_s, session_id};
 
 use super::args::UplinkArgs;
 
-/// A running uplink and what makes a session's feed to it.
+/// A running uplink and CoT link, and what makes a session's feed to them.
 pub(crate) struct Transmitter {
-    pub uplink: Arc<Uplink>,
+    pub uplink: Option<Arc<Uplink>>,
+    pub cot: Option<Arc<CotSender>>,
+    emitter: Option<CotEmitter>,
     composer: Option<Composer>,
 }
 
@@ -20,7 +23,14 @@ impl Transmitter {
     pub fn feed(&mut self) -> Option<pdr::live::UplinkFeed> {
         Some(pdr::live::UplinkFeed {
             composer: self.composer.take()?,
-            uplink: Arc::clone(&self.uplink),
+            uplink: self.uplink.clone(),
+            cot: match (self.emitter.take(), &self.cot) {
+                (Some(emitter), Some(sender)) => Some(pdr::live::CotFeed {
+                    emitter,
+                    sender: Arc::clone(sender),
+                }),
+                _ => None,
+            },
         })
     }
 
@@ -28,19 +38,17 @@ impl Transmitter {
     /// leaves it queued on disk for the next session), then the outcome is said.
     pub fn finish(self) -> Result<()> {
         drop(self.composer);
-        let mut uplink = self.uplink;
-        // The session's threads have let go of their handles by now.
-        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(2);
-        let up = loop {
-            match Arc::try_unwrap(uplink) {
-                Ok(u) => break Some(u),
-                Err(u) if std::time::Instant::now() < deadline => {
-                    uplink = u;
-                    std::thread::sleep(std::time::Duration::from_millis(20));
-                }
-                Err(_) => break None,
-            }
+        // CoT first: a position report is worth sending only while fresh.
+        if let Some(cot) = self.cot
+            && let Some(c) = unwrap_shared(cot)
+        {
+            let v = c.stop(std::time::Duration::from_secs(3));
+            eprintln!("pdr: {}", v.line());
+        }
+        let Some(uplink) = self.uplink else {
+            return Ok(());
         };
+        let up = unwrap_shared(uplink);
         let Some(up) = up else { return Ok(()) };
         let v = up.view();
         if v.queued > 0 && !matches!(v.state, UplinkState::Refused(_)) {
@@ -75,8 +83,33 @@ impl Transmitter {
     }
 }
 
-/// The uplink the options and `[uplink]` ask for, started; None when off.
+/// The one handle left once the session's threads have let go of theirs.
+fn unwrap_shared<T>(mut a: Arc<T>) -> Option<T> {
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(2);
+    loop {
+        match Arc::try_unwrap(a) {
+            Ok(u) => return Some(u),
+            Err(u) if std::time::Instant::now() < deadline => {
+                a = u;
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+            Err(_) => return None,
+        }
+    }
+}
+
+/// The uplink and the CoT link the options, `[uplink]` and `[cot]` ask for, started;
+/// None when both are off.
 pub(crate) fn transmitter(cfg: &mut AppConfig, a: &UplinkArgs) -> Result<Option<Transmitter>> {
+    if let Some(o) = &a.origin {
+        cfg.export.origin = o.clone();
+        cfg.export
+            .validate()
+            .map_err(|e| anyhow::anyhow!("--origin: {e}"))?;
+    }
+    if let Some(c) = &a.cot {
+        cfg.cot.url = c.clone();
+    }
     let u = &mut cfg.uplink;
     if let Some(b) = &a.publish {
         u.broker = b.clone();
@@ -87,30 +120,59 @@ pub(crate) fn transmitter(cfg: &mut AppConfig, a: &UplinkArgs) -> Result<Option<
     if let Some(w) = &a.walker {
         u.walker = w.clone();
     }
-    if !u.enabled() {
+    let cot_on = cfg.cot.enabled();
+    if !u.enabled() && !cot_on {
         if a.team.is_some() || a.walker.is_some() {
-            anyhow::bail!("--team and --walker name the uplink: give --publish URL too");
+            anyhow::bail!(
+                "--team and --walker name the uplink: give --publish URL (or --cot URL) too"
+            );
         }
         return Ok(None);
     }
-    if u.team.is_empty() || u.walker.is_empty() {
+    if u.enabled() && (u.team.is_empty() || u.walker.is_empty()) {
         anyhow::bail!(
             "the uplink needs a team and a walker: --team NAME --walker NAME (or uplink.team, uplink.walker)"
         );
     }
+    if cot_on && u.walker.is_empty() && cfg.cot.callsign.is_empty() {
+        anyhow::bail!("the TAK map needs a name for this walker: --walker NAME (or cot.callsign)");
+    }
+    if cot_on && u.walker.is_empty() {
+        u.walker = cfg
+            .cot
+            .callsign
+            .chars()
+            .filter(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+            .collect();
+    }
     u.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
+    cfg.cot.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
     let started = now_epoch_s();
-    let composer = Composer::new(
-        u,
-        &cfg.tui.drift(),
-        cfg.export.origin(),
-        &session_id(started),
-        started,
-    );
-    let status = composer.status("online");
-    let uplink = Uplink::start(u, &status, &cfg.live.data_dir())?;
+    let origin = cfg.export.origin();
+    let composer = Composer::new(u, &cfg.tui.drift(), origin, &session_id(started), started);
+    let uplink = if u.enabled() {
+        let status = composer.status("online");
+        Some(Arc::new(Uplink::start(u, &status, &cfg.live.data_dir())?))
+    } else {
+        None
+    };
+    let (cot, emitter) = if cot_on {
+        let s = CotSender::start(&cfg.cot).map_err(anyhow::Error::msg)?;
+        if origin.is_none() {
+            // No invented coordinates: said once, on the screen and in the log.
+            let why = "no origin (--origin LAT,LON,ALT_M,HEADING_DEG or export.origin): nothing is sent to the TAK map";
+            tracing::warn!("CoT: {why}");
+            eprintln!("pdr: CoT: {why}");
+            s.set_note(why);
+        }
+        (Some(Arc::new(s)), Some(CotEmitter::new(&cfg.cot)))
+    } else {
+        (None, None)
+    };
     Ok(Some(Transmitter {
-        uplink: Arc::new(uplink),
+        uplink,
+        cot,
+        emitter,
         composer: Some(composer),
     }))
 }

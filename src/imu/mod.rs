@@ -2,6 +2,7 @@
 //! recording format.
 
 pub mod axes;
+pub mod convert;
 pub mod import;
 pub mod lines;
 pub mod manifest;
@@ -11,6 +12,7 @@ pub mod protocol;
 pub mod recorder;
 pub mod recording;
 mod row;
+pub mod source;
 pub mod stream;
 
 pub use import::{ImportError, ImportStats, Recording};
@@ -21,4 +23,5 @@ pub use protocol::{Protocol, csvline, memsense, mip, xsens};
 pub use recording::{
     RecordingHeader, RecordingWriter, open_pdr_recording, read_recording, write_recording,
 };
+pub use source::open_any;
 pub use stream::{SampleReader, load_recording, open_recording};

@@ -157,21 +157,45 @@ fn toml_str(s: &str) -> String {
 
 /// One sample as a row (newline included), at the format's fixed precision.
 pub fn format_row(s: &ImuSample, header: &RecordingHeader, out: &mut String) {
+    write_row(s, header, out, false);
+}
+
+/// One sample as a row with every digit a float needs to read back bit for bit (the
+/// shortest that round-trips): what `pdr import` writes, so a converted recording
+/// navigates exactly as the original does.
+pub fn format_row_exact(s: &ImuSample, header: &RecordingHeader, out: &mut String) {
+    write_row(s, header, out, true);
+}
+
+/// The row: at the format's digits (time 5, gyro 6, accelerometer 5, magnetometer and
+/// temperature 2), or `exact`.
+fn write_row(s: &ImuSample, header: &RecordingHeader, out: &mut String, exact: bool) {
     use std::fmt::Write as _;
-    let g = &s.gyro_rps;
-    let a = &s.accel_mps2;
     // Writing to a String cannot fail.
-    let _ = write!(
-        out,
-        "{:.5},{:.6},{:.6},{:.6},{:.5},{:.5},{:.5}",
-        s.t_s, g.x, g.y, g.z, a.x, a.y, a.z
-    );
+    let mut put = |sep: &str, v: f64, digits: usize| {
+        out.push_str(sep);
+        let _ = if exact {
+            write!(out, "{v}")
+        } else {
+            write!(out, "{v:.digits$}")
+        };
+    };
+    let (g, a) = (&s.gyro_rps, &s.accel_mps2);
+    put("", s.t_s, 5);
+    for v in [g.x, g.y, g.z] {
+        put(",", v, 6);
+    }
+    for v in [a.x, a.y, a.z] {
+        put(",", v, 5);
+    }
     if header.has_mag {
         let m = s.mag_ut.unwrap_or_else(nalgebra::Vector3::zeros);
-        let _ = write!(out, ",{:.2},{:.2},{:.2}", m.x, m.y, m.z);
+        for v in [m.x, m.y, m.z] {
+            put(",", v, 2);
+        }
     }
     if header.has_temp {
-        let _ = write!(out, ",{:.2}", s.temp_c.unwrap_or(f64::NAN));
+        put(",", s.temp_c.unwrap_or(f64::NAN), 2);
     }
     out.push('\n');
 }
@@ -213,6 +237,7 @@ pub struct RecordingWriter<W: Write> {
     header: RecordingHeader,
     line: String,
     rows: u64,
+    exact: bool,
 }
 
 impl<W: Write> RecordingWriter<W> {
@@ -223,7 +248,15 @@ impl<W: Write> RecordingWriter<W> {
             header,
             line: String::with_capacity(128),
             rows: 0,
+            exact: false,
         })
+    }
+
+    /// Rows with every digit (see [`format_row_exact`]) instead of the format's fixed
+    /// precision.
+    pub fn exact(mut self) -> Self {
+        self.exact = true;
+        self
     }
 
     pub fn header(&self) -> &RecordingHeader {
@@ -232,7 +265,11 @@ impl<W: Write> RecordingWriter<W> {
 
     pub fn write(&mut self, s: &ImuSample) -> std::io::Result<()> {
         self.line.clear();
-        format_row(s, &self.header, &mut self.line);
+        if self.exact {
+            format_row_exact(s, &self.header, &mut self.line);
+        } else {
+            format_row(s, &self.header, &mut self.line);
+        }
         self.rows += 1;
         self.out.write_all(self.line.as_bytes())
     }
@@ -314,8 +351,8 @@ pub fn pdr_reader<R: BufRead>(
     let mut lines = LineReader::new(input, path);
     let not_ours = || {
         file_err(format!(
-            "not a pdr recording (the first line is not {MAGIC:?}); describe other \
-             recordings in a manifest and use `pdr eval`"
+            "not a pdr recording (the first line is not {MAGIC:?}): describe another \
+             format in a manifest, then give MANIFEST#NAME (or convert it with `pdr import`)"
         ))
     };
     if lines.next_line()?.is_none() || !lines.current().starts_with(MAGIC.as_bytes()) {

@@ -194,6 +194,8 @@ pub struct DriftStatus {
     pub heading_sigma_rad: f64,
     /// 1-sigma horizontal position uncertainty (DRMS), m.
     pub position_sigma_m: f64,
+    /// 1-sigma vertical position uncertainty, m.
+    pub vertical_sigma_m: f64,
     /// Horizontal position covariance [xx, xy, yy], m^2 (for drawing the ellipse).
     pub position_cov_xy: [f64; 3],
     /// Current gyro bias estimate, rad/s, body frame.

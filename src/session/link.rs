@@ -67,6 +67,8 @@ pub struct LinkStatus {
     pub rate_mismatch: Option<(f64, f64)>,
     /// The team uplink, when the session transmits.
     pub uplink: Option<crate::uplink::UplinkView>,
+    /// The CoT link to the TAK map, when the session sends to it.
+    pub cot: Option<crate::uplink::cot::CotView>,
 }
 
 impl LinkStatus {
@@ -110,6 +112,7 @@ impl LinkStatus {
             session_s: 0.0,
             rate_mismatch: None,
             uplink: None,
+            cot: None,
         }
     }
 }

@@ -174,26 +174,57 @@ impl Outbox {
         g.link = link.clone();
         if let Some(u) = self.uplink.as_mut() {
             u.composer.set_link(link.state.label(), link.heard());
-            let v = u.uplink.view();
-            u.composer.set_queued(v.queued);
-            g.link.uplink = Some(v);
+            let (up, cot) = u.views();
+            u.composer.set_queued(up.as_ref().map_or(0, |v| v.queued));
+            g.link.uplink = up;
+            g.link.cot = cot;
         }
         self.last_publish = Instant::now();
     }
 }
 
-/// A session's feed to the team uplink: the composer of its messages and the uplink
-/// they go to (shared: whoever started the session stops the uplink after it).
+/// A session's feed to the team: the composer of its state messages, and where they
+/// go: the team uplink, and the TAK map as CoT events (either or both; shared: whoever
+/// started the session stops them after it).
 pub struct UplinkFeed {
     pub composer: crate::uplink::Composer,
-    pub uplink: Arc<crate::uplink::Uplink>,
+    pub uplink: Option<Arc<crate::uplink::Uplink>>,
+    pub cot: Option<CotFeed>,
+}
+
+/// The CoT side of a feed: which state messages become events, and the link.
+pub struct CotFeed {
+    pub emitter: crate::uplink::cot::CotEmitter,
+    pub sender: Arc<crate::uplink::cot::CotSender>,
 }
 
 impl UplinkFeed {
     /// A sample's events: the messages they call for, handed over without waiting.
     pub fn on_sample(&mut self, events: &[crate::nav::NavEvent], p: &crate::nav::Pipeline) {
-        let up = &self.uplink;
-        self.composer.on_sample(events, p, &mut |m| up.send(&m));
+        let (up, cot) = (&self.uplink, &mut self.cot);
+        self.composer.on_sample(events, p, &mut |m| {
+            if let Some(u) = up {
+                u.send(&m);
+            }
+            if let Some(c) = cot.as_mut()
+                && let Some(ev) = c.emitter.on_state(&m, true)
+            {
+                c.sender.send(ev);
+            }
+        });
+    }
+
+    /// The links' views, for the screen.
+    pub fn views(
+        &self,
+    ) -> (
+        Option<crate::uplink::UplinkView>,
+        Option<crate::uplink::cot::CotView>,
+    ) {
+        (
+            self.uplink.as_ref().map(|u| u.view()),
+            self.cot.as_ref().map(|c| c.sender.view()),
+        )
     }
 }
 

@@ -176,6 +176,17 @@ pub fn draw(f: &mut Frame, st: &PostState, now_s: f64, cfg: &TeamConfig, view: &
             Style::default().fg(Color::Yellow),
         ));
     }
+    if let Some(c) = &st.cot {
+        let colour = match c.state {
+            crate::uplink::cot::CotState::Connected => Color::Green,
+            crate::uplink::cot::CotState::Refused(_) => Color::Red,
+            _ => Color::Yellow,
+        };
+        foot.push(Span::styled(
+            format!("  {}", crate::files::printable(&c.line())),
+            Style::default().fg(colour),
+        ));
+    }
     if let Some(e) = &st.record_error {
         foot.push(Span::styled(
             format!(

@@ -472,7 +472,7 @@ impl Link {
                 while connected && inflight < WINDOW {
                     let Some(m) = queue.get(next) else { break };
                     if client
-                        .try_publish(&self.state_topic, QoS::AtLeastOnce, false, m.to_string())
+                        .try_publish(&self.state_topic, QoS::AtLeastOnce, true, m.to_string())
                         .is_err()
                     {
                         break;

@@ -182,6 +182,9 @@ pub struct StateMessage {
     pub link: String,
     /// Messages waiting in this walker's queue when this one was made.
     pub queued: u64,
+    /// The filter's vertical 1-sigma, m (from pdr 0.1 on; absent in older messages).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub z_sigma_m: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub lat: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none", default)]
@@ -248,6 +251,9 @@ impl StateMessage {
         }
         check_num("heading_deg", self.heading_deg, -720.0, 720.0)?;
         check_num("pos_sigma_m", self.pos_sigma_m, 0.0, 1e7)?;
+        if let Some(z) = self.z_sigma_m {
+            check_num("z_sigma_m", z, 0.0, 1e7)?;
+        }
         check_text("drift", &self.drift, MAX_TEXT)?;
         check_text("motion", &self.motion, 32)?;
         check_text("link", &self.link, 32)?;

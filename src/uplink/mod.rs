@@ -15,6 +15,7 @@
 //! track, steps and drift word, de-duplicated by `(session, seq)`.
 
 pub mod client;
+pub mod cot;
 pub mod message;
 pub mod queue;
 pub mod team;
@@ -215,42 +216,8 @@ impl BrokerUrl {
             None => (None, None),
         };
         let default_port = if tls { 8883 } else { 1883 };
-        let (host, port) = if let Some(v6) = hostport.strip_prefix('[') {
-            let (h, after) = v6
-                .split_once(']')
-                .ok_or_else(|| format!("{}: an IPv6 address needs its closing ']'", q()))?;
-            if h.parse::<std::net::Ipv6Addr>().is_err() {
-                return Err(format!("{}: [{h}] is not an IPv6 address", q()));
-            }
-            let port = match after {
-                "" => default_port,
-                p => parse_port(
-                    p.strip_prefix(':')
-                        .ok_or_else(|| format!("{}: text after ']'", q()))?,
-                )?,
-            };
-            (h.to_string(), port)
-        } else {
-            let (h, port) = match hostport.split_once(':') {
-                Some((h, p)) => (h, parse_port(p)?),
-                None => (hostport, default_port),
-            };
-            if h.is_empty() {
-                return Err(format!("{} has no host", q()));
-            }
-            let ipv4_like = h.bytes().all(|c| c.is_ascii_digit() || c == b'.');
-            if ipv4_like && h.parse::<std::net::Ipv4Addr>().is_err() {
-                return Err(format!("{}: {h} is not an IPv4 address", q()));
-            }
-            if !ipv4_like && !is_dns_name(h) {
-                return Err(format!(
-                    "{}: {} is not a host name or an IP address",
-                    q(),
-                    crate::files::quote(h)
-                ));
-            }
-            (h.to_string(), port)
-        };
+        let (host, port) =
+            host_port(hostport, Some(default_port)).map_err(|e| format!("{}: {e}", q()))?;
         Ok(Self {
             host,
             port,
@@ -268,6 +235,44 @@ impl BrokerUrl {
             None => None,
         }
     }
+}
+
+/// `HOST[:PORT]`: an IPv4 address, an IPv6 address in brackets or a DNS name, and a
+/// port (`default` when none is given; required when there is no default). Anything
+/// else is refused here, at once, never looked up.
+pub(crate) fn host_port(hostport: &str, default: Option<u16>) -> Result<(String, u16), String> {
+    let need_port = || "no port: give HOST:PORT".to_string();
+    if let Some(v6) = hostport.strip_prefix('[') {
+        let (h, after) = v6
+            .split_once(']')
+            .ok_or("an IPv6 address needs its closing ']'")?;
+        if h.parse::<std::net::Ipv6Addr>().is_err() {
+            return Err(format!("[{h}] is not an IPv6 address"));
+        }
+        let port = match after {
+            "" => default.ok_or_else(need_port)?,
+            p => parse_port(p.strip_prefix(':').ok_or("text after ']'")?)?,
+        };
+        return Ok((h.to_string(), port));
+    }
+    let (h, port) = match hostport.split_once(':') {
+        Some((h, p)) => (h, parse_port(p)?),
+        None => (hostport, default.ok_or_else(need_port)?),
+    };
+    if h.is_empty() {
+        return Err("no host".into());
+    }
+    let ipv4_like = h.bytes().all(|c| c.is_ascii_digit() || c == b'.');
+    if ipv4_like && h.parse::<std::net::Ipv4Addr>().is_err() {
+        return Err(format!("{h} is not an IPv4 address"));
+    }
+    if !ipv4_like && !is_dns_name(h) {
+        return Err(format!(
+            "{} is not a host name or an IP address",
+            crate::files::quote(h)
+        ));
+    }
+    Ok((h.to_string(), port))
 }
 
 fn parse_port(p: &str) -> Result<u16, String> {
@@ -419,6 +424,7 @@ impl Composer {
             z_m: rel.z,
             heading_deg: sn.heading_rad.to_degrees(),
             pos_sigma_m: sn.drift.position_sigma_m,
+            z_sigma_m: Some(sn.drift.vertical_sigma_m),
             drift: word,
             motion: sn.motion.to_string(),
             link: self.link_label.clone(),

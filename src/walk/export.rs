@@ -9,7 +9,8 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use super::geo::Origin;
-use super::time::{iso_ms, parse_iso};
+use super::time::parse_iso;
+use super::track::{Ctx, track_points};
 use super::{Walk, WalkError, write_output};
 use crate::nav::validate::{Invalid, check_range};
 
@@ -27,6 +28,8 @@ pub enum Format {
     /// GeoJSON (needs an origin).
     #[value(name = "geojson")]
     GeoJson,
+    /// KML 2.2 for ATAK and Google Earth (needs an origin).
+    Kml,
 }
 
 /// `[export]` in the config file.
@@ -75,53 +78,8 @@ pub const NO_ORIGIN: &str = "needs an origin: give --origin LAT,LON,ALT_M,HEADIN
 start's latitude and longitude in degrees, its altitude in metres, and the bearing the walker \
 faced at the start in degrees clockwise from north), or set export.origin in the config";
 
-/// Text escaped for XML.
-pub fn xml_escape(s: &str) -> String {
-    esc(s)
-}
-
-/// Escaped for XML text and attributes; control characters (which XML 1.0 cannot
-/// carry even escaped) are dropped.
-fn esc(s: &str) -> String {
-    let s: std::borrow::Cow<str> = if s
-        .chars()
-        .any(|c| c.is_control() && !matches!(c, '\t' | '\n'))
-    {
-        s.chars()
-            .filter(|c| !c.is_control() || matches!(c, '\t' | '\n'))
-            .collect::<String>()
-            .into()
-    } else {
-        s.into()
-    };
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
-}
-
-struct Ctx {
-    t0: Option<f64>,
-    origin_xyz: Vector3<f64>,
-}
-
-impl Ctx {
-    fn new(w: &Walk) -> Ctx {
-        Ctx {
-            t0: w.started_utc().and_then(parse_iso),
-            origin_xyz: w.start(),
-        }
-    }
-
-    /// Position relative to the start of the walk.
-    fn rel(&self, p: &Vector3<f64>) -> Vector3<f64> {
-        p - self.origin_xyz
-    }
-
-    fn time(&self, t_s: f64) -> Option<String> {
-        self.t0.map(|t0| iso_ms(t0 + t_s))
-    }
-}
+use super::xml::esc;
+pub use super::xml::xml_escape;
 
 fn write_local(w: &Walk, opt: &Options, out: &mut dyn Write) -> std::io::Result<()> {
     let c = Ctx::new(w);
@@ -307,35 +265,16 @@ fn write_gpx(w: &Walk, opt: &Options, o: &Origin, out: &mut dyn Write) -> std::i
     // One track: the thinned path with the footfalls in time order among its points
     // (a footfall point carries its step number), so viewers draw the walk once.
     let _ = writeln!(s, "  <trk>\n    <name>track</name>\n    <trkseg>");
-    let thinned = w.thinned(opt.track_rate_hz);
-    let (mut i, mut j) = (0, 0);
-    while i < thinned.len() || j < w.footfalls.len() {
-        let take_fall = match (thinned.get(i), w.footfalls.get(j)) {
-            (Some((t, _)), Some(f)) => f.t_s <= *t,
-            (None, Some(_)) => true,
-            _ => false,
-        };
-        if take_fall {
-            let f = &w.footfalls[j];
-            // A track point at the footfall's very time is the footfall.
-            if thinned.get(i).is_some_and(|(t, _)| *t == f.t_s) {
-                i += 1;
-            }
-            let step = f.step.to_string();
-            point(
-                &mut s,
-                "trkpt",
-                "      ",
-                f.t_s,
-                &c.rel(&f.position_n),
-                Some(&step),
-            );
-            j += 1;
-        } else {
-            let (t, p) = thinned[i];
-            point(&mut s, "trkpt", "      ", t, &c.rel(&p), None);
-            i += 1;
-        }
+    for tp in track_points(w, opt.track_rate_hz) {
+        let step = tp.step.map(|n| n.to_string());
+        point(
+            &mut s,
+            "trkpt",
+            "      ",
+            tp.t_s,
+            &c.rel(&tp.p),
+            step.as_deref(),
+        );
         if s.len() > 48 * 1024 {
             out.write_all(s.as_bytes())?;
             s.clear();
@@ -381,7 +320,7 @@ pub fn export_samples(
     opt: &Options,
     path: &Path,
 ) -> Result<Walk, WalkError> {
-    let (header, _) = crate::imu::open_pdr_recording(recording)?;
+    let (header, _) = crate::imu::open_any(recording)?;
     let t0 = header
         .extra
         .iter()
@@ -553,12 +492,21 @@ pub fn export(w: &Walk, format: Format, opt: &Options, path: &Path) -> Result<()
                 .ok_or_else(|| need_origin("GeoJSON (WGS84 longitude and latitude)"))?;
             write_output(path, |o| write_geojson(w, opt, &org, o))
         }
+        Format::Kml => {
+            let org = opt
+                .origin
+                .ok_or_else(|| need_origin("KML (WGS84 longitude and latitude)"))?;
+            write_output(path, |o| {
+                super::kml::write_kml(w, opt.track_rate_hz, &org, o)
+            })
+        }
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::walk::time::iso_ms;
 
     #[test]
     fn iso_round_trip() {

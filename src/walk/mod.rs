@@ -4,10 +4,13 @@
 pub mod export;
 pub mod geo;
 pub mod geometry;
+pub mod kml;
 pub mod loops;
 mod navigate;
 pub mod plot;
 pub mod time;
+pub mod track;
+pub mod xml;
 
 pub use navigate::{TrackKeep, navigate, navigate_stream, odometer_at};
 
@@ -18,7 +21,7 @@ use nalgebra::Vector3;
 use thiserror::Error;
 
 use crate::imu::recording::RecordingHeader;
-use crate::imu::{ImportError, open_pdr_recording};
+use crate::imu::{ImportError, open_any};
 use crate::nav::{Footfall, NavConfig, NavSnapshot};
 
 #[derive(Debug, Error)]
@@ -185,7 +188,7 @@ impl Walk {
         each: &mut dyn FnMut(f64, &Vector3<f64>),
     ) -> Result<Self, WalkError> {
         let marks = load_marks(&marks_path(recording))?;
-        let (header, reader) = open_pdr_recording(recording)?;
+        let (header, reader) = open_any(recording)?;
         let keep = TrackKeep {
             rate_hz: track_rate_hz,
             at: marks.iter().map(|m| m.t_s).collect(),

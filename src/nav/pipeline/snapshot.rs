@@ -71,6 +71,7 @@ impl Pipeline {
         snap.drift = DriftStatus {
             heading_sigma_rad: cov[TH][TH][(2, 2)].max(0.0).sqrt(),
             position_sigma_m: (pp[(0, 0)] + pp[(1, 1)] + extra_var).max(0.0).sqrt(),
+            vertical_sigma_m: pp[(2, 2)].max(0.0).sqrt(),
             position_cov_xy: [pp[(0, 0)], pp[(0, 1)], pp[(1, 1)]],
             gyro_bias_rps: nav.bg.into(),
             accel_bias_mps2: nav.ba.into(),

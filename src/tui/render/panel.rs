@@ -113,6 +113,19 @@ pub(super) fn draw_panel(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
             lines.push(Line::from(Span::styled(chunk, level_style(app, lvl))));
         }
     }
+    // On the TAK map: how the CoT link stands.
+    if let Some(c) = &st.link.cot {
+        let lvl = if c.alarming() {
+            Level::Alarm
+        } else if !matches!(c.state, crate::uplink::cot::CotState::Connected) {
+            Level::Warn
+        } else {
+            Level::Ok
+        };
+        for chunk in wrap_words(&c.line(), inner_w.max(1)) {
+            lines.push(Line::from(Span::styled(chunk, level_style(app, lvl))));
+        }
+    }
     if sn.moving_start {
         for chunk in wrap_words("MOVING START: stand still 2 s", inner_w.max(1)) {
             lines.push(Line::from(Span::styled(

@@ -92,6 +92,9 @@ pub struct WalkerBoard {
     /// Messages that came after a newer one (kept out of the state and the map).
     pub late: u64,
     sessions: BTreeMap<String, SessionSeqs>,
+    /// The session a final status (signed off, offline) ended: its states, even
+    /// retained ones arriving after it, do not make the walker online again.
+    ended_session: Option<String>,
 }
 
 impl WalkerBoard {
@@ -136,13 +139,18 @@ pub struct TeamBoard {
     pub last_refusal: Option<String>,
     /// The geodetic reference of the shared frame: the first origin seen.
     pub reference: Option<Origin>,
+    /// Statuses of walkers not on the board yet (a retained status may come before
+    /// the retained state), applied when their first state comes.
+    unseen_status: BTreeMap<String, StatusMessage>,
 }
 
 /// What a message on the team's topics was.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Received {
-    /// A new state message.
+    /// A new state message, now the walker's newest.
     State(String),
+    /// A new state message older than the walker's newest (kept out of the state).
+    Late(String),
     Duplicate,
     Status(String),
     /// Not believed (counted in [`TeamBoard::refused`]).
@@ -189,6 +197,19 @@ impl TeamBoard {
     }
 
     pub fn on_message(&mut self, topic: &str, payload: &[u8], now_s: f64) -> Received {
+        self.on_message_at(topic, payload, now_s, None)
+    }
+
+    /// [`TeamBoard::on_message`] for a message the broker kept (retained) and handed
+    /// over on subscribing: it was sent at its own time, not now (`now_epoch_s`), so a
+    /// walker gone quiet before the post started shows its real age.
+    pub fn on_message_at(
+        &mut self,
+        topic: &str,
+        payload: &[u8],
+        now_s: f64,
+        retained_now_epoch_s: Option<f64>,
+    ) -> Received {
         self.received += 1;
         let (team, walker, kind) = match parse_topic(topic) {
             Ok(t) => t,
@@ -199,7 +220,13 @@ impl TeamBoard {
         }
         match kind {
             TopicKind::State => match StateMessage::receive(team, walker, payload) {
-                Ok(m) => self.on_state(walker, m, now_s),
+                Ok(m) => {
+                    let rx = match retained_now_epoch_s {
+                        Some(now_epoch) => now_s - (now_epoch - m.epoch_s()).max(0.0),
+                        None => now_s,
+                    };
+                    self.on_state(walker, m, rx)
+                }
                 Err(r) => self.refuse(r),
             },
             TopicKind::Status => match StatusMessage::receive(team, walker, payload) {
@@ -243,7 +270,9 @@ impl TeamBoard {
                 messages: 0,
                 late: 0,
                 sessions: BTreeMap::new(),
+                ended_session: None,
             });
+        let early_status = self.unseen_status.remove(walker);
         if !w.sessions.contains_key(&m.session) && w.sessions.len() >= SESSIONS_KEPT {
             // The session heard of longest ago goes (its late resends would count again).
             let oldest = w
@@ -261,7 +290,7 @@ impl TeamBoard {
             .or_insert_with(|| SessionSeqs::new(m.seq, now_s))
             .insert(m.seq);
         w.messages += 1;
-        w.last_rx_s = now_s;
+        w.last_rx_s = w.last_rx_s.max(now_s);
         // The newest wins: a later seq of the session, or a session that began later.
         let newer = w.messages == 1
             || if m.session == w.last.session {
@@ -278,27 +307,43 @@ impl TeamBoard {
                     k % 2 == 1
                 });
             }
+            if w.ended_session.as_deref() != Some(m.session.as_str()) {
+                w.online = Some(true);
+                w.signed_off = false;
+                w.ended_session = None;
+            }
             w.last = m;
-            w.online = Some(true);
-            w.signed_off = false;
+            if let Some(st) = early_status {
+                Self::apply_status(w, &st);
+            }
+            Received::State(walker.into())
         } else {
             w.late += 1;
+            Received::Late(walker.into())
         }
-        Received::State(walker.into())
+    }
+
+    fn apply_status(w: &mut WalkerBoard, s: &StatusMessage) {
+        w.signed_off = s.state == "signed-off";
+        w.online = match s.state.as_str() {
+            "online" => Some(true),
+            "offline" => Some(false),
+            _ => None,
+        };
+        w.ended_session = (s.state != "online").then(|| s.session.clone());
+        w.origin = s.origin.clone();
     }
 
     fn on_status(&mut self, walker: &str, s: StatusMessage) -> Received {
         if let Some(o) = s.origin() {
             self.reference.get_or_insert(o);
         }
-        if let Some(w) = self.walkers.get_mut(walker) {
-            w.signed_off = s.state == "signed-off";
-            w.online = match s.state.as_str() {
-                "online" => Some(true),
-                "offline" => Some(false),
-                _ => None,
-            };
-            w.origin = s.origin.clone();
+        match self.walkers.get_mut(walker) {
+            Some(w) => Self::apply_status(w, &s),
+            None if self.unseen_status.len() < MAX_WALKERS => {
+                self.unseen_status.insert(walker.to_string(), s);
+            }
+            None => {}
         }
         Received::Status(walker.into())
     }
@@ -370,6 +415,7 @@ mod tests {
             z_m: 0.0,
             heading_deg: 0.0,
             pos_sigma_m: 0.1,
+            z_sigma_m: None,
             drift: "DRIFT OK".into(),
             motion: "walk".into(),
             link: "ok".into(),

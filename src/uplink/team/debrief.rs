@@ -191,6 +191,59 @@ pub fn read_records(dir: &Path) -> Result<Debrief, String> {
     Ok(d)
 }
 
+/// What `pdr team export` writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TeamExport {
+    /// GPX 1.1: a track per walker, a segment per session.
+    Gpx,
+    /// GeoJSON: a LineString per walker and session.
+    GeoJson,
+    /// KML 2.2 (ATAK, Google Earth): a folder per walker, a line per session and the
+    /// last known position.
+    Kml,
+}
+
+/// The team as KML: a `Folder` per walker, with a `LineString` per session and a
+/// `Placemark` at each session's last position.
+fn write_team_kml(
+    walks: &[RecordedWalk],
+    teams: usize,
+    origin: Option<Origin>,
+    out: &mut dyn Write,
+) -> std::io::Result<()> {
+    use crate::walk::kml;
+    let mut s = kml::head(
+        "pdr team",
+        &format!("{} walkers, from pdr team --record", walks.len()),
+    );
+    for w in walks {
+        let o = origin.or(w.origin);
+        let label = w.label(teams);
+        s.push_str(&format!(
+            "  <Folder><name>{}</name>\n",
+            crate::walk::export::xml_escape(&label)
+        ));
+        for (session, msgs) in &w.sessions {
+            let pts: Vec<(f64, f64, f64)> =
+                msgs.iter().filter_map(|m| lat_lon(m, o.as_ref())).collect();
+            let last = msgs.last();
+            let desc = last.map_or(String::new(), |m| {
+                format!(
+                    "{} steps, {:.1} m, {} ({})",
+                    m.steps, m.distance_m, m.drift, m.t_utc
+                )
+            });
+            kml::line(&mut s, "    ", &format!("{label} {session}"), &desc, &pts);
+            if let Some(p) = pts.last() {
+                kml::placemark(&mut s, "    ", &label, &format!("last known: {desc}"), *p);
+            }
+        }
+        s.push_str("  </Folder>\n");
+    }
+    s.push_str(kml::TAIL);
+    out.write_all(s.as_bytes())
+}
+
 /// A message's latitude and longitude: its own, else through `origin`.
 fn lat_lon(m: &StateMessage, origin: Option<&Origin>) -> Option<(f64, f64, f64)> {
     match (m.lat, m.lon) {
@@ -206,7 +259,7 @@ fn lat_lon(m: &StateMessage, origin: Option<&Origin>) -> Option<(f64, f64, f64)>
 pub fn export_team(
     walks: &[RecordedWalk],
     teams: usize,
-    geojson: bool,
+    format: TeamExport,
     origin: Option<Origin>,
     out: &mut dyn Write,
 ) -> Result<(), String> {
@@ -229,7 +282,10 @@ pub fn export_team(
         ));
     }
     let io = |e: std::io::Error| e.to_string();
-    if geojson {
+    if format == TeamExport::Kml {
+        return write_team_kml(walks, teams, origin, out).map_err(io);
+    }
+    if format == TeamExport::GeoJson {
         let mut features = Vec::new();
         for w in walks {
             let o = origin.or(w.origin);
@@ -366,7 +422,7 @@ mod tests {
         export_team(
             &db.walks,
             db.teams,
-            false,
+            TeamExport::Gpx,
             Some(Origin::parse("52,13,0,0").unwrap()),
             &mut out,
         )
@@ -375,6 +431,16 @@ mod tests {
         assert!(
             g.contains("<name>t/w1</name>") && g.contains("<name>u/w1</name>"),
             "{g}"
+        );
+        // KML: a folder per walker, its line and its last known position.
+        let mut out = Vec::new();
+        let o = Some(Origin::parse("52,13,0,0").unwrap());
+        export_team(&db.walks, db.teams, TeamExport::Kml, o, &mut out).unwrap();
+        let k = String::from_utf8(out).unwrap();
+        assert_eq!(k.matches("<Folder>").count(), 2, "{k}");
+        assert!(
+            k.contains("<name>t/w1</name>") && k.contains("<LineString>"),
+            "{k}"
         );
         std::fs::remove_dir_all(&d).unwrap();
     }

@@ -15,7 +15,7 @@ pub mod post;
 use serde::{Deserialize, Serialize};
 
 pub use board::{Alarm, Received, TeamBoard, WalkerBoard};
-pub use debrief::{Debrief, RecordedWalk, export_team, read_records};
+pub use debrief::{Debrief, RecordedWalk, TeamExport, export_team, read_records};
 pub use post::{CommandPost, PostLink, PostSetup, PostState};
 
 /// `[team]` in the config file: the command post.

@@ -19,6 +19,8 @@ pub struct PostSetup {
     pub team: TeamConfig,
     /// Where every message is stored (`team-TEAM.jsonl`), if anywhere.
     pub record_dir: Option<PathBuf>,
+    /// A TAK gateway: every walker heard goes on the TAK map, if set.
+    pub cot: Option<crate::uplink::cot::CotConfig>,
 }
 
 /// Where the command post stands with its broker.
@@ -40,6 +42,8 @@ pub struct PostState {
     /// Records written, and those the disk refused (each said in `record_error`).
     pub recorded: u64,
     pub record_failed: u64,
+    /// The TAK gateway's link, when the post is one.
+    pub cot: Option<crate::uplink::cot::CotView>,
 }
 
 /// The largest packet MQTT can carry: the post takes any message the broker sends
@@ -184,8 +188,16 @@ impl CommandPost {
             Some(d) => Some(RecordFile::open(d, &cfg.team)?),
             None => None,
         };
+        let mut gateway = match &setup.cot {
+            Some(c) if c.enabled() => {
+                let snd = crate::uplink::cot::CotSender::start(c)?;
+                Some((crate::uplink::cot::CotEmitter::new(c), snd))
+            }
+            _ => None,
+        };
         let state = Arc::new(Mutex::new(PostState {
             board: TeamBoard::new(&cfg.team),
+            cot: gateway.as_ref().map(|(_, s)| s.view()),
             ..PostState::default()
         }));
         let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
@@ -230,7 +242,21 @@ impl CommandPost {
                                 Ok(Event::Incoming(Packet::Publish(p))) => {
                                     let now = started.elapsed().as_secs_f64();
                                     let mut g = lock(&st);
-                                    g.board.on_message(&p.topic, &p.payload, now);
+                                    // A retained message (the broker's last of a walker, handed
+                                    // over on subscribing) was sent at its own time.
+                                    let retained = p.retain.then(crate::uplink::now_epoch_s);
+                                    let got =
+                                        g.board.on_message_at(&p.topic, &p.payload, now, retained);
+                                    if let (Some((em, snd)), super::Received::State(w)) =
+                                        (gateway.as_mut(), &got)
+                                        && let Some(m) =
+                                            g.board.walkers.get(w).map(|b| b.last.clone())
+                                    {
+                                        if let Some(ev) = em.on_state(&m, false) {
+                                            snd.send(ev);
+                                        }
+                                        g.cot = Some(snd.view());
+                                    }
                                     if let Some(r) = record.as_mut() {
                                         match r.append(
                                             &p.topic,

@@ -1,0 +1,275 @@
+//! Cursor on Target (CoT): each walker as a friendly ground unit on the TAK map (ATAK,
+//! WinTAK, iTAK, TAK Server). Position reports are made from the same state messages
+//! the team uplink sends ([`StateMessage`]), so a walker sending CoT itself (`pdr live
+//! --cot URL`) and a command post sending for the whole team (`pdr team --cot URL`)
+//! send the same events under the same uid.
+//!
+//! - [`CotConfig`]: `[cot]` in the config file.
+//! - [`CotEmitter`]: which messages become events (one per footfall, at most one per
+//!   `min_interval_s` of the walk's clock; one every third of `stale_s` while the
+//!   walker stands), and the event's XML (TAK protocol version 0).
+//! - [`sender`]: the connection to a TAK server or the mesh (TCP, TLS, UDP), on its
+//!   own thread; the navigation thread never waits on it.
+
+pub mod sender;
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+
+use serde::{Deserialize, Serialize};
+
+use super::StateMessage;
+use crate::nav::validate::{Invalid, check_range};
+
+pub use sender::{CotSender, CotState, CotView};
+
+/// `[cot]` in the config file.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CotConfig {
+    /// `tcp://HOST:PORT` (a TAK server's streaming input, usually 8087), `tls://HOST:PORT`
+    /// (usually 8089: `ca_file`, `client_cert`, `client_key`), or `udp://HOST:PORT`
+    /// (mesh SA, usually the multicast group 239.2.3.1:6969). Empty: nothing is sent.
+    pub url: String,
+    /// The name on the map; empty: the walker's name.
+    pub callsign: String,
+    /// The unit's uid, kept across sessions; empty: `pdr-TEAM-WALKER`.
+    pub uid: String,
+    /// TAK team colour and role (`__group`).
+    pub group: String,
+    pub role: String,
+    /// CoT type: a friendly dismounted ground unit.
+    #[serde(rename = "type")]
+    pub cot_type: String,
+    /// Events at most this often while walking, s of walk time.
+    pub min_interval_s: f64,
+    /// How long an event stays valid on the map, s (while the walker stands, one is
+    /// sent every third of it).
+    pub stale_s: f64,
+    /// TLS: the CA of the server's certificate (empty: the system's roots), and this
+    /// client's certificate and key (PEM).
+    pub ca_file: String,
+    pub client_cert: String,
+    pub client_key: String,
+}
+
+impl Default for CotConfig {
+    fn default() -> Self {
+        Self {
+            url: String::new(),
+            callsign: String::new(),
+            uid: String::new(),
+            group: "Cyan".into(),
+            role: "Team Member".into(),
+            cot_type: "a-f-G-U-C".into(),
+            min_interval_s: 1.0,
+            stale_s: 30.0,
+            ca_file: String::new(),
+            client_cert: String::new(),
+            client_key: String::new(),
+        }
+    }
+}
+
+/// Text that is an XML attribute value of ours: printable, bounded.
+fn check_text(key: &str, v: &str, max: usize) -> Result<(), Invalid> {
+    if v.chars().count() > max || v.chars().any(char::is_control) {
+        return Err(Invalid::new(
+            key,
+            format!("must be at most {max} characters, none of them control characters"),
+        ));
+    }
+    Ok(())
+}
+
+impl CotConfig {
+    pub fn enabled(&self) -> bool {
+        !self.url.is_empty()
+    }
+
+    pub fn validate(&self) -> Result<(), Invalid> {
+        let c = |e: Invalid| e.within("cot");
+        check_range("min_interval_s", self.min_interval_s, 0.1..=3600.0).map_err(c)?;
+        check_range("stale_s", self.stale_s, 3.0..=86_400.0).map_err(c)?;
+        for (k, v) in [
+            ("callsign", &self.callsign),
+            ("uid", &self.uid),
+            ("group", &self.group),
+            ("role", &self.role),
+        ] {
+            check_text(k, v, 64).map_err(c)?;
+        }
+        let type_ok = !self.cot_type.is_empty()
+            && self
+                .cot_type
+                .split('-')
+                .all(|p| !p.is_empty() && p.chars().all(|ch| ch.is_ascii_alphanumeric()));
+        if !type_ok {
+            return Err(Invalid::new(
+                "cot.type",
+                "must be a CoT type such as a-f-G-U-C",
+            ));
+        }
+        if self.enabled() {
+            sender::CotUrl::parse(&self.url).map_err(|m| Invalid::new("cot.url", m))?;
+            if self.client_cert.is_empty() != self.client_key.is_empty() {
+                return Err(Invalid::new(
+                    "cot.client_cert",
+                    "client_cert and client_key go together",
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// XML-escaped attribute text (our values are checked free of control characters).
+fn esc(s: &str) -> String {
+    crate::walk::export::xml_escape(s)
+}
+
+/// `9999999`: CoT's "unknown" for `ce`, `le` and `hae`.
+pub const UNKNOWN: f64 = 9_999_999.0;
+
+/// What one walker's last event was (for the rate, the course and the speed).
+#[derive(Debug, Clone, Default)]
+struct Last {
+    /// Walk time of the last event, s; the message before's time and place.
+    t_s: f64,
+    prev: Option<(f64, f64, f64)>,
+    course_deg: f64,
+}
+
+/// The bearing (clockwise from north, degrees) and distance (m) from one latitude and
+/// longitude to another nearby (flat earth: metres between two reports).
+fn bearing_m(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
+    let k = std::f64::consts::PI / 180.0 * 6_371_000.0;
+    let n = (b.0 - a.0) * k;
+    let e = (b.1 - a.1) * k * a.0.to_radians().cos();
+    (e.atan2(n).to_degrees().rem_euclid(360.0), e.hypot(n))
+}
+
+/// Turns state messages into CoT events. Pure: messages in, XML out.
+#[derive(Debug, Clone)]
+pub struct CotEmitter {
+    cfg: CotConfig,
+    last: BTreeMap<String, Last>,
+    /// Messages without latitude and longitude (no origin): nothing invented for them.
+    pub no_position: u64,
+}
+
+/// One event, with the uid it is for.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CotEvent {
+    pub uid: String,
+    pub xml: String,
+}
+
+impl CotEmitter {
+    pub fn new(cfg: &CotConfig) -> Self {
+        Self {
+            cfg: cfg.clone(),
+            last: BTreeMap::new(),
+            no_position: 0,
+        }
+    }
+
+    /// The uid of a walker: the configured one for the walker that sends itself, else
+    /// `pdr-TEAM-WALKER` (the same whoever sends it: walker or command post).
+    pub fn uid(&self, m: &StateMessage, own: bool) -> String {
+        if own && !self.cfg.uid.is_empty() {
+            self.cfg.uid.clone()
+        } else {
+            format!("pdr-{}-{}", m.team, m.walker)
+        }
+    }
+
+    /// The event a state message calls for, if any. `own`: the walker sending its own
+    /// (the configured callsign and uid apply); else a command post relaying it.
+    pub fn on_state(&mut self, m: &StateMessage, own: bool) -> Option<CotEvent> {
+        let (Some(lat), Some(lon)) = (m.lat, m.lon) else {
+            self.no_position += 1;
+            return None;
+        };
+        let uid = self.uid(m, own);
+        let last = self.last.entry(uid.clone()).or_default();
+        let since = m.t_s - last.t_s;
+        let first = last.prev.is_none();
+        let due = first
+            || since < 0.0
+            || (m.kind == "footfall" && since >= self.cfg.min_interval_s)
+            || since >= self.cfg.stale_s / 3.0;
+        if !due {
+            return None;
+        }
+        // Course and speed over the ground since the last event: the walked
+        // direction (standing, the last course stands).
+        let mut speed = 0.0;
+        if let Some((t, plat, plon)) = last.prev
+            && m.t_s > t
+        {
+            let (course, d) = bearing_m((plat, plon), (lat, lon));
+            speed = d / (m.t_s - t);
+            if d > 0.2 {
+                last.course_deg = course;
+            }
+        }
+        let course = last.course_deg;
+        last.t_s = m.t_s;
+        last.prev = Some((m.t_s, lat, lon));
+        Some(CotEvent {
+            xml: self.xml(m, &uid, own, lat, lon, course, speed),
+            uid,
+        })
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn xml(
+        &self,
+        m: &StateMessage,
+        uid: &str,
+        own: bool,
+        lat: f64,
+        lon: f64,
+        course: f64,
+        speed: f64,
+    ) -> String {
+        let t = m.t_utc.as_str();
+        let stale = crate::walk::time::parse_iso(t)
+            .map(|e| crate::walk::time::iso_ms(e + self.cfg.stale_s))
+            .unwrap_or_else(|| t.to_string());
+        let callsign = if own && !self.cfg.callsign.is_empty() {
+            self.cfg.callsign.clone()
+        } else {
+            m.walker.clone()
+        };
+        let hae = m.alt_m.unwrap_or(UNKNOWN);
+        // ce/le: the filter's 1-sigma (the MITRE schema's meaning), not CE90/LE90.
+        let ce = m.pos_sigma_m.clamp(0.1, UNKNOWN);
+        let le = m.z_sigma_m.map_or(UNKNOWN, |z| z.clamp(0.1, UNKNOWN));
+        let mut s = String::with_capacity(900);
+        s.push_str("<?xml version=\"1.0\" encoding=\"UTF-8\" standalone=\"yes\"?>\n");
+        let _ = write!(
+            s,
+            "<event version=\"2.0\" uid=\"{}\" type=\"{}\" how=\"m-n\" time=\"{t}\" start=\"{t}\" stale=\"{stale}\">",
+            esc(uid),
+            esc(&self.cfg.cot_type),
+        );
+        let _ = write!(
+            s,
+            "<point lat=\"{lat:.8}\" lon=\"{lon:.8}\" hae=\"{hae:.2}\" ce=\"{ce:.2}\" le=\"{le:.2}\"/>"
+        );
+        let _ = write!(
+            s,
+            "<detail><contact callsign=\"{}\"/><__group name=\"{}\" role=\"{}\"/><track course=\"{course:.1}\" speed=\"{speed:.2}\"/><precisionlocation geopointsrc=\"DR\" altsrc=\"DR\"/><remarks>pdr dead reckoning: steps {}, {:.1} m walked, {}, {}</remarks></detail></event>",
+            esc(&callsign),
+            esc(&self.cfg.group),
+            esc(&self.cfg.role),
+            m.steps,
+            m.distance_m,
+            esc(&m.drift),
+            esc(&m.motion),
+        );
+        s
+    }
+}

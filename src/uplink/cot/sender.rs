@@ -1,0 +1,433 @@
+//! The connection to a TAK server or the mesh, on a thread of its own. Streams (TCP,
+//! TLS) carry TAK protocol version 0: each event its XML header, a newline and the
+//! `<event>`, one after another (a reader splits after `</event>`); UDP sends one
+//! event a datagram. Events wait in a bounded queue (the oldest dropped first: a
+//! position report is superseded by the next); after a reconnection the latest event
+//! of every unit goes first, so a server that restarted has everyone again at once.
+
+use std::collections::{BTreeMap, VecDeque};
+use std::io::{Read, Write};
+use std::net::{SocketAddr, TcpStream, ToSocketAddrs, UdpSocket};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Duration, Instant};
+
+use serde::Serialize;
+
+use super::{CotConfig, CotEvent};
+
+/// Events waiting for the connection at most (older ones are dropped first).
+const PENDING_MAX: usize = 256;
+/// Longest wait between attempts to connect, s: a server back from a restart has
+/// every unit's latest position within about a second (one report interval while
+/// walking).
+const MAX_BACKOFF_S: f64 = 1.0;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Transport {
+    Tcp,
+    Tls,
+    Udp,
+}
+
+/// `tcp://HOST:PORT`, `tls://HOST:PORT` or `udp://HOST:PORT`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CotUrl {
+    pub transport: Transport,
+    pub host: String,
+    pub port: u16,
+}
+
+impl CotUrl {
+    pub fn parse(url: &str) -> Result<Self, String> {
+        let q = || crate::files::quote(url);
+        let (transport, rest) = [
+            ("tcp://", Transport::Tcp),
+            ("tls://", Transport::Tls),
+            ("udp://", Transport::Udp),
+        ]
+        .into_iter()
+        .find_map(|(p, t)| url.strip_prefix(p).map(|r| (t, r)))
+        .ok_or_else(|| {
+            format!(
+                "{} is not tcp://HOST:PORT, tls://HOST:PORT or udp://HOST:PORT",
+                q()
+            )
+        })?;
+        let rest = rest.strip_suffix('/').unwrap_or(rest);
+        if rest.contains(['/', '?', '#', '@']) {
+            return Err(format!("{}: give only HOST:PORT after the scheme", q()));
+        }
+        let (host, port) =
+            crate::uplink::host_port(rest, None).map_err(|e| format!("{}: {e}", q()))?;
+        Ok(Self {
+            transport,
+            host,
+            port,
+        })
+    }
+}
+
+impl std::fmt::Display for CotUrl {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let s = match self.transport {
+            Transport::Tcp => "tcp",
+            Transport::Tls => "tls",
+            Transport::Udp => "udp",
+        };
+        if self.host.contains(':') {
+            write!(f, "{s}://[{}]:{}", self.host, self.port)
+        } else {
+            write!(f, "{s}://{}:{}", self.host, self.port)
+        }
+    }
+}
+
+/// Where the connection stands.
+#[derive(Debug, Clone, PartialEq, Default, Serialize)]
+pub enum CotState {
+    #[default]
+    Connecting,
+    Connected,
+    /// Cannot reach the server now (retrying): why.
+    Down(String),
+    /// Will not work as configured (a TLS certificate not trusted): not retried.
+    Refused(String),
+    Stopped,
+}
+
+/// What the screen shows of the CoT link.
+#[derive(Debug, Clone, PartialEq, Default, Serialize)]
+pub struct CotView {
+    pub url: String,
+    pub state: CotState,
+    /// Events written to the connection.
+    pub sent: u64,
+    /// Events dropped unsent because newer ones had piled up behind them.
+    pub superseded: u64,
+    /// Why nothing is sent although the link is up (no origin), said once.
+    pub note: Option<String>,
+}
+
+impl CotView {
+    /// One line: "CoT ok: 42 events to tcp://HOST:PORT", "CoT down: why", ...
+    pub fn line(&self) -> String {
+        let base = match &self.state {
+            CotState::Connected => format!("CoT ok: {} events to {}", self.sent, self.url),
+            CotState::Connecting => format!("CoT connecting to {}", self.url),
+            CotState::Down(w) => format!("CoT down ({} sent): {w}", self.sent),
+            CotState::Refused(w) => format!("CoT REFUSED: {w}"),
+            CotState::Stopped => format!("CoT stopped ({} events sent to {})", self.sent, self.url),
+        };
+        match &self.note {
+            Some(n) => format!("{base}; {n}"),
+            None => base,
+        }
+    }
+
+    /// A state the walker must see in red (amber while down).
+    pub fn alarming(&self) -> bool {
+        matches!(self.state, CotState::Refused(_)) || self.note.is_some()
+    }
+}
+
+#[derive(Default)]
+struct Inner {
+    pending: VecDeque<CotEvent>,
+    latest: BTreeMap<String, String>,
+    stop: bool,
+}
+
+/// A running CoT link. [`CotSender::send`] never waits on the network.
+pub struct CotSender {
+    shared: Arc<(Mutex<Inner>, Condvar)>,
+    view: Arc<Mutex<CotView>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    match m.lock() {
+        Ok(g) => g,
+        Err(p) => p.into_inner(),
+    }
+}
+
+enum Conn {
+    Tcp(TcpStream),
+    Tls(Box<rustls::StreamOwned<rustls::ClientConnection, TcpStream>>),
+    Udp(UdpSocket, SocketAddr),
+}
+
+impl Conn {
+    fn send(&mut self, xml: &str) -> std::io::Result<()> {
+        match self {
+            Conn::Tcp(s) => {
+                check_open(s)?;
+                s.write_all(xml.as_bytes())?;
+                s.flush()
+            }
+            Conn::Tls(s) => {
+                s.write_all(xml.as_bytes())?;
+                s.flush()
+            }
+            Conn::Udp(s, to) => s.send_to(xml.as_bytes(), *to).map(|_| ()),
+        }
+    }
+}
+
+/// A stream whose peer has closed it reads 0 at once: found before the write that
+/// would vanish into it (a server that restarted took none of it).
+fn check_open(s: &TcpStream) -> std::io::Result<()> {
+    s.set_nonblocking(true)?;
+    let mut buf = [0u8; 512];
+    let r = loop {
+        match (&*s).read(&mut buf) {
+            Ok(0) => {
+                break Err(std::io::Error::new(
+                    std::io::ErrorKind::ConnectionReset,
+                    "the server closed the connection",
+                ));
+            }
+            // A server may send (pings, other units): not ours to read here.
+            Ok(_) => continue,
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break Ok(()),
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            Err(e) => break Err(e),
+        }
+    };
+    s.set_nonblocking(false)?;
+    r
+}
+
+fn resolve(url: &CotUrl) -> std::io::Result<SocketAddr> {
+    (url.host.as_str(), url.port)
+        .to_socket_addrs()?
+        .next()
+        .ok_or_else(|| std::io::Error::other(format!("{} has no address", url.host)))
+}
+
+fn connect(url: &CotUrl, tls: Option<&Arc<rustls::ClientConfig>>) -> Result<Conn, (String, bool)> {
+    let io = |e: std::io::Error| (e.to_string(), true);
+    let addr = resolve(url).map_err(io)?;
+    match url.transport {
+        Transport::Udp => {
+            let bind = if addr.is_ipv4() {
+                "0.0.0.0:0"
+            } else {
+                "[::]:0"
+            };
+            let s = UdpSocket::bind(bind).map_err(io)?;
+            Ok(Conn::Udp(s, addr))
+        }
+        Transport::Tcp | Transport::Tls => {
+            let s = TcpStream::connect_timeout(&addr, Duration::from_secs(5)).map_err(io)?;
+            s.set_write_timeout(Some(Duration::from_secs(5)))
+                .map_err(io)?;
+            s.set_read_timeout(Some(Duration::from_secs(5)))
+                .map_err(io)?;
+            let _ = s.set_nodelay(true);
+            if url.transport == Transport::Tcp {
+                return Ok(Conn::Tcp(s));
+            }
+            let Some(cfg) = tls else {
+                return Err(("no TLS settings".into(), false));
+            };
+            let name = rustls_pki_types::ServerName::try_from(url.host.clone())
+                .map_err(|e| (format!("{}: {e}", url.host), false))?;
+            let conn = rustls::ClientConnection::new(Arc::clone(cfg), name)
+                .map_err(|e| (e.to_string(), false))?;
+            let mut st = rustls::StreamOwned::new(conn, s);
+            // The handshake now, so a certificate that is not trusted is said as that.
+            while st.conn.is_handshaking() {
+                st.conn.complete_io(&mut st.sock).map_err(|e| {
+                    let s = e.to_string();
+                    let trust = s.to_lowercase().contains("certificate");
+                    (
+                        if trust {
+                            format!(
+                                "the server's certificate is not trusted ({s}): check cot.ca_file"
+                            )
+                        } else {
+                            format!("TLS failed: {s}")
+                        },
+                        !trust,
+                    )
+                })?;
+            }
+            Ok(Conn::Tls(Box::new(st)))
+        }
+    }
+}
+
+impl CotSender {
+    /// Starts the link of `cfg.url`.
+    pub fn start(cfg: &CotConfig) -> Result<Self, String> {
+        cfg.validate().map_err(|e| e.to_string())?;
+        let url = CotUrl::parse(&cfg.url)?;
+        let tls = if url.transport == Transport::Tls {
+            let up = crate::uplink::UplinkConfig {
+                ca_file: cfg.ca_file.clone(),
+                client_cert: cfg.client_cert.clone(),
+                client_key: cfg.client_key.clone(),
+                ..Default::default()
+            };
+            Some(Arc::new(
+                crate::uplink::client::tls_client_config(&up)
+                    .map_err(|e| e.replace("uplink.", "cot."))?,
+            ))
+        } else {
+            None
+        };
+        let shared = Arc::new((Mutex::new(Inner::default()), Condvar::new()));
+        let view = Arc::new(Mutex::new(CotView {
+            url: url.to_string(),
+            ..CotView::default()
+        }));
+        let (sh, v) = (Arc::clone(&shared), Arc::clone(&view));
+        let thread = std::thread::Builder::new()
+            .name("pdr-cot".into())
+            .spawn(move || run(&url, tls.as_ref(), &sh, &v))
+            .map_err(|e| format!("cannot start the CoT thread: {e}"))?;
+        Ok(Self {
+            shared,
+            view,
+            thread: Some(thread),
+        })
+    }
+
+    /// Hands an event over (never waits on the network).
+    pub fn send(&self, ev: CotEvent) {
+        let (m, cv) = &*self.shared;
+        let mut g = lock(m);
+        g.latest.insert(ev.uid.clone(), ev.xml.clone());
+        g.pending.push_back(ev);
+        if g.pending.len() > PENDING_MAX {
+            g.pending.pop_front();
+            lock(&self.view).superseded += 1;
+        }
+        cv.notify_one();
+    }
+
+    /// Says why nothing is sent although the link is up.
+    pub fn set_note(&self, note: &str) {
+        lock(&self.view).note = Some(note.to_string());
+    }
+
+    pub fn view(&self) -> CotView {
+        lock(&self.view).clone()
+    }
+
+    /// Ends the link: what waits is sent for up to `drain` while the server takes it.
+    pub fn stop(mut self, drain: Duration) -> CotView {
+        let deadline = Instant::now() + drain;
+        {
+            let (m, cv) = &*self.shared;
+            lock(m).stop = true;
+            cv.notify_all();
+        }
+        if let Some(t) = self.thread.take() {
+            while !t.is_finished() && Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            if t.is_finished() {
+                let _ = t.join();
+            }
+        }
+        let mut v = self.view();
+        if !matches!(v.state, CotState::Refused(_)) {
+            v.state = CotState::Stopped;
+        }
+        v
+    }
+}
+
+impl Drop for CotSender {
+    fn drop(&mut self) {
+        let (m, cv) = &*self.shared;
+        lock(m).stop = true;
+        cv.notify_all();
+    }
+}
+
+fn run(
+    url: &CotUrl,
+    tls: Option<&Arc<rustls::ClientConfig>>,
+    shared: &(Mutex<Inner>, Condvar),
+    view: &Mutex<CotView>,
+) {
+    let (m, cv) = shared;
+    let set = |s: CotState| lock(view).state = s;
+    let mut backoff = 0.25f64;
+    loop {
+        if lock(m).stop && lock(m).pending.is_empty() {
+            return;
+        }
+        let mut conn = match connect(url, tls) {
+            Ok(c) => c,
+            Err((why, retry)) => {
+                if !retry {
+                    set(CotState::Refused(why));
+                    return;
+                }
+                set(CotState::Down(why));
+                // The wait before trying again ends at once when asked to stop.
+                let until = Instant::now() + Duration::from_secs_f64(backoff);
+                backoff = (backoff * 2.0).min(MAX_BACKOFF_S);
+                while Instant::now() < until {
+                    if lock(m).stop {
+                        return;
+                    }
+                    std::thread::sleep(Duration::from_millis(50));
+                }
+                continue;
+            }
+        };
+        backoff = 0.25;
+        set(CotState::Connected);
+        // Everyone's latest first: a server that restarted has the whole team again.
+        let mut resend: Vec<String> = {
+            let g = lock(m);
+            let latest: Vec<String> = g.latest.values().cloned().collect();
+            // What waits and is already someone's latest goes once.
+            let waiting: std::collections::BTreeSet<String> =
+                g.pending.iter().map(|e| e.xml.clone()).collect();
+            latest
+                .into_iter()
+                .filter(|x| !waiting.contains(x))
+                .collect()
+        };
+        'send: loop {
+            let next = if let Some(x) = resend.pop() {
+                Some(x)
+            } else {
+                let mut g = lock(m);
+                while g.pending.is_empty() && !g.stop {
+                    let (ng, _) = match cv.wait_timeout(g, Duration::from_millis(500)) {
+                        Ok(r) => r,
+                        Err(p) => p.into_inner(),
+                    };
+                    g = ng;
+                }
+                if g.pending.is_empty() && g.stop {
+                    set(CotState::Stopped);
+                    return;
+                }
+                g.pending.front().map(|e| e.xml.clone())
+            };
+            let Some(xml) = next else { continue };
+            match conn.send(&xml) {
+                Ok(()) => {
+                    let mut g = lock(m);
+                    if g.pending.front().is_some_and(|e| e.xml == xml) {
+                        g.pending.pop_front();
+                    }
+                    drop(g);
+                    lock(view).sent += 1;
+                }
+                Err(e) => {
+                    set(CotState::Down(format!("{url}: {e}")));
+                    break 'send;
+                }
+            }
+        }
+    }
+}
