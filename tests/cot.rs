@@ -691,3 +691,117 @@ fn a_real_tak_server_relays_the_walker_to_another_client() {
     let _ = server.kill();
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// `tls://`: events through TLS to a server (OpenSSL's `s_server`, an independent TLS
+/// implementation) whose certificate the configured CA signed; without that CA the
+/// certificate is not trusted, said, and not retried.
+#[test]
+fn tls_reaches_a_server_with_a_trusted_certificate_only() {
+    if tool("openssl").is_none() {
+        if std::env::var_os("CI").is_some() {
+            panic!("openssl is missing: .ci/run installs it");
+        }
+        common::skipped("CoT over TLS", "openssl not installed");
+        return;
+    }
+    let d = tmp("cot-tls");
+    let mut ca_params = rcgen::CertificateParams::new(Vec::<String>::new()).unwrap();
+    ca_params.is_ca = rcgen::IsCa::Ca(rcgen::BasicConstraints::Unconstrained);
+    ca_params
+        .distinguished_name
+        .push(rcgen::DnType::CommonName, "pdr test CA");
+    ca_params.key_usages = vec![
+        rcgen::KeyUsagePurpose::KeyCertSign,
+        rcgen::KeyUsagePurpose::DigitalSignature,
+    ];
+    let ca_key = rcgen::KeyPair::generate().unwrap();
+    let ca = ca_params.self_signed(&ca_key).unwrap();
+    let issuer = rcgen::Issuer::new(ca_params, ca_key);
+    let srv = rcgen::CertificateParams::new(vec!["127.0.0.1".to_string()]).unwrap();
+    let srv_key = rcgen::KeyPair::generate().unwrap();
+    let srv_cert = srv.signed_by(&srv_key, &issuer).unwrap();
+    std::fs::write(d.join("ca.pem"), ca.pem()).unwrap();
+    std::fs::write(d.join("server.pem"), srv_cert.pem()).unwrap();
+    std::fs::write(d.join("server.key"), srv_key.serialize_pem()).unwrap();
+    let s_server = |port: u16| {
+        Command::new(tool("openssl").unwrap())
+            .args(["s_server", "-quiet", "-accept"])
+            .arg(format!("127.0.0.1:{port}"))
+            .arg("-cert")
+            .arg(d.join("server.pem"))
+            .arg("-key")
+            .arg(d.join("server.key"))
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap()
+    };
+    let port = free_port();
+    let mut server = s_server(port);
+    let t = Instant::now();
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(
+            t.elapsed() < Duration::from_secs(10),
+            "openssl s_server did not listen"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let cfg = d.join("tls.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "[export]\norigin = \"{ORIGIN}\"\n[cot]\nca_file = \"{}\"\n",
+            d.join("ca.pem").display()
+        ),
+    )
+    .unwrap();
+    let o = pdr(&d)
+        .args(["replay", DEMO, "--no-tui", "--speed", "50", "--config"])
+        .arg(&cfg)
+        .args([
+            "--cot",
+            &format!("tls://127.0.0.1:{port}"),
+            "--walker",
+            "w1",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", out(&o));
+    drop(server.stdin.take());
+    let _ = server.kill();
+    let o2 = server.wait_with_output().unwrap();
+    let got = String::from_utf8_lossy(&o2.stdout).to_string();
+    let events = split_events(&got);
+    assert!(
+        events.len() >= 62,
+        "{} events over TLS: {}",
+        events.len(),
+        out(&o)
+    );
+    assert!(
+        events
+            .iter()
+            .all(|e| attr(e, "contact", "callsign") == Some("w1"))
+    );
+    // Without the CA: the system's roots do not know this server.
+    std::fs::write(&cfg, format!("[export]\norigin = \"{ORIGIN}\"\n")).unwrap();
+    let lport = free_port();
+    let mut server = s_server(lport);
+    std::thread::sleep(Duration::from_millis(500));
+    let o = pdr(&d)
+        .args(["replay", DEMO, "--no-tui", "--speed", "0", "--config"])
+        .arg(&cfg)
+        .args([
+            "--cot",
+            &format!("tls://127.0.0.1:{lport}"),
+            "--walker",
+            "w1",
+        ])
+        .output()
+        .unwrap();
+    let _ = server.kill();
+    let _ = server.wait();
+    assert!(out(&o).contains("not trusted"), "{}", out(&o));
+    let _ = std::fs::remove_dir_all(&d);
+}
