@@ -108,6 +108,11 @@ fn accuracy_bars_on_every_gait() {
             r["waypoint_rmse_m"], r["truth_path_m"], r["steps"], motion
         );
         assert!(pct <= 10.0, "{name}: RMSE {pct} % of the path");
+        // PyShoe's metric, to hold each trial against its oracle.
+        let armse = r["armse_m"]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{name}: no armse_m"));
+        assert!(armse.is_finite() && armse > 0.0, "{name}: armse_m {armse}");
         pcts.push(pct);
     }
     pcts.sort_by(f64::total_cmp);

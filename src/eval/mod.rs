@@ -48,6 +48,8 @@ pub enum TruthMetrics {
         truth_path_m: f64,
         rmse_pct: f64,
         waypoints: usize,
+        /// PyShoe's metric, for the per-trial oracle (see [`armse`]).
+        armse_m: f64,
     },
     Distance {
         measured_distance_m: f64,
@@ -189,6 +191,28 @@ pub fn load_waypoints(path: &Path) -> Result<Vec<(f64, Vector2<f64>)>, EvalError
     Ok(out)
 }
 
+/// PyShoe's error (its `align_plots` then `compute_error(..., '2d')`), over the
+/// waypoints: both tracks from the first waypoint, the estimate rotated about it by the
+/// one angle that puts its first point at least `ALIGN_M` from the start onto the
+/// truth's point at that time (no fit, no scale), then the mean of
+/// sqrt((dx^2 + dy^2) / 2). NaN when the estimate never gets that far.
+pub fn armse(pairs: &[(Vector2<f64>, Vector2<f64>)]) -> f64 {
+    const ALIGN_M: f64 = 0.8;
+    let Some((e, t)) = pairs.iter().find(|(e, _)| e.norm() >= ALIGN_M) else {
+        return f64::NAN;
+    };
+    let th = t.y.atan2(t.x) - e.y.atan2(e.x);
+    let (s, c) = th.sin_cos();
+    let sum: f64 = pairs
+        .iter()
+        .map(|(e, t)| {
+            let r = Vector2::new(c * e.x - s * e.y, s * e.x + c * e.y);
+            ((r - t).norm_squared() / 2.0).sqrt()
+        })
+        .sum();
+    sum / pairs.len() as f64
+}
+
 /// Waypoint metrics: both tracks relative to the first waypoint, the estimate rotated
 /// by the single best-fitting rotation (no reflection, no scale).
 pub fn waypoint_metrics(walk: &Walk, wps: &[(f64, Vector2<f64>)]) -> TruthMetrics {
@@ -222,6 +246,7 @@ pub fn waypoint_metrics(walk: &Walk, wps: &[(f64, Vector2<f64>)]) -> TruthMetric
     let rmse = (sq / pairs.len() as f64).sqrt();
     let path: f64 = wps.windows(2).map(|w| (w[1].1 - w[0].1).norm()).sum();
     TruthMetrics::Waypoints {
+        armse_m: armse(&pairs),
         waypoint_rmse_m: rmse,
         waypoint_max_m: mx,
         final_error_m: last,
@@ -432,9 +457,10 @@ pub fn format_table(rep: &EvalReport) -> String {
                 waypoint_max_m,
                 truth_path_m,
                 rmse_pct,
+                armse_m,
                 ..
             } => format!(
-                "waypoint RMSE {waypoint_rmse_m:.3} m ({rmse_pct:.2}%), max {waypoint_max_m:.3} m, truth path {truth_path_m:.1} m"
+                "waypoint RMSE {waypoint_rmse_m:.3} m ({rmse_pct:.2}%), max {waypoint_max_m:.3} m, truth path {truth_path_m:.1} m, ARMSE {armse_m:.3} m"
             ),
             TruthMetrics::Distance {
                 measured_distance_m,
@@ -484,4 +510,34 @@ pub fn format_table(rep: &EvalReport) -> String {
         "recordings", sm.scored, sm.failed
     );
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn armse_aligns_on_the_first_point_past_the_radius() {
+        // The truth walks along x; the estimate is the same walk turned 30 degrees and
+        // half a metre off sideways from the third point on.
+        let truth: Vec<Vector2<f64>> = (0..10).map(|k| Vector2::new(0.5 * k as f64, 0.0)).collect();
+        let (s, c) = 30f64.to_radians().sin_cos();
+        let pairs: Vec<(Vector2<f64>, Vector2<f64>)> = truth
+            .iter()
+            .map(|t| (Vector2::new(c * t.x, s * t.x), *t))
+            .collect();
+        assert!(armse(&pairs).abs() < 1e-12);
+        // A constant 0.3 m error along y after alignment: sqrt(0.09 / 2) at every point
+        // but the first (which is 0 by construction).
+        let shifted: Vec<(Vector2<f64>, Vector2<f64>)> = truth
+            .iter()
+            .enumerate()
+            .map(|(k, t)| (*t + Vector2::new(0.0, if k == 0 { 0.0 } else { 0.3 }), *t))
+            .collect();
+        // Aligned on the point at 1.0 m: its angle atan(0.3/1.0) is turned away.
+        let a = armse(&shifted);
+        assert!(a > 0.0 && a < 0.3, "{a}");
+        // Never 0.8 m from the start: no alignment, no number.
+        assert!(armse(&[(Vector2::new(0.1, 0.0), Vector2::new(0.1, 0.0))]).is_nan());
+    }
 }
