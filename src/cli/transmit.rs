@@ -48,8 +48,9 @@ impl Transmitter {
         let Some(uplink) = self.uplink else {
             return Ok(());
         };
-        let up = unwrap_shared(uplink);
-        let Some(up) = up else { return Ok(()) };
+        let Some(up) = unwrap_shared(uplink) else {
+            return Ok(());
+        };
         let v = up.view();
         if v.queued > 0 && !matches!(v.state, UplinkState::Refused(_)) {
             eprintln!(

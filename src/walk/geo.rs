@@ -7,6 +7,16 @@ const A: f64 = 6_378_137.0;
 const F: f64 = 1.0 / 298.257_223_563;
 const E2: f64 = F * (2.0 - F);
 
+/// East and north, m, of `to` from `from` (latitude, longitude in degrees), on a flat
+/// earth: right across a building or a block, not across a country.
+pub fn east_north_m(from: (f64, f64), to: (f64, f64)) -> (f64, f64) {
+    let k = std::f64::consts::PI / 180.0 * 6_371_000.0;
+    (
+        (to.1 - from.1) * k * from.0.to_radians().cos(),
+        (to.0 - from.0) * k,
+    )
+}
+
 /// Where the walk's origin is on the earth, and which way its x axis points.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Origin {

@@ -134,19 +134,9 @@ pub const UNKNOWN: f64 = 9_999_999.0;
 /// What one walker's last event was (for the rate, the course and the speed).
 #[derive(Debug, Clone, Default)]
 struct Last {
-    /// Walk time of the last event, s; the message before's time and place.
-    t_s: f64,
-    prev: Option<(f64, f64, f64)>,
+    /// Walk time, latitude and longitude of the last event.
+    at: Option<(f64, f64, f64)>,
     course_deg: f64,
-}
-
-/// The bearing (clockwise from north, degrees) and distance (m) from one latitude and
-/// longitude to another nearby (flat earth: metres between two reports).
-fn bearing_m(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
-    let k = std::f64::consts::PI / 180.0 * 6_371_000.0;
-    let n = (b.0 - a.0) * k;
-    let e = (b.1 - a.1) * k * a.0.to_radians().cos();
-    (e.atan2(n).to_degrees().rem_euclid(360.0), e.hypot(n))
 }
 
 /// Turns state messages into CoT events. Pure: messages in, XML out.
@@ -154,8 +144,6 @@ fn bearing_m(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
 pub struct CotEmitter {
     cfg: CotConfig,
     last: BTreeMap<String, Last>,
-    /// Messages without latitude and longitude (no origin): nothing invented for them.
-    pub no_position: u64,
 }
 
 /// One event, with the uid it is for.
@@ -170,7 +158,6 @@ impl CotEmitter {
         Self {
             cfg: cfg.clone(),
             last: BTreeMap::new(),
-            no_position: 0,
         }
     }
 
@@ -187,36 +174,39 @@ impl CotEmitter {
     /// The event a state message calls for, if any. `own`: the walker sending its own
     /// (the configured callsign and uid apply); else a command post relaying it.
     pub fn on_state(&mut self, m: &StateMessage, own: bool) -> Option<CotEvent> {
+        // Without latitude and longitude (no origin) nothing is invented.
         let (Some(lat), Some(lon)) = (m.lat, m.lon) else {
-            self.no_position += 1;
             return None;
         };
         let uid = self.uid(m, own);
         let last = self.last.entry(uid.clone()).or_default();
-        let since = m.t_s - last.t_s;
-        let first = last.prev.is_none();
-        let due = first
-            || since < 0.0
-            || (m.kind == "footfall" && since >= self.cfg.min_interval_s)
-            || since >= self.cfg.stale_s / 3.0;
+        let due = match last.at {
+            None => true,
+            Some((t, _, _)) => {
+                let since = m.t_s - t;
+                since < 0.0
+                    || (m.kind == "footfall" && since >= self.cfg.min_interval_s)
+                    || since >= self.cfg.stale_s / 3.0
+            }
+        };
         if !due {
             return None;
         }
         // Course and speed over the ground since the last event: the walked
         // direction (standing, the last course stands).
         let mut speed = 0.0;
-        if let Some((t, plat, plon)) = last.prev
+        if let Some((t, plat, plon)) = last.at
             && m.t_s > t
         {
-            let (course, d) = bearing_m((plat, plon), (lat, lon));
+            let (e, n) = crate::walk::geo::east_north_m((plat, plon), (lat, lon));
+            let d = e.hypot(n);
             speed = d / (m.t_s - t);
             if d > 0.2 {
-                last.course_deg = course;
+                last.course_deg = e.atan2(n).to_degrees().rem_euclid(360.0);
             }
         }
         let course = last.course_deg;
-        last.t_s = m.t_s;
-        last.prev = Some((m.t_s, lat, lon));
+        last.at = Some((m.t_s, lat, lon));
         Some(CotEvent {
             xml: self.xml(m, &uid, own, lat, lon, course, speed),
             uid,

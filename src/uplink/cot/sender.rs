@@ -82,18 +82,9 @@ impl std::fmt::Display for CotUrl {
     }
 }
 
-/// Where the connection stands.
-#[derive(Debug, Clone, PartialEq, Default, Serialize)]
-pub enum CotState {
-    #[default]
-    Connecting,
-    Connected,
-    /// Cannot reach the server now (retrying): why.
-    Down(String),
-    /// Will not work as configured (a TLS certificate not trusted): not retried.
-    Refused(String),
-    Stopped,
-}
+/// Where the connection stands: the same states as the team uplink's (connecting,
+/// connected, down and retrying, refused and not retried, stopped).
+pub use crate::uplink::UplinkState as CotState;
 
 /// What the screen shows of the CoT link.
 #[derive(Debug, Clone, PartialEq, Default, Serialize)]
@@ -117,6 +108,11 @@ impl CotView {
             CotState::Down(w) => format!("CoT down ({} sent): {w}", self.sent),
             CotState::Refused(w) => format!("CoT REFUSED: {w}"),
             CotState::Stopped => format!("CoT stopped ({} events sent to {})", self.sent, self.url),
+        };
+        let base = if self.superseded > 0 {
+            format!("{base}, {} superseded unsent", self.superseded)
+        } else {
+            base
         };
         match &self.note {
             Some(n) => format!("{base}; {n}"),

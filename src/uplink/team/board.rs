@@ -182,10 +182,7 @@ impl TeamBoard {
                 heading_deg: 90.0,
             });
             // East and north of the reference (flat earth: a building, a block).
-            let k = std::f64::consts::PI / 180.0 * 6_371_000.0;
-            let e = (lon - r.lon_deg) * k * r.lat_deg.to_radians().cos();
-            let n = (lat - r.lat_deg) * k;
-            return (e, n);
+            return crate::walk::geo::east_north_m((r.lat_deg, r.lon_deg), (lat, lon));
         }
         (m.x_m, m.y_m)
     }
