@@ -431,23 +431,8 @@ fn the_post_puts_the_team_on_tak_and_never_forgets_a_walker() {
     validate(&d, &events);
     // A post that starts after the walks ended: both walkers at once, from the
     // broker's retained state, signed off and none of their messages missing.
-    let o = pdr(&d)
-        .args([
-            "team",
-            "--broker",
-            &b.url(false),
-            "--team",
-            "t",
-            "--no-tui",
-            "--duration",
-            "3",
-        ])
-        .env("PDR_CONFIG", {
-            let c = d.join("late.toml");
-            std::fs::write(&c, "[team]\nclient_id = \"late-post\"\n").unwrap();
-            c
-        })
-        .output()
+    let o = other_post(&d, &b.url(false), 3.0, "late-post")
+        .wait_with_output()
         .unwrap();
     let text = out(&o);
     assert!(o.status.success(), "{text}");
@@ -705,24 +690,7 @@ fn tls_reaches_a_server_with_a_trusted_certificate_only() {
         return;
     }
     let d = tmp("cot-tls");
-    let mut ca_params = rcgen::CertificateParams::new(Vec::<String>::new()).unwrap();
-    ca_params.is_ca = rcgen::IsCa::Ca(rcgen::BasicConstraints::Unconstrained);
-    ca_params
-        .distinguished_name
-        .push(rcgen::DnType::CommonName, "pdr test CA");
-    ca_params.key_usages = vec![
-        rcgen::KeyUsagePurpose::KeyCertSign,
-        rcgen::KeyUsagePurpose::DigitalSignature,
-    ];
-    let ca_key = rcgen::KeyPair::generate().unwrap();
-    let ca = ca_params.self_signed(&ca_key).unwrap();
-    let issuer = rcgen::Issuer::new(ca_params, ca_key);
-    let srv = rcgen::CertificateParams::new(vec!["127.0.0.1".to_string()]).unwrap();
-    let srv_key = rcgen::KeyPair::generate().unwrap();
-    let srv_cert = srv.signed_by(&srv_key, &issuer).unwrap();
-    std::fs::write(d.join("ca.pem"), ca.pem()).unwrap();
-    std::fs::write(d.join("server.pem"), srv_cert.pem()).unwrap();
-    std::fs::write(d.join("server.key"), srv_key.serialize_pem()).unwrap();
+    test_certificates(&d);
     let s_server = |port: u16| {
         Command::new(tool("openssl").unwrap())
             .args(["s_server", "-quiet", "-accept"])

@@ -382,26 +382,7 @@ fn tls_passwords_and_the_acl() {
     };
     let d = tmp("tls");
     // A CA and the broker's certificate for 127.0.0.1.
-    let mut ca_params = rcgen::CertificateParams::new(Vec::<String>::new()).unwrap();
-    ca_params.is_ca = rcgen::IsCa::Ca(rcgen::BasicConstraints::Unconstrained);
-    ca_params
-        .distinguished_name
-        .push(rcgen::DnType::CommonName, "pdr test CA");
-    ca_params.key_usages = vec![
-        rcgen::KeyUsagePurpose::KeyCertSign,
-        rcgen::KeyUsagePurpose::DigitalSignature,
-    ];
-    let ca_key = rcgen::KeyPair::generate().unwrap();
-    let ca = ca_params.self_signed(&ca_key).unwrap();
-    let issuer = rcgen::Issuer::new(ca_params, ca_key);
-    let mut srv = rcgen::CertificateParams::new(vec!["127.0.0.1".to_string()]).unwrap();
-    srv.distinguished_name
-        .push(rcgen::DnType::CommonName, "127.0.0.1");
-    let srv_key = rcgen::KeyPair::generate().unwrap();
-    let srv_cert = srv.signed_by(&srv_key, &issuer).unwrap();
-    std::fs::write(d.join("ca.pem"), ca.pem()).unwrap();
-    std::fs::write(d.join("server.pem"), srv_cert.pem()).unwrap();
-    std::fs::write(d.join("server.key"), srv_key.serialize_pem()).unwrap();
+    test_certificates(&d);
     // Logins and the ACL of docs/mosquitto/acl.
     let pw = d.join("passwd");
     let passwd = tool("mosquitto_passwd").expect("mosquitto_passwd");

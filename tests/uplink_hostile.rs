@@ -98,26 +98,7 @@ fn a_retained_oversized_message_does_not_stop_the_post() {
     );
     // A post started afresh gets the retained 2 MB first, and lists w1 all the same
     // (w1's retained status names it; its state comes from its own new replay).
-    let p2 = pdr(&d)
-        .args([
-            "team",
-            "--broker",
-            &b.url(false),
-            "--team",
-            "t",
-            "--no-tui",
-            "--duration",
-            "10",
-        ])
-        .env("PDR_CONFIG", {
-            let c = d.join("post2.toml");
-            std::fs::write(&c, "[team]\nclient_id = \"post-two\"\n").unwrap();
-            c
-        })
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let p2 = other_post(&d, &b.url(false), 10.0, "post-two");
     std::thread::sleep(Duration::from_millis(800));
     let w = walker(&d, &b.url(false), "w1", "20", &[]).output().unwrap();
     assert!(w.status.success(), "{}", out(&w));
@@ -235,25 +216,8 @@ fn what_walkers_send_cannot_drive_the_terminal_or_turn_back_the_state() {
     };
     let d = tmp("escapes");
     let b = Broker::start(bin, &d, "");
-    let cfg2 = d.join("post2.toml");
-    std::fs::write(&cfg2, "[team]\nclient_id = \"post-two\"\n").unwrap();
     let p1 = post(&d, &b.url(false), 6.0, &[]);
-    let p2 = pdr(&d)
-        .args([
-            "team",
-            "--broker",
-            &b.url(false),
-            "--team",
-            "t",
-            "--no-tui",
-            "--duration",
-            "6",
-        ])
-        .env("PDR_CONFIG", &cfg2)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let p2 = other_post(&d, &b.url(false), 6.0, "post-two");
     std::thread::sleep(Duration::from_millis(1000));
     let mut evil = state("w9", "s", 1, 1, 0.0);
     evil["drift"] = serde_json::json!("\u{1b}[2J\u{7}gotcha");

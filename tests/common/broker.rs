@@ -209,6 +209,21 @@ pub fn post(dir: &Path, url: &str, seconds: f64, extra: &[&str]) -> Child {
         .expect("pdr team")
 }
 
+/// A second command post under its own MQTT client id (a session of its own at the
+/// broker), not recording.
+pub fn other_post(dir: &Path, url: &str, seconds: f64, client_id: &str) -> Child {
+    let cfg = dir.join(format!("{client_id}.toml"));
+    std::fs::write(&cfg, format!("[team]\nclient_id = \"{client_id}\"\n")).unwrap();
+    pdr(dir)
+        .args(["team", "--broker", url, "--team", "t", "--no-tui"])
+        .args(["--duration", &seconds.to_string()])
+        .env("PDR_CONFIG", cfg)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("pdr team")
+}
+
 pub fn out(o: &Output) -> String {
     format!(
         "{}{}",
@@ -219,4 +234,29 @@ pub fn out(o: &Output) -> String {
 
 pub fn wait_out(c: Child) -> String {
     out(&c.wait_with_output().unwrap())
+}
+
+/// A test CA and a server certificate for 127.0.0.1 signed by it, written to
+/// `dir/ca.pem`, `dir/server.pem` and `dir/server.key`.
+pub fn test_certificates(dir: &Path) {
+    let mut ca_params = rcgen::CertificateParams::new(Vec::<String>::new()).unwrap();
+    ca_params.is_ca = rcgen::IsCa::Ca(rcgen::BasicConstraints::Unconstrained);
+    ca_params
+        .distinguished_name
+        .push(rcgen::DnType::CommonName, "pdr test CA");
+    ca_params.key_usages = vec![
+        rcgen::KeyUsagePurpose::KeyCertSign,
+        rcgen::KeyUsagePurpose::DigitalSignature,
+    ];
+    let ca_key = rcgen::KeyPair::generate().unwrap();
+    let ca = ca_params.self_signed(&ca_key).unwrap();
+    let issuer = rcgen::Issuer::new(ca_params, ca_key);
+    let mut srv = rcgen::CertificateParams::new(vec!["127.0.0.1".to_string()]).unwrap();
+    srv.distinguished_name
+        .push(rcgen::DnType::CommonName, "127.0.0.1");
+    let srv_key = rcgen::KeyPair::generate().unwrap();
+    let srv_cert = srv.signed_by(&srv_key, &issuer).unwrap();
+    std::fs::write(dir.join("ca.pem"), ca.pem()).unwrap();
+    std::fs::write(dir.join("server.pem"), srv_cert.pem()).unwrap();
+    std::fs::write(dir.join("server.key"), srv_key.serialize_pem()).unwrap();
 }
