@@ -83,10 +83,7 @@ fn truth_line(
             note(n)
         ),
         Truth::Waypoints { file, note: n } => {
-            let from = m.resolve(file).map_err(|e| ImportError::File {
-                path: m.path.clone(),
-                message: e.to_string(),
-            })?;
+            let from = m.resolve(file)?;
             let to_name = format!("{stem}_waypoints.csv");
             let to = out_dir.join(&to_name);
             let mut input = open_file(&from, 1 << 30)?;
@@ -115,10 +112,7 @@ pub fn import_manifest(
     allow_outside: bool,
     out_dir: &Path,
 ) -> Result<Vec<Converted>, ImportError> {
-    let mut m = Manifest::load(manifest).map_err(|e| ImportError::File {
-        path: manifest.to_path_buf(),
-        message: e.to_string(),
-    })?;
+    let mut m = Manifest::load(manifest)?;
     m.allow_outside = allow_outside;
     let specs: Vec<&RecordingSpec> = match name {
         Some(n) => {
@@ -143,10 +137,7 @@ pub fn import_manifest(
     );
     let mut out = Vec::new();
     for spec in specs {
-        let file = m.resolve(&spec.file).map_err(|e| ImportError::File {
-            path: m.path.clone(),
-            message: e.to_string(),
-        })?;
+        let file = m.resolve(&spec.file)?;
         let stem = file_stem(&spec.name);
         let to_name = format!("{stem}.csv");
         let to = out_dir.join(&to_name);

@@ -21,6 +21,9 @@ pub enum ImportError {
     },
     #[error("{path}: {message}")]
     File { path: PathBuf, message: String },
+    /// The manifest that describes the recording (its error names the file).
+    #[error(transparent)]
+    Manifest(#[from] crate::error::FileError),
 }
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]

@@ -33,7 +33,7 @@ pub fn manifest_entry(
         path: manifest.to_path_buf(),
         message,
     };
-    let m = Manifest::load(manifest).map_err(|e| err(e.to_string()))?;
+    let m = Manifest::load(manifest)?;
     let Some(spec) = m.recordings.iter().find(|r| r.name == name) else {
         let names: Vec<&str> = m
             .recordings
@@ -51,7 +51,7 @@ pub fn manifest_entry(
             }
         )));
     };
-    let file = m.resolve(&spec.file).map_err(|e| err(e.to_string()))?;
+    let file = m.resolve(&spec.file)?;
     Ok((spec.clone(), file))
 }
 
