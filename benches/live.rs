@@ -111,6 +111,7 @@ fn main() {
         nav: NavConfig::default(),
         record_dir: Some(dir.clone()),
         uplink: None,
+        gnss: None,
     })
     .expect("session");
     std::thread::sleep(Duration::from_millis(300));

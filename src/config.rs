@@ -24,6 +24,7 @@ pub struct AppConfig {
     pub uplink: crate::uplink::UplinkConfig,
     pub team: crate::uplink::team::TeamConfig,
     pub cot: crate::uplink::cot::CotConfig,
+    pub gnss: crate::session::gnss::GnssSourceConfig,
 }
 
 impl AppConfig {
@@ -74,7 +75,8 @@ impl AppConfig {
         self.export.validate().map_err(invalid)?;
         self.uplink.validate().map_err(invalid)?;
         self.team.validate().map_err(invalid)?;
-        self.cot.validate().map_err(invalid)
+        self.cot.validate().map_err(invalid)?;
+        self.gnss.validate().map_err(invalid)
     }
 }
 

@@ -773,3 +773,62 @@ fn tls_reaches_a_server_with_a_trusted_certificate_only() {
     assert!(out(&o).contains("not trusted"), "{}", out(&o));
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// A walk with GNSS fixes beside it needs no typed origin: once the fixes have placed
+/// it, its events carry the position on the earth (none before: nothing is invented),
+/// and their `how` says GNSS went into it (`m-g-n`), until a minute after the last fix
+/// (`m-n`, navigation alone).
+#[test]
+fn gnss_places_the_walker_and_changes_how() {
+    let d = tmp_dir("cot-gnss");
+    let o = pdr(&d)
+        .args([
+            "simulate",
+            "config/scenarios/paper-long-walk-ccw.toml",
+            "-o",
+        ])
+        .arg(&d)
+        .current_dir(repo())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let l = TcpListener::bind("127.0.0.1:0").unwrap();
+    let url = format!("tcp://{}", l.local_addr().unwrap());
+    let mut w = pdr(&d)
+        .arg("replay")
+        .arg(d.join("walk.csv"))
+        .args(["--no-tui", "--speed", "0", "--cot", &url, "--walker", "w1"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let dn = std::sync::Arc::clone(&done);
+    let reader = std::thread::spawn(move || {
+        listen(
+            l,
+            move || dn.load(std::sync::atomic::Ordering::Relaxed),
+            Duration::from_secs(120),
+        )
+    });
+    let status = w.wait().unwrap();
+    done.store(true, std::sync::atomic::Ordering::Relaxed);
+    let text = reader.join().unwrap();
+    assert!(status.success());
+    let events = split_events(&text);
+    let how: Vec<&str> = events
+        .iter()
+        .filter_map(|e| attr(e, "event", "how"))
+        .collect();
+    assert!(how.len() > 100, "{} events", how.len());
+    assert_eq!(how[0], "m-g-n", "{how:?}");
+    // Back inside, a minute after the last fix: navigation alone again.
+    assert_eq!(how.last(), Some(&"m-n"), "{how:?}");
+    let e = &events[0];
+    let lat: f64 = attr(e, "point", "lat").unwrap().parse().unwrap();
+    let lon: f64 = attr(e, "point", "lon").unwrap().parse().unwrap();
+    assert!(
+        (lat - 42.2936).abs() < 0.01 && (lon + 83.7166).abs() < 0.01,
+        "{e}"
+    );
+}

@@ -86,6 +86,7 @@ fn session_with(live: LiveConfig, record: Option<PathBuf>) -> LiveSession {
         nav: NavConfig::default(),
         record_dir: record,
         uplink: None,
+        gnss: None,
     })
     .unwrap();
     let st = wait_for(&s, |st| st.link.state != LinkState::Connecting, 5.0);

@@ -45,6 +45,7 @@ fn link(source: &str, state: LinkState) -> LinkStatus {
         rate_mismatch: None,
         uplink: None,
         cot: None,
+        gnss: None,
     }
 }
 
@@ -288,6 +289,7 @@ fn scripted_session_keys_in_frames_out() {
         0.0,
         "demo",
         None,
+        Vec::new(),
     )
     .unwrap();
     // Let the replay finish (as fast as possible) so the frames are deterministic.

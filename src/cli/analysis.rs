@@ -77,6 +77,9 @@ pub(crate) fn simulate(a: SimulateArgs) -> Result<()> {
         }
     );
     say!("wrote {}", out.recording.display());
+    if let Some(g) = &out.gnss {
+        say!("wrote {} ({} GNSS fixes)", g.display(), walk.fixes.len());
+    }
     say!("wrote {}", out.manifest.display());
     Ok(())
 }
@@ -89,6 +92,7 @@ pub(crate) fn paper(a: PaperArgs) -> Result<()> {
         sensor,
         filter,
         building,
+        gnss,
     } = a;
     let cfg = load_config_building(config.as_ref(), building)?;
     let profile = sensor
@@ -119,7 +123,7 @@ pub(crate) fn paper(a: PaperArgs) -> Result<()> {
                 .join(", ")
         );
     }
-    let rep = pdr::sim::paper::run_paper(&tables, &cfg.nav, profile.as_ref())?;
+    let rep = pdr::sim::paper::run_paper_with(&tables, &cfg.nav, profile.as_ref(), gnss)?;
     emit(json, &rep, pdr::sim::paper::format_paper)
 }
 

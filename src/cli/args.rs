@@ -263,6 +263,10 @@ pub struct LiveArgs {
     /// Heading aid for buildings (HDE): `[nav.heading] mode = "building"`.
     #[arg(long)]
     pub building: bool,
+    /// A GNSS receiver beside the IMU: gpsd://HOST:PORT (gpsd) or nmea:PATH (its serial
+    /// port, at `gnss.baud`); overrides `gnss.source`. Fixes go beside the recording.
+    #[arg(long, value_name = "URL")]
+    pub gnss: Option<String>,
     #[command(flatten)]
     pub uplink: UplinkArgs,
 }
@@ -461,6 +465,10 @@ pub struct PaperArgs {
     /// Heading aid for buildings (HDE): `[nav.heading] mode = "building"`.
     #[arg(long)]
     pub building: bool,
+    /// Use the simulated GNSS receiver of the scenarios that have one (`[gnss]`; the
+    /// long walks of Table 6): fixes under open sky, none inside.
+    #[arg(long)]
+    pub gnss: bool,
 }
 
 #[derive(Args)]

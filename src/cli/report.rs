@@ -62,6 +62,8 @@ pub(crate) struct Playback<'a> {
     pub speed: f64,
     pub every_s: f64,
     pub nav: &'a pdr::nav::NavConfig,
+    /// GNSS fixes recorded beside the walk (time order, on its clock).
+    pub fixes: &'a [pdr::nav::GnssFix],
 }
 
 pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
@@ -76,7 +78,9 @@ pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
         speed,
         every_s,
         nav,
+        fixes,
     } = how;
+    let mut fixes = fixes.iter().peekable();
     use pdr::nav::NavEvent;
     let mut navigator = pdr::nav::Navigator::new(nav.clone(), rate_hz);
     let mut next_status = 0.0;
@@ -91,6 +95,9 @@ pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
     }
     for (i, s) in samples.by_ref().enumerate() {
         let t0 = *t0.get_or_insert(s.t_s);
+        while let Some(f) = fixes.next_if(|f| f.t_s <= s.t_s) {
+            navigator.push_fix(*f);
+        }
         navigator.push(&s);
         if let Some(u) = uplink.as_mut() {
             u.on_sample(navigator.last_events(), navigator.pipeline());
@@ -113,6 +120,19 @@ pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
                 NavEvent::Gap { t_s, dt_s } => {
                     writeln!(out, "{t_s:6.1} s  gap of {dt_s:.2} s in the data")?
                 }
+                NavEvent::Georeferenced { t_s, georef: g } => writeln!(
+                    out,
+                    "{t_s:6.1} s  GNSS placed the walk: origin {:.7}, {:.7}, heading {:.1} deg (+-{:.1} m, +-{:.1} deg)",
+                    g.origin.lat_deg,
+                    g.origin.lon_deg,
+                    g.origin.heading_deg,
+                    g.position_sigma_m,
+                    g.heading_sigma_deg
+                )?,
+                NavEvent::GnssCorrection { t_s, shift_m } => writeln!(
+                    out,
+                    "{t_s:6.1} s  GNSS regained: the position corrected by {shift_m:.1} m"
+                )?,
                 _ => {}
             }
         }

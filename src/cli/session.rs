@@ -41,6 +41,7 @@ pub(crate) fn replay(a: ReplayArgs) -> Result<()> {
             speed.unwrap_or(1.0),
             &file.display().to_string(),
             feed,
+            pdr::imu::gnss_log::read_fixes_beside(&file)?.unwrap_or_default(),
         )?;
         let r = show(&cfg, &src, Some(file.clone()));
         drop(src);
@@ -65,11 +66,17 @@ pub(crate) fn live(a: LiveArgs) -> Result<()> {
         duration,
         config,
         building,
+        gnss,
         uplink,
     } = a;
     let mut cfg = load_config_building(config.as_ref(), building)?;
     if let Some(p) = port {
         cfg.live.port = p;
+    }
+    if let Some(g) = gnss {
+        pdr::session::gnss::GnssUrl::parse(&g, cfg.gnss.baud)
+            .map_err(|m| anyhow::anyhow!("--gnss {m}"))?;
+        cfg.gnss.source = g;
     }
     if let Some(b) = baud {
         cfg.live.baud = b;
@@ -161,6 +168,7 @@ pub(crate) fn play_demo(speed: Option<f64>, on_screen: bool) -> Result<()> {
             speed.unwrap_or(1.0),
             "assets/demo/walk.csv",
             None,
+            Vec::new(),
         )?;
         // The demo's marks, loops and exports are kept beside a copy of the walk in
         // the data directory (where a live session's would be); without one, the
@@ -190,6 +198,7 @@ pub(crate) fn play_demo(speed: Option<f64>, on_screen: bool) -> Result<()> {
             speed,
             every_s: 5.0,
             nav: &pdr::nav::NavConfig::default(),
+            fixes: &[],
         },
         None,
         |_| Ok(None),
@@ -222,6 +231,7 @@ pub(crate) fn run_live(
         nav: cfg.nav.clone(),
         record_dir: record_dir.clone(),
         uplink,
+        gnss: cfg.gnss.url(),
     })
     .with_context(|| match &record_dir {
         Some(d) => format!("cannot start the session (recording into {})", d.display()),
@@ -295,6 +305,9 @@ pub(crate) fn run_live(
         }
         if let Some(c) = &l.cot {
             writeln!(out, "        {}", c.line())?;
+        }
+        if let Some(g) = &l.gnss {
+            writeln!(out, "        {}", g.line(&sn.gnss))?;
         }
     }
     let st = session.stop();
@@ -441,6 +454,7 @@ pub(crate) fn run_replay(
     // Streamed: the samples flow from the file through the pipeline, so a walk of any
     // length replays in the same memory; what the file holds is told at the end.
     let (header, reader) = pdr::imu::open_any(file)?;
+    let fixes = pdr::imu::gnss_log::read_fixes_beside(file)?.unwrap_or_default();
     writeln!(
         out,
         "{}: {} Hz, sensor {}",
@@ -456,6 +470,7 @@ pub(crate) fn run_replay(
             speed,
             every_s: 10.0,
             nav,
+            fixes: &fixes,
         },
         uplink,
         |samples| {

@@ -31,6 +31,8 @@ pub enum EvalError {
     Truth { path: PathBuf, message: String },
     #[error("{path}: navigation never started: {reason}")]
     NotAligned { path: PathBuf, reason: String },
+    #[error(transparent)]
+    Gnss(#[from] crate::imu::gnss_log::GnssLogError),
 }
 
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -88,6 +90,44 @@ pub struct RecordingReport {
     pub unreliable: Option<String>,
     pub truncated_rows: usize,
     pub input: InputCounters,
+    /// What the GNSS fixes beside the recording did (absent without a fixes file).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gnss: Option<GnssReport>,
+}
+
+/// GNSS in the eval report.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct GnssReport {
+    pub fixes: u64,
+    pub used: u64,
+    pub refused: u64,
+    pub refused_by: crate::nav::gnss::Refusals,
+    pub corrections: u64,
+    /// "local frame only" or "placed to +-X m, heading +-Y deg".
+    pub geo: String,
+    /// The fitted origin, `LAT,LON,ALT_M,HEADING_DEG`, and its 1-sigmas.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub origin: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub origin_sigma_m: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub heading_sigma_deg: Option<f64>,
+}
+
+impl GnssReport {
+    pub fn of(g: &crate::nav::GnssStatus) -> Option<Self> {
+        (g.received > 0).then(|| Self {
+            fixes: g.received,
+            used: g.used,
+            refused: g.refused.total(),
+            refused_by: g.refused,
+            corrections: g.corrections,
+            geo: g.geo_word(),
+            origin: g.georef.map(|r| r.origin.to_arg()),
+            origin_sigma_m: g.georef.map(|r| r.position_sigma_m),
+            heading_sigma_deg: g.georef.map(|r| r.heading_sigma_deg),
+        })
+    }
 }
 
 #[derive(Debug, Clone, Serialize, Default)]
@@ -313,8 +353,16 @@ pub fn evaluate_recording(
         .with_times(waypoints.iter().flatten().map(|(t, _)| *t));
     let reader = open_recording(spec, &manifest.dir)?;
     let path = reader.path().to_path_buf();
+    let fixes = crate::imu::gnss_log::read_fixes_beside(&path)?.unwrap_or_default();
     let mut samples = Prefetch::start(reader);
-    let walk = navigate_stream(&mut samples, cfg, spec.rate_hz, &keep, &mut |_, _| {});
+    let walk = navigate_stream(
+        &mut samples,
+        &fixes,
+        cfg,
+        spec.rate_hz,
+        &keep,
+        &mut |_, _| {},
+    );
     let stats = samples.finish()?;
     let error = walk.unaligned_reason.as_ref().map(|reason| {
         EvalError::NotAligned {
@@ -358,6 +406,7 @@ pub fn evaluate_recording(
         unreliable: fs.drift.unreliable.map(|u| u.to_string()),
         truncated_rows: stats.truncated,
         input: fs.counters,
+        gnss: GnssReport::of(&fs.gnss),
     };
     Ok((report, walk))
 }

@@ -3,6 +3,7 @@
 
 pub mod axes;
 pub mod convert;
+pub mod gnss_log;
 pub mod import;
 pub mod lines;
 pub mod manifest;

@@ -273,6 +273,8 @@ pub struct NavConfig {
     pub compensation: SensorCompensation,
     /// Heading aids (HDE, magnetometer): `[nav.heading]`.
     pub heading: super::heading::HeadingConfig,
+    /// GNSS fixes: which are good enough, and how they are used.
+    pub gnss: super::gnss::GnssConfig,
 }
 
 impl Default for NavConfig {
@@ -294,6 +296,7 @@ impl Default for NavConfig {
             filter: FilterConfig::default(),
             compensation: SensorCompensation::default(),
             heading: super::heading::HeadingConfig::default(),
+            gnss: super::gnss::GnssConfig::default(),
         }
     }
 }
@@ -440,6 +443,7 @@ impl NavConfig {
         self.compensation
             .validate()
             .map_err(|e| e.within("nav.compensation"))?;
+        self.gnss.validate().map_err(|e| e.within("nav.gnss"))?;
         Ok(())
     }
 }

@@ -22,6 +22,8 @@ mod config;
 mod detector;
 pub mod drift;
 mod eskf;
+pub mod geo;
+pub mod gnss;
 pub mod heading;
 mod navigator;
 mod pipeline;
@@ -36,6 +38,7 @@ pub use config::{
 };
 pub use detector::{SegmentDetector, ShoeDetector};
 pub use eskf::{Cov15, ErrorStateFilter};
+pub use gnss::{FixMode, Georef, GnssConfig, GnssFix, GnssStatus};
 pub use heading::{HeadingAidStatus, HeadingConfig, HeadingMode};
 pub use navigator::Navigator;
 pub use pipeline::Pipeline;

@@ -36,6 +36,11 @@ impl Navigator {
         &self.events
     }
 
+    /// A GNSS fix, stamped on the samples' clock (see [`Pipeline::push_fix`]).
+    pub fn push_fix(&mut self, fix: super::GnssFix) {
+        self.pipeline.push_fix(fix);
+    }
+
     /// The end of the input: the events of the samples still in the delay line.
     pub fn finish(&mut self) -> &[NavEvent] {
         self.events = self.pipeline.finish();
@@ -50,7 +55,9 @@ impl Navigator {
                 NavEvent::Gap { .. } => self.gaps += 1,
                 NavEvent::StandstillStart { .. } => self.standstills += 1,
                 NavEvent::StandstillEnd { duration_s, .. } => self.standstill_s += duration_s,
-                NavEvent::Aligned { .. } => {}
+                NavEvent::Aligned { .. }
+                | NavEvent::Georeferenced { .. }
+                | NavEvent::GnssCorrection { .. } => {}
             }
         }
     }

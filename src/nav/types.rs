@@ -159,6 +159,17 @@ pub enum NavEvent {
         t_s: f64,
         dt_s: f64,
     },
+    /// GNSS fixes placed the local frame on the earth.
+    Georeferenced {
+        t_s: f64,
+        georef: super::gnss::Georef,
+    },
+    /// A fix regained far from the dead-reckoned position moved the position by
+    /// `shift_m` (a visible correction, never a silent jump).
+    GnssCorrection {
+        t_s: f64,
+        shift_m: f64,
+    },
 }
 
 /// Counters of what the input stream looked like.
@@ -248,6 +259,8 @@ pub struct NavSnapshot {
     pub motion: MotionClass,
     pub drift: DriftStatus,
     pub counters: InputCounters,
+    /// What GNSS is doing, and the geo-reference once fitted.
+    pub gnss: super::gnss::GnssStatus,
 }
 
 impl Default for NavSnapshot {
@@ -274,6 +287,7 @@ impl Default for NavSnapshot {
             motion: MotionClass::Still,
             drift: DriftStatus::default(),
             counters: InputCounters::default(),
+            gnss: super::gnss::GnssStatus::default(),
         }
     }
 }

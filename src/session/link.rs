@@ -69,6 +69,8 @@ pub struct LinkStatus {
     pub uplink: Option<crate::uplink::UplinkView>,
     /// The CoT link to the TAK map, when the session sends to it.
     pub cot: Option<crate::uplink::cot::CotView>,
+    /// The GNSS receiver, when the session reads one.
+    pub gnss: Option<super::gnss::GnssView>,
 }
 
 impl LinkStatus {
@@ -113,6 +115,7 @@ impl LinkStatus {
             rate_mismatch: None,
             uplink: None,
             cot: None,
+            gnss: None,
         }
     }
 }

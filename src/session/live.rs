@@ -18,9 +18,11 @@ use super::{
     LinkState, LinkStatus, LiveConfig, LiveState, Outbox, StateSource, is_recording,
     rate_from_timestamps, refresh_from,
 };
+use crate::imu::gnss_log::GnssLogWriter;
 use crate::imu::protocol::Decoder;
 use crate::imu::recorder::{ReservedRecording, SessionRecorder, utc_stamps};
 use crate::imu::recording::{RecordingHeader, round_like_file};
+use crate::nav::GnssFix;
 use crate::nav::{ImuSample, NavConfig, Navigator};
 
 /// Something that gives bytes: the serial port, or anything else in tests.
@@ -77,6 +79,8 @@ pub struct SessionSetup {
     pub record_dir: Option<PathBuf>,
     /// The team uplink, when the session transmits.
     pub uplink: Option<super::UplinkFeed>,
+    /// The GNSS receiver beside the IMU, when there is one.
+    pub gnss: Option<super::gnss::GnssUrl>,
 }
 
 /// Samples whose timestamps tell the stream's rate before navigation starts.
@@ -124,6 +128,38 @@ fn recording_failed(link: &mut LinkStatus, e: &std::io::Error) {
     }
 }
 
+/// The fixes that came from the receiver: stamped with the IMU's time now (`now_t`;
+/// none before the first sample, which has no time to stamp them with), recorded,
+/// and handed to the navigation (held until it starts).
+fn take_fixes(
+    rx: &super::gnss::GnssReceiver,
+    log: &mut Option<GnssLogWriter>,
+    waiting: &mut Vec<GnssFix>,
+    out: &mut super::Outbox,
+    link: &mut LinkStatus,
+    now_t: Option<f64>,
+) {
+    for mut f in rx.fixes() {
+        let Some(t) = now_t else { continue };
+        f.t_s = t;
+        if let Some(w) = log.as_mut()
+            && link.recording_error.is_none()
+            && let Err(e) = w.write(&f)
+        {
+            recording_failed(link, &e);
+        }
+        waiting.push(f);
+    }
+    if out.navigating() {
+        for f in waiting.drain(..) {
+            out.push_fix(f);
+        }
+    }
+    let mut view = rx.view();
+    view.recorded = log.as_ref().map_or(0, |w| w.fixes);
+    link.gnss = Some(view);
+}
+
 fn is_timeout(e: &std::io::Error) -> bool {
     use std::io::ErrorKind::*;
     matches!(e.kind(), TimedOut | WouldBlock | Interrupted)
@@ -137,6 +173,7 @@ impl LiveSession {
             mut opener,
             record_dir,
             uplink,
+            gnss,
         } = setup;
         let axes = live
             .axes
@@ -164,6 +201,15 @@ impl LiveSession {
             None => None,
         };
         let mut recorder: Option<SessionRecorder> = None;
+        // The fixes go beside the recording, on its clock, from the first one.
+        let mut gnss_log = match (&gnss, &reserved) {
+            (Some(_), Some(r)) => Some(GnssLogWriter::create_beside(r.path())?),
+            _ => None,
+        };
+        let receiver = match gnss {
+            Some(u) => Some(super::gnss::GnssReceiver::start(u)?),
+            None => None,
+        };
         let link = LinkStatus {
             recording: reserved.as_ref().map(|r| r.path().to_path_buf()),
             ..LinkStatus::new(LinkState::Connecting, "serial", &live.port, live.protocol)
@@ -217,6 +263,7 @@ impl LiveSession {
                 let mut rebase_to: Option<f64> = None;
                 let mut offset = 0.0;
                 let mut connected_before = false;
+                let mut gnss_waiting: Vec<GnssFix> = Vec::new();
                 let stale = Duration::from_secs_f64(live.stale_after_s);
                 'session: while !st.load(Ordering::Relaxed) {
                     let mut src = match opener() {
@@ -337,6 +384,18 @@ impl LiveSession {
                         }
                         out.update_rate(&mut link);
                         link.session_s = started.elapsed().as_secs_f64();
+                        if let Some(rx) = &receiver {
+                            take_fixes(
+                                rx,
+                                &mut gnss_log,
+                                &mut gnss_waiting,
+                                &mut out,
+                                &mut link,
+                                last_t_out.map(|t| {
+                                    t + last_sample_host.map_or(0.0, |h| h.elapsed().as_secs_f64())
+                                }),
+                            );
+                        }
                         flush_recording(&mut recorder, &mut link, Some(Instant::now()));
                         out.maybe_publish(&link);
                     }
@@ -354,6 +413,11 @@ impl LiveSession {
                     drop(r);
                     if std::fs::remove_file(&p).is_ok() {
                         link.recording = None;
+                    }
+                    if let Some(g) = gnss_log.take() {
+                        let gp = g.path().to_path_buf();
+                        drop(g);
+                        let _ = std::fs::remove_file(gp);
                     }
                 }
                 out.finish();

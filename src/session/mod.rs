@@ -3,6 +3,7 @@
 //! the status lines. Live and replay sessions differ only in their source.
 
 mod config;
+pub mod gnss;
 mod link;
 mod live;
 mod replay;
@@ -133,9 +134,30 @@ impl Outbox {
     pub(crate) fn push(&mut self, s: &ImuSample) {
         if let Some(n) = self.nav.as_mut() {
             n.push(s);
+            for e in n.last_events() {
+                match e {
+                    crate::nav::NavEvent::Georeferenced { t_s, georef: g } => tracing::info!(
+                        "{t_s:.1} s: GNSS placed the walk at {} (+-{:.1} m, heading +-{:.1} deg)",
+                        g.origin.to_arg(),
+                        g.position_sigma_m,
+                        g.heading_sigma_deg
+                    ),
+                    crate::nav::NavEvent::GnssCorrection { t_s, shift_m } => tracing::warn!(
+                        "{t_s:.1} s: GNSS regained far off: the position corrected by {shift_m:.1} m"
+                    ),
+                    _ => {}
+                }
+            }
             if let Some(u) = self.uplink.as_mut() {
                 u.on_sample(n.last_events(), n.pipeline());
             }
+        }
+    }
+
+    /// A GNSS fix, stamped on the samples' clock.
+    pub(crate) fn push_fix(&mut self, f: crate::nav::GnssFix) {
+        if let Some(n) = self.nav.as_mut() {
+            n.push_fix(f);
         }
     }
 

@@ -26,6 +26,7 @@ impl ReplaySession {
         speed: f64,
         label: &str,
         uplink: Option<super::UplinkFeed>,
+        fixes: Vec<crate::nav::GnssFix>,
     ) -> std::io::Result<Self>
     where
         S: IntoIterator<Item = ImuSample>,
@@ -48,6 +49,7 @@ impl ReplaySession {
                 out.set_uplink(uplink);
                 out.start(Navigator::new(nav, rate_hz));
                 let mut t0 = None;
+                let mut fixes = fixes.into_iter().peekable();
                 // Wall-clock time corresponding to t0 (moved on while paused).
                 let mut epoch = Instant::now();
                 for s in samples {
@@ -66,6 +68,9 @@ impl ReplaySession {
                         if let Some(w) = due.checked_sub(epoch.elapsed()) {
                             std::thread::sleep(w);
                         }
+                    }
+                    while let Some(f) = fixes.next_if(|f| f.t_s <= s.t_s) {
+                        out.push_fix(f);
                     }
                     out.push(&s);
                     link.samples += 1;

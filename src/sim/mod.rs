@@ -1,6 +1,7 @@
 //! Synthetic walks with exactly known motion: paths, the foot's motion along them, and
 //! sensor error models, driven by scenario files.
 
+pub mod gnss;
 pub mod jet;
 pub mod noise;
 pub mod output;

@@ -13,6 +13,9 @@ pub struct SimOutput {
     pub manifest: PathBuf,
     pub footprints: PathBuf,
     pub truth: PathBuf,
+    /// The simulated receiver's fixes beside the recording (`walk-gnss.csv`), when the
+    /// scenario has a `[gnss]` section.
+    pub gnss: Option<PathBuf>,
 }
 
 pub const RECORDING_FILE: &str = "walk.csv";
@@ -47,6 +50,13 @@ pub fn write_sim_dir(walk: &SimWalk, dir: &Path) -> std::io::Result<SimOutput> {
     let header = header_for(walk);
     let recording = dir.join(RECORDING_FILE);
     write_recording(&recording, &header, &walk.samples)?;
+    let gnss = if walk.scenario.gnss.is_some() {
+        let p = crate::imu::gnss_log::gnss_path_for(&recording);
+        write_text(&p, &crate::imu::gnss_log::fixes_text(&walk.fixes))?;
+        Some(p)
+    } else {
+        None
+    };
 
     let footprints = dir.join("footprints.csv");
     let mut fp = String::from("time_s,x_m,y_m,z_m\n");
@@ -99,5 +109,6 @@ pub fn write_sim_dir(walk: &SimWalk, dir: &Path) -> std::io::Result<SimOutput> {
         manifest,
         footprints,
         truth,
+        gnss,
     })
 }

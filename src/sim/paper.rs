@@ -9,7 +9,7 @@ use serde::Serialize;
 use super::scenario::{Scenario, ScenarioError, SimWalk};
 use super::sensor::SensorProfile;
 use crate::nav::NavConfig;
-use crate::walk::navigate;
+use crate::walk::navigate_with_fixes;
 
 /// One table of the paper: a scenario run with seeds.
 #[derive(Debug, Clone, PartialEq)]
@@ -105,6 +105,24 @@ pub struct WalkRow {
     pub true_path_m: f64,
     /// "cw" or "ccw".
     pub direction: &'static str,
+    /// With GNSS (`pdr paper --gnss`): what the fixes did.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gnss: Option<GnssRow>,
+}
+
+/// What GNSS did on one simulated walk.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct GnssRow {
+    pub fixes: u64,
+    pub used: u64,
+    pub refused: u64,
+    pub refused_by: crate::nav::gnss::Refusals,
+    pub corrections: u64,
+    /// The geo-reference: its origin's error from the scenario's `[gnss] origin`, m, and
+    /// its heading's, deg (with the 1-sigma it claimed).
+    pub origin_error_m: Option<f64>,
+    pub heading_error_deg: Option<f64>,
+    pub heading_sigma_deg: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -133,7 +151,13 @@ pub fn score_walk(walk: &SimWalk, cfg: &NavConfig) -> WalkRow {
 
 /// Scores one simulated closed-loop walk with the filter exactly as configured.
 pub fn score_walk_as_configured(walk: &SimWalk, nav: &NavConfig) -> WalkRow {
-    let r = navigate(&walk.samples, nav, walk.scenario.rate_hz);
+    score_walk_with(walk, nav, false)
+}
+
+/// Scores one walk; with `gnss`, the simulated receiver's fixes are used.
+pub fn score_walk_with(walk: &SimWalk, nav: &NavConfig, gnss: bool) -> WalkRow {
+    let fixes: &[crate::nav::GnssFix] = if gnss { &walk.fixes } else { &[] };
+    let r = navigate_with_fixes(&walk.samples, fixes, nav, walk.scenario.rate_hz);
     let start = r
         .track
         .first()
@@ -155,6 +179,37 @@ pub fn score_walk_as_configured(walk: &SimWalk, nav: &NavConfig) -> WalkRow {
             super::scenario::Direction::Cw => "cw",
             super::scenario::Direction::Ccw => "ccw",
         },
+        gnss: gnss.then(|| gnss_row(walk, &r.final_state.gnss)),
+    }
+}
+
+fn gnss_row(walk: &SimWalk, st: &crate::nav::GnssStatus) -> GnssRow {
+    let world = walk.scenario.gnss.as_ref().map(|g| g.origin);
+    let (origin_error_m, heading_error_deg) = match (st.georef, world) {
+        (Some(g), Some(o)) => {
+            // The true start, and the true bearing of the frame's x axis (the foot's
+            // forward direction at the start, as the navigation defines it).
+            let start = walk.motion.state_at(0.0);
+            let (lat, lon, _) = o.geodetic(&start.position_n);
+            let (e, n) =
+                crate::nav::geo::east_north_m((lat, lon), (g.origin.lat_deg, g.origin.lon_deg));
+            let fwd = start.attitude_ns * nalgebra::Vector3::x();
+            let yaw = fwd.y.atan2(fwd.x).to_degrees();
+            let truth_heading = o.heading_deg - yaw;
+            let d = (g.origin.heading_deg - truth_heading + 540.0).rem_euclid(360.0) - 180.0;
+            (Some(e.hypot(n)), Some(d))
+        }
+        _ => (None, None),
+    };
+    GnssRow {
+        fixes: st.received,
+        used: st.used,
+        refused: st.refused.total(),
+        refused_by: st.refused,
+        corrections: st.corrections,
+        origin_error_m,
+        heading_error_deg,
+        heading_sigma_deg: st.georef.map(|g| g.heading_sigma_deg),
     }
 }
 
@@ -194,6 +249,17 @@ pub fn run_paper(
     cfg: &NavConfig,
     sensor: Option<&SensorProfile>,
 ) -> Result<PaperReport, ScenarioError> {
+    run_paper_with(tables, cfg, sensor, false)
+}
+
+/// [`run_paper`]; with `gnss`, the scenarios' simulated receivers are used (the
+/// tables whose scenarios have none are walked without).
+pub fn run_paper_with(
+    tables: &[TableDef],
+    cfg: &NavConfig,
+    sensor: Option<&SensorProfile>,
+    gnss: bool,
+) -> Result<PaperReport, ScenarioError> {
     // (table, scenario) for every scenario of every table.
     let mut scenarios = Vec::new();
     for (i, t) in tables.iter().enumerate() {
@@ -211,7 +277,8 @@ pub fn run_paper(
         .flat_map(|(k, (i, _))| tables[*i].seeds.iter().map(move |&seed| (k, seed)))
         .collect();
     let rows = parallel_map(&jobs, |&(k, seed)| {
-        score_walk(&scenarios[k].1.simulate(Some(seed)), cfg)
+        let w = scenarios[k].1.simulate(Some(seed));
+        score_walk_with(&w, &nav_config_for(&w.scenario.sensor, cfg), gnss)
     });
     let mut out = Vec::with_capacity(tables.len());
     for (i, t) in tables.iter().enumerate() {

@@ -191,7 +191,14 @@ pub struct StateMessage {
     pub lon: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub alt_m: Option<f64>,
+    /// How the position was made, as CoT says it: `m-n` navigation alone, `m-g-n`
+    /// navigation with GNSS (absent in older messages: `m-n`).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub how: Option<String>,
 }
+
+/// The `how` codes a state message may carry.
+pub const HOW_CODES: [&str; 3] = ["m-n", "m-g-n", "m-g"];
 
 /// The retained `pdr/v1/TEAM/WALKER/status`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -270,6 +277,15 @@ impl StateMessage {
             return Err(Refusal::Invalid(
                 "lat without lon, or lon without lat".into(),
             ));
+        }
+        if let Some(h) = &self.how
+            && !HOW_CODES.contains(&h.as_str())
+        {
+            return Err(Refusal::Invalid(format!(
+                "how {:?} is not one of {}",
+                crate::files::quote(h),
+                HOW_CODES.join(", ")
+            )));
         }
         Ok(())
     }

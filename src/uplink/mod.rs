@@ -408,7 +408,9 @@ impl Composer {
         let (word, _) = crate::nav::drift::drift_word(sn, &self.heard, &self.drift);
         // The navigation frame starts at the walk's start: positions are relative to it.
         let rel = *p;
-        let geo = self.origin.map(|o| o.geodetic(&rel));
+        // A typed origin wins; else the one the walk's GNSS fixes fitted, once they have.
+        let origin = self.origin.or(sn.gnss.georef.map(|g| g.origin));
+        let geo = origin.map(|o| o.geodetic(&rel));
         StateMessage {
             walker: self.cfg.walker.clone(),
             team: self.cfg.team.clone(),
@@ -432,6 +434,7 @@ impl Composer {
             lat: geo.map(|g| g.0),
             lon: geo.map(|g| g.1),
             alt_m: geo.map(|g| g.2),
+            how: Some(sn.gnss.cot_how(t_s).into()),
         }
     }
 }

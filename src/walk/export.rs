@@ -76,7 +76,8 @@ pub struct Options {
 
 pub const NO_ORIGIN: &str = "needs an origin: give --origin LAT,LON,ALT_M,HEADING_DEG (the \
 start's latitude and longitude in degrees, its altitude in metres, and the bearing the walker \
-faced at the start in degrees clockwise from north), or set export.origin in the config";
+faced at the start in degrees clockwise from north), or set export.origin in the config; a walk \
+recorded with a GNSS receiver (--gnss) places itself once it has walked far enough under open sky";
 
 use super::xml::esc;
 pub use super::xml::xml_escape;
@@ -471,8 +472,13 @@ fn write_geojson(w: &Walk, opt: &Options, o: &Origin, out: &mut dyn Write) -> st
     out.write_all(b"\n")
 }
 
-/// Exports a walk to `path` in `format` (atomically).
+/// Exports a walk to `path` in `format` (atomically). Without an origin given, the
+/// walk's own geo-reference (fitted from its GNSS fixes) places it, when it has one.
 pub fn export(w: &Walk, format: Format, opt: &Options, path: &Path) -> Result<(), WalkError> {
+    let opt = &Options {
+        origin: opt.origin.or_else(|| w.georef().map(|g| g.origin)),
+        ..*opt
+    };
     let need_origin = |what: &str| WalkError::File {
         path: path.to_path_buf(),
         message: format!("{what} {NO_ORIGIN}"),

@@ -12,7 +12,7 @@ pub mod time;
 pub mod track;
 pub mod xml;
 
-pub use navigate::{TrackKeep, navigate, navigate_stream, odometer_at};
+pub use navigate::{TrackKeep, navigate, navigate_stream, navigate_with_fixes, odometer_at};
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -30,6 +30,8 @@ pub enum WalkError {
     Import(#[from] ImportError),
     #[error("{path}: {message}")]
     File { path: PathBuf, message: String },
+    #[error(transparent)]
+    Gnss(#[from] crate::imu::gnss_log::GnssLogError),
     #[error("{path}: cannot write: {err}")]
     Write { path: PathBuf, err: std::io::Error },
 }
@@ -193,8 +195,9 @@ impl Walk {
             rate_hz: track_rate_hz,
             at: marks.iter().map(|m| m.t_s).collect(),
         };
+        let fixes = crate::imu::gnss_log::read_fixes_beside(recording)?.unwrap_or_default();
         let mut samples = crate::imu::Prefetch::start(reader);
-        let mut w = navigate_stream(&mut samples, nav, header.rate_hz, &keep, each);
+        let mut w = navigate_stream(&mut samples, &fixes, nav, header.rate_hz, &keep, each);
         samples.finish()?;
         if let Some(reason) = &w.unaligned_reason {
             return Err(WalkError::File {
@@ -206,6 +209,11 @@ impl Walk {
         w.header = header;
         w.marks = marks;
         Ok(w)
+    }
+
+    /// Where the walk is on the earth: fitted from its GNSS fixes, when it had enough.
+    pub fn georef(&self) -> Option<crate::nav::Georef> {
+        self.final_state.gnss.georef
     }
 
     pub fn start(&self) -> Vector3<f64> {

@@ -8,7 +8,7 @@ use nalgebra::Vector3;
 use super::{Walk, describe_compensation};
 use crate::imu::recording::RecordingHeader;
 use crate::nav::Navigator;
-use crate::nav::{Footfall, ImuSample, MotionClass, NavConfig, NavEvent};
+use crate::nav::{Footfall, GnssFix, ImuSample, MotionClass, NavConfig, NavEvent};
 
 /// What of the track a navigation keeps: every sample's position, or a thinned track,
 /// plus the exact positions at times asked for in advance (marks, truth waypoints).
@@ -121,8 +121,19 @@ pub(super) fn thin(points: &[(f64, Vector3<f64>)], rate_hz: f64) -> Points {
 /// Runs samples through a fresh navigation loop, keeping every sample's position (a
 /// walk with no recording behind it: `Walk::load` adds that).
 pub fn navigate(samples: &[ImuSample], cfg: &NavConfig, rate_hz: f64) -> Walk {
+    navigate_with_fixes(samples, &[], cfg, rate_hz)
+}
+
+/// [`navigate`], with GNSS fixes (sorted by time, on the samples' clock).
+pub fn navigate_with_fixes(
+    samples: &[ImuSample],
+    fixes: &[GnssFix],
+    cfg: &NavConfig,
+    rate_hz: f64,
+) -> Walk {
     navigate_stream(
         samples.iter().copied(),
+        fixes,
         cfg,
         rate_hz,
         &TrackKeep::every_sample(),
@@ -132,10 +143,13 @@ pub fn navigate(samples: &[ImuSample], cfg: &NavConfig, rate_hz: f64) -> Walk {
 
 /// Runs a stream of samples through a fresh navigation loop, keeping what `keep` says
 /// of the track; `each` sees every navigated position (time, position) as it comes.
+/// Each GNSS fix of `fixes` (in time order, on the samples' clock) goes in before the
+/// first sample of its time or later, as a live session hands it over.
 /// Memory does not grow with the number of samples, only with footfalls and the kept
 /// track.
 pub fn navigate_stream(
     samples: impl Iterator<Item = ImuSample>,
+    fixes: &[GnssFix],
     cfg: &NavConfig,
     rate_hz: f64,
     keep: &TrackKeep,
@@ -156,12 +170,19 @@ pub fn navigate_stream(
     };
     let started = |ev: &[NavEvent]| ev.iter().any(|e| matches!(e, NavEvent::Aligned { .. }));
     let (mut n, mut first_t, mut end_t) = (0usize, None, 0.0);
+    let mut fixes = fixes.iter().peekable();
     for s in samples {
         n += 1;
+        while let Some(f) = fixes.next_if(|f| f.t_s <= s.t_s) {
+            nav.push_fix(*f);
+        }
         first_t.get_or_insert(s.t_s);
         end_t = s.t_s;
         aligned |= started(nav.push(&s));
         record(&nav, aligned);
+    }
+    for f in fixes {
+        nav.push_fix(*f);
     }
     // The delay line flushes several samples at once: record the final position.
     aligned |= started(nav.finish());

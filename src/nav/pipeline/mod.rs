@@ -16,6 +16,7 @@ use super::types::{
 };
 
 mod align;
+mod gnss;
 mod snapshot;
 mod stride;
 
@@ -138,6 +139,7 @@ pub struct Pipeline {
     flat_run: u32,
     /// `CLIP_REL_200HZ` at this rate.
     clip_rel: f64,
+    gnss: gnss::GnssState,
 }
 
 fn yaw_of(q: &UnitQuaternion<f64>, fwd_b: &Vector3<f64>) -> f64 {
@@ -222,6 +224,7 @@ impl Pipeline {
             last_raw: None,
             flat_run: 0,
             clip_rel: CLIP_REL_200HZ * (200.0 * (1.0 / rate_hz)).powi(2),
+            gnss: gnss::GnssState::default(),
             cfg,
         }
     }
@@ -332,6 +335,7 @@ impl Pipeline {
         while let Some(p) = self.delay.pop_front() {
             self.process(&p, &mut ev);
         }
+        self.apply_fixes(true, &mut ev);
         ev
     }
 
@@ -348,6 +352,9 @@ impl Pipeline {
             self.try_align(s, ev);
         } else {
             self.navigate(s, ev);
+        }
+        if !self.gnss.pending.is_empty() {
+            self.apply_fixes(false, ev);
         }
         self.prev2 = self.prev;
         self.prev = Some(*s);

@@ -10,6 +10,7 @@ impl Pipeline {
             t_s: self.t_s,
             counters: self.counters,
             stance: self.stance,
+            gnss: self.gnss.status,
             ..NavSnapshot::default()
         };
         let Some(nav) = &self.nav else {

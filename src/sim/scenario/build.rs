@@ -82,11 +82,52 @@ pub(super) fn build_sensor(
     Ok(profile)
 }
 
+/// The path, and for each of its legs whether it is under open sky (`outdoors = true`
+/// legs; on a there-and-back walk the way back and the far turn as the way out).
 pub(super) fn build_path(
     file: &FsPath,
     p: &PathSpec,
     dir: Direction,
-) -> Result<Path, ScenarioError> {
+) -> Result<(Path, Vec<bool>), ScenarioError> {
+    let path = build_legs(file, p)?;
+    let n = path.legs().len();
+    let outdoors = match (&p.legs, p.shape) {
+        (Some(specs), Shape::Legs) => {
+            let out: Vec<bool> = specs.iter().map(|l| l.outdoors.unwrap_or(false)).collect();
+            if p.there_and_back.unwrap_or(false) {
+                let back: Vec<bool> = specs
+                    .iter()
+                    .zip(&out)
+                    .filter(|(l, _)| l.stand_s.is_none())
+                    .map(|(_, o)| *o)
+                    .rev()
+                    .collect();
+                let far = n.saturating_sub(out.len() + back.len() + 1);
+                let mut all = out.clone();
+                all.extend(std::iter::repeat_n(
+                    out.last().copied().unwrap_or(false),
+                    far,
+                ));
+                all.extend(back);
+                all.push(out.first().copied().unwrap_or(false));
+                all
+            } else {
+                out
+            }
+        }
+        _ => vec![false; n],
+    };
+    debug_assert_eq!(outdoors.len(), n);
+    Ok((
+        match dir {
+            Direction::Ccw => path,
+            Direction::Cw => path.mirrored(),
+        },
+        outdoors,
+    ))
+}
+
+fn build_legs(file: &FsPath, p: &PathSpec) -> Result<Path, ScenarioError> {
     let allowed: &[&str] = match p.shape {
         Shape::Rectangle => &["width_m", "height_m", "corner_radius_m"],
         Shape::Line => &["length_m", "rise_m", "stairs", "tread_m"],
@@ -242,8 +283,5 @@ pub(super) fn build_path(
             }
         }
     };
-    Ok(match dir {
-        Direction::Ccw => path,
-        Direction::Cw => path.mirrored(),
-    })
+    Ok(path)
 }

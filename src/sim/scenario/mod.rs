@@ -51,6 +51,8 @@ pub struct LegSpec {
     pub tread_m: Option<f64>,
     /// `{ stand_s = 30 }`: stand still here (on the way out only, for there-and-back).
     pub stand_s: Option<f64>,
+    /// Under open sky (a simulated GNSS receiver fixes here; see `[gnss]`).
+    pub outdoors: Option<bool>,
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -118,6 +120,7 @@ struct ScenarioFile {
     #[serde(default)]
     mounting: MountingSpec,
     sensor: Option<toml::Table>,
+    gnss: Option<super::gnss::GnssSpec>,
 }
 
 /// A validated scenario.
@@ -136,6 +139,9 @@ pub struct Scenario {
     pub gait: Gait,
     pub mounting: MountingSpec,
     pub sensor: SensorProfile,
+    /// The simulated GNSS receiver, and which legs of the path are under open sky.
+    pub gnss: Option<super::gnss::GnssSim>,
+    pub outdoors: Vec<bool>,
 }
 
 /// A simulated walk: the sensor's samples and the truth they came from.
@@ -148,6 +154,8 @@ pub struct SimWalk {
     pub saturated_samples: u64,
     /// The path ends where it starts.
     pub closed: bool,
+    /// The simulated receiver's fixes (none without a `[gnss]` section).
+    pub fixes: Vec<crate::nav::GnssFix>,
 }
 
 impl SimWalk {
@@ -250,7 +258,13 @@ impl Scenario {
         )?;
         let start_still_s = nonneg(file, "start_still_s", f.start_still_s.unwrap_or(5.0))?;
         let loop_still_s = nonneg(file, "loop_still_s", f.loop_still_s.unwrap_or(3.0))?;
-        let path = build_path(file, &f.path, direction)?;
+        let (path, outdoors) = build_path(file, &f.path, direction)?;
+        let gnss = f
+            .gnss
+            .as_ref()
+            .map(super::gnss::GnssSim::from_spec)
+            .transpose()
+            .map_err(|(k, m)| invalid(file, &k, m))?;
         // The walk's length in time (standstills included) bounds the samples to make.
         let hours =
             (path.length_m() * loops as f64 / speed + start_still_s + loop_still_s * loops as f64)
@@ -285,6 +299,8 @@ impl Scenario {
             gait,
             mounting: f.mounting,
             sensor,
+            gnss,
+            outdoors,
         })
     }
 
@@ -323,7 +339,11 @@ impl Scenario {
         let samples = (0..n)
             .map(|k| sensor.measure(&motion.state_at(k as f64 / self.rate_hz)))
             .collect();
+        let fixes = self.gnss.as_ref().map_or_else(Vec::new, |g| {
+            g.fixes(&self.path, &self.outdoors, &motion, seed)
+        });
         SimWalk {
+            fixes,
             closed: self.path.is_closed(),
             scenario: self.clone(),
             seed,

@@ -126,6 +126,25 @@ pub(super) fn draw_panel(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
             lines.push(Line::from(Span::styled(chunk, level_style(app, lvl))));
         }
     }
+    // GNSS: the receiver (live), what the fixes did, and where the walk is on the earth.
+    let gnss_text = match &st.link.gnss {
+        Some(v) => Some(v.line(&sn.gnss)),
+        None if sn.gnss.received > 0 => Some(format!(
+            "GNSS {}; GEO {}",
+            crate::session::gnss::fixes_word(&sn.gnss),
+            sn.gnss.geo_word()
+        )),
+        None => None,
+    };
+    if let Some(text) = gnss_text {
+        let lvl = match &st.link.gnss {
+            Some(v) if !v.connected => Level::Warn,
+            _ => Level::Ok,
+        };
+        for chunk in wrap_words(&text, inner_w.max(1)) {
+            lines.push(Line::from(Span::styled(chunk, level_style(app, lvl))));
+        }
+    }
     if sn.moving_start {
         for chunk in wrap_words("MOVING START: stand still 2 s", inner_w.max(1)) {
             lines.push(Line::from(Span::styled(

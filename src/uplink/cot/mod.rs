@@ -241,9 +241,10 @@ impl CotEmitter {
         s.push_str("<?xml version=\"1.0\" encoding=\"UTF-8\" standalone=\"yes\"?>\n");
         let _ = write!(
             s,
-            "<event version=\"2.0\" uid=\"{}\" type=\"{}\" how=\"m-n\" time=\"{t}\" start=\"{t}\" stale=\"{stale}\">",
+            "<event version=\"2.0\" uid=\"{}\" type=\"{}\" how=\"{}\" time=\"{t}\" start=\"{t}\" stale=\"{stale}\">",
             esc(uid),
             esc(&self.cfg.cot_type),
+            esc(m.how.as_deref().unwrap_or("m-n")),
         );
         let _ = write!(
             s,

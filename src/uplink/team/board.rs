@@ -420,6 +420,7 @@ mod tests {
             lat: None,
             lon: None,
             alt_m: None,
+            how: None,
         }
     }
 

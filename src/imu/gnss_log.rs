@@ -1,0 +1,253 @@
+//! GNSS fixes beside a recording: `RECORDING-gnss.csv` next to `RECORDING.csv`, one
+//! fix a line, its time on the recording's own clock, so a replay applies each fix
+//! exactly where the live session did.
+//!
+//! ```text
+//! # pdr gnss v1
+//! t_s,utc_s,lat_deg,lon_deg,height_m,eph_m,epv_m,hdop,mode,sats
+//! 31.250,1797540626.000,48.13712345,11.57543210,521.300,1.800,3.100,0.90,3,9
+//! ```
+//! `utc_s` is the receiver's UTC (seconds since 1970), `height_m` above the WGS84
+//! ellipsoid, `eph_m`/`epv_m` the 1-sigma accuracy estimates, `mode` 0 unknown, 1 no
+//! fix, 2 2-D, 3 3-D; an empty field is a value the receiver did not give.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use crate::nav::{FixMode, GnssFix};
+
+pub const GNSS_MAGIC: &str = "# pdr gnss v1";
+pub const GNSS_COLUMNS: &str = "t_s,utc_s,lat_deg,lon_deg,height_m,eph_m,epv_m,hdop,mode,sats";
+
+/// A fixes file that cannot be read: the place and what is wrong there.
+#[derive(Debug, thiserror::Error)]
+pub enum GnssLogError {
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{}:{line}: {message}", path.display())]
+    Bad {
+        path: PathBuf,
+        line: usize,
+        message: String,
+    },
+}
+
+/// The fixes file of a recording: `walk.csv` -> `walk-gnss.csv`.
+pub fn gnss_path_for(recording: &Path) -> PathBuf {
+    let stem = recording
+        .file_stem()
+        .map_or_else(|| "recording".into(), |s| s.to_string_lossy().into_owned());
+    recording.with_file_name(format!("{stem}-gnss.csv"))
+}
+
+/// The fixes beside `recording`, if it has a fixes file (`None` when it has none).
+pub fn read_fixes_beside(recording: &Path) -> Result<Option<Vec<GnssFix>>, GnssLogError> {
+    let p = gnss_path_for(recording);
+    if !p.is_file() {
+        return Ok(None);
+    }
+    read_fixes(&p).map(Some)
+}
+
+/// Reads a fixes file. A last line cut short (a crash while it was written) is left
+/// out; any other bad line is an error naming it.
+pub fn read_fixes(path: &Path) -> Result<Vec<GnssFix>, GnssLogError> {
+    let text = std::fs::read_to_string(path).map_err(|source| GnssLogError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    parse_fixes(&text, path)
+}
+
+pub fn parse_fixes(text: &str, path: &Path) -> Result<Vec<GnssFix>, GnssLogError> {
+    let bad = |line: usize, message: String| GnssLogError::Bad {
+        path: path.to_path_buf(),
+        line,
+        message,
+    };
+    let complete = text.ends_with('\n');
+    let lines: Vec<&str> = text.lines().collect();
+    let mut out = Vec::new();
+    let mut header_seen = false;
+    for (i, raw) in lines.iter().enumerate() {
+        let n = i + 1;
+        let line = raw.trim_end_matches('\r');
+        if i == 0 && line.trim() != GNSS_MAGIC {
+            return Err(bad(
+                n,
+                format!("not a pdr GNSS file (the first line must be {GNSS_MAGIC:?})"),
+            ));
+        }
+        if line.starts_with('#') || line.trim().is_empty() {
+            continue;
+        }
+        if !header_seen {
+            if line.trim() != GNSS_COLUMNS {
+                return Err(bad(n, format!("the columns must be {GNSS_COLUMNS}")));
+            }
+            header_seen = true;
+            continue;
+        }
+        match parse_row(line) {
+            Ok(f) => out.push(f),
+            // Cut short by a crash: the last line, with no newline after it.
+            Err(_) if !complete && i + 1 == lines.len() => {}
+            Err(m) => return Err(bad(n, m)),
+        }
+    }
+    Ok(out)
+}
+
+fn parse_row(line: &str) -> Result<GnssFix, String> {
+    let f: Vec<&str> = line.split(',').map(str::trim).collect();
+    if f.len() != 10 {
+        return Err(format!(
+            "{} fields, the columns are 10 ({GNSS_COLUMNS})",
+            f.len()
+        ));
+    }
+    let num = |k: usize, name: &str| -> Result<Option<f64>, String> {
+        if f[k].is_empty() {
+            return Ok(None);
+        }
+        let v: f64 = f[k]
+            .parse()
+            .map_err(|_| format!("{name} {:?} is not a number", f[k]))?;
+        if v.is_finite() {
+            Ok(Some(v))
+        } else {
+            Err(format!("{name} {:?} is not a finite number", f[k]))
+        }
+    };
+    let need = |k: usize, name: &str| num(k, name)?.ok_or_else(|| format!("{name} is empty"));
+    let t_s = need(0, "t_s")?;
+    let lat_deg = need(2, "lat_deg")?;
+    let lon_deg = need(3, "lon_deg")?;
+    if lat_deg.abs() > 90.0 || lon_deg.abs() > 180.0 {
+        return Err(format!(
+            "{lat_deg},{lon_deg} is not a latitude and longitude"
+        ));
+    }
+    let mode = match num(8, "mode")? {
+        None => FixMode::Unknown,
+        Some(m) if (0.0..=3.0).contains(&m) && m.fract() == 0.0 => FixMode::from_number(m as i64),
+        Some(m) => return Err(format!("mode {m} is not 0..3")),
+    };
+    let sats = match num(9, "sats")? {
+        None => None,
+        Some(s) if (0.0..=1000.0).contains(&s) && s.fract() == 0.0 => Some(s as u32),
+        Some(s) => return Err(format!("sats {s} is not a count")),
+    };
+    Ok(GnssFix {
+        t_s,
+        utc_s: num(1, "utc_s")?,
+        lat_deg,
+        lon_deg,
+        height_m: num(4, "height_m")?,
+        eph_m: num(5, "eph_m")?,
+        epv_m: num(6, "epv_m")?,
+        hdop: num(7, "hdop")?,
+        mode,
+        sats,
+    })
+}
+
+/// One fix as a line of the file (with its newline).
+pub fn format_fix(f: &GnssFix) -> String {
+    let o = |v: Option<f64>, d: usize| v.map_or(String::new(), |x| format!("{x:.d$}"));
+    format!(
+        "{:.4},{},{:.9},{:.9},{},{},{},{},{},{}\n",
+        f.t_s,
+        o(f.utc_s, 3),
+        f.lat_deg,
+        f.lon_deg,
+        o(f.height_m, 3),
+        o(f.eph_m, 3),
+        o(f.epv_m, 3),
+        o(f.hdop, 2),
+        f.mode.number(),
+        f.sats.map_or(String::new(), |s| s.to_string()),
+    )
+}
+
+/// The whole file for a list of fixes.
+pub fn fixes_text(fixes: &[GnssFix]) -> String {
+    let mut s = format!("{GNSS_MAGIC}\n{GNSS_COLUMNS}\n");
+    for f in fixes {
+        s.push_str(&format_fix(f));
+    }
+    s
+}
+
+/// Writes fixes as they arrive, each flushed to the file at once (a fix a second:
+/// nothing recorded is lost to a crash).
+pub struct GnssLogWriter {
+    path: PathBuf,
+    w: BufWriter<File>,
+    pub fixes: u64,
+}
+
+impl GnssLogWriter {
+    /// Creates the fixes file beside `recording` (never overwriting one).
+    pub fn create_beside(recording: &Path) -> std::io::Result<Self> {
+        let path = gnss_path_for(recording);
+        let file = File::options().write(true).create_new(true).open(&path)?;
+        let mut w = BufWriter::new(file);
+        write!(w, "{GNSS_MAGIC}\n{GNSS_COLUMNS}\n")?;
+        w.flush()?;
+        Ok(Self { path, w, fixes: 0 })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    pub fn write(&mut self, f: &GnssFix) -> std::io::Result<()> {
+        self.w.write_all(format_fix(f).as_bytes())?;
+        self.w.flush()?;
+        self.fixes += 1;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fix(t: f64) -> GnssFix {
+        GnssFix {
+            t_s: t,
+            utc_s: Some(1.7e9 + t),
+            lat_deg: 48.137_123_45,
+            lon_deg: -11.575_432_1,
+            height_m: Some(521.3),
+            eph_m: Some(1.8),
+            epv_m: None,
+            hdop: Some(0.9),
+            mode: FixMode::ThreeD,
+            sats: Some(9),
+        }
+    }
+
+    #[test]
+    fn round_trip_and_a_cut_last_line() {
+        let fixes = vec![fix(1.0), fix(2.0)];
+        let text = fixes_text(&fixes);
+        let p = Path::new("walk-gnss.csv");
+        assert_eq!(parse_fixes(&text, p).unwrap(), fixes);
+        let cut = format!("{text}3.0,17000");
+        assert_eq!(parse_fixes(&cut, p).unwrap(), fixes);
+        let bad = text.replace("48.137", "4x.137");
+        let e = parse_fixes(&bad, p).unwrap_err().to_string();
+        assert!(e.starts_with("walk-gnss.csv:3: lat_deg"), "{e}");
+        assert!(parse_fixes("t_s\n", p).is_err());
+        assert_eq!(
+            gnss_path_for(Path::new("/d/walk.csv")),
+            Path::new("/d/walk-gnss.csv")
+        );
+    }
+}

@@ -1,0 +1,360 @@
+//! The GNSS receiver beside the IMU: gpsd (`gpsd://HOST:PORT`, its JSON watch stream)
+//! or a raw NMEA serial port (`nmea:PATH`), read on a thread of its own that
+//! reconnects when the receiver vanishes. Fixes come out with no time on the IMU's
+//! clock; the session stamps them as they arrive.
+
+use std::io::{Read, Write};
+use std::net::{SocketAddr, TcpStream, ToSocketAddrs};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use crate::nav::GnssFix;
+
+pub mod parse;
+pub use parse::{GpsdParser, LineCounters, NmeaParser};
+
+/// gpsd's own port.
+pub const GPSD_PORT: u16 = 2947;
+/// A line longer than this is garbage (an NMEA sentence is at most 82 characters, a
+/// gpsd report a few kilobytes).
+const MAX_LINE: usize = 16 * 1024;
+const READ_TIMEOUT: Duration = Duration::from_millis(200);
+
+/// `[gnss]`: the receiver to read in live sessions (off by default). How fixes are
+/// judged and used is `[nav.gnss]`.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GnssSourceConfig {
+    /// `gpsd://HOST:PORT`, `nmea:PATH`, or empty: no receiver.
+    pub source: String,
+    /// The NMEA serial port's baud rate.
+    pub baud: u32,
+}
+
+impl Default for GnssSourceConfig {
+    fn default() -> Self {
+        Self {
+            source: String::new(),
+            baud: 9600,
+        }
+    }
+}
+
+impl GnssSourceConfig {
+    pub fn validate(&self) -> Result<(), crate::nav::validate::Invalid> {
+        use crate::nav::validate::Invalid;
+        if !(50..=4_000_000).contains(&self.baud) {
+            return Err(Invalid::new(
+                "gnss.baud",
+                format!("{} is not a baud rate (50..4000000)", self.baud),
+            ));
+        }
+        if !self.source.is_empty() {
+            GnssUrl::parse(&self.source, self.baud).map_err(|m| Invalid::new("gnss.source", m))?;
+        }
+        Ok(())
+    }
+
+    /// The receiver, when one is set.
+    pub fn url(&self) -> Option<GnssUrl> {
+        GnssUrl::parse(&self.source, self.baud).ok()
+    }
+}
+
+/// Where fixes come from.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum GnssUrl {
+    Gpsd { addr: String },
+    Nmea { path: String, baud: u32 },
+}
+
+impl GnssUrl {
+    /// `gpsd://HOST:PORT` (`gpsd://` alone: 127.0.0.1:2947) or `nmea:PATH` at `baud`.
+    pub fn parse(s: &str, baud: u32) -> Result<Self, String> {
+        if let Some(rest) = s.strip_prefix("gpsd://") {
+            let rest = rest.trim_end_matches('/');
+            let addr = match rest {
+                "" => format!("127.0.0.1:{GPSD_PORT}"),
+                r if r.contains(':') => r.to_string(),
+                r => format!("{r}:{GPSD_PORT}"),
+            };
+            Ok(Self::Gpsd { addr })
+        } else if let Some(path) = s.strip_prefix("nmea:") {
+            if path.is_empty() {
+                return Err(format!(
+                    "{s:?}: nmea: needs the serial port's path (nmea:/dev/ttyUSB1)"
+                ));
+            }
+            Ok(Self::Nmea {
+                path: path.to_string(),
+                baud,
+            })
+        } else {
+            Err(format!(
+                "{s:?} is not a GNSS source: give gpsd://HOST:PORT (gpsd, default 127.0.0.1:{GPSD_PORT}) or nmea:PATH (a receiver's serial port)"
+            ))
+        }
+    }
+
+    pub fn describe(&self) -> String {
+        match self {
+            Self::Gpsd { addr } => format!("gpsd {addr}"),
+            Self::Nmea { path, baud } => format!("NMEA {path} at {baud} baud"),
+        }
+    }
+}
+
+/// What the receiver link is doing, for the screen.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct GnssView {
+    pub source: String,
+    pub connected: bool,
+    pub counters: LineCounters,
+    pub reconnects: u64,
+    pub last_error: Option<String>,
+    /// Fixes written beside the recording.
+    pub recorded: u64,
+}
+
+impl GnssView {
+    /// The GNSS status line: the receiver, its last fix, what navigation did with the
+    /// fixes, and where the walk is on the earth.
+    pub fn line(&self, g: &crate::nav::GnssStatus) -> String {
+        let link = if self.connected {
+            "connected".to_string()
+        } else {
+            format!(
+                "not connected{}",
+                self.last_error
+                    .as_ref()
+                    .map_or(String::new(), |e| format!(" ({e})"))
+            )
+        };
+        format!(
+            "GNSS {}: {link}; {}; GEO {}",
+            self.source,
+            fixes_word(g),
+            g.geo_word()
+        )
+    }
+}
+
+/// "fix 3D 9 sats +-1.8 m; used 120, refused 14 (inaccurate 14)".
+pub fn fixes_word(g: &crate::nav::GnssStatus) -> String {
+    let last = g.last.map_or("no fix yet".to_string(), |f| {
+        format!(
+            "fix {}{}{}",
+            f.mode.name(),
+            f.sats.map_or(String::new(), |n| format!(" {n} sats")),
+            f.eph_m.map_or(String::new(), |s| format!(" +-{s:.1} m"))
+        )
+    });
+    format!(
+        "{last}; used {}, refused {} ({}){}",
+        g.used,
+        g.refused.total(),
+        g.refused.describe(),
+        g.last_correction_m
+            .map_or(String::new(), |m| format!("; corrected by {m:.1} m"))
+    )
+}
+
+/// The receiver thread; dropping it stops the thread.
+pub struct GnssReceiver {
+    rx: mpsc::Receiver<GnssFix>,
+    view: Arc<Mutex<GnssView>>,
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+enum Parser {
+    Gpsd(GpsdParser),
+    Nmea(NmeaParser),
+}
+
+impl Parser {
+    fn line(&mut self, l: &str) -> Option<GnssFix> {
+        match self {
+            Self::Gpsd(p) => p.line(l),
+            Self::Nmea(p) => p.line(l),
+        }
+    }
+    fn counters(&self) -> LineCounters {
+        match self {
+            Self::Gpsd(p) => p.counters,
+            Self::Nmea(p) => p.counters,
+        }
+    }
+}
+
+fn open(url: &GnssUrl) -> std::io::Result<Box<dyn Read + Send>> {
+    match url {
+        GnssUrl::Gpsd { addr } => {
+            let sa: SocketAddr = addr.to_socket_addrs()?.next().ok_or_else(|| {
+                std::io::Error::new(std::io::ErrorKind::NotFound, format!("{addr}: no address"))
+            })?;
+            let mut s = TcpStream::connect_timeout(&sa, Duration::from_secs(2))?;
+            s.set_read_timeout(Some(READ_TIMEOUT))?;
+            s.write_all(b"?WATCH={\"enable\":true,\"json\":true};\n")?;
+            Ok(Box::new(s))
+        }
+        GnssUrl::Nmea { path, baud } => {
+            let p = serialport::new(path, *baud).timeout(READ_TIMEOUT).open()?;
+            Ok(Box::new(p))
+        }
+    }
+}
+
+fn lock(v: &Mutex<GnssView>) -> std::sync::MutexGuard<'_, GnssView> {
+    match v.lock() {
+        Ok(g) => g,
+        Err(p) => p.into_inner(),
+    }
+}
+
+impl GnssReceiver {
+    pub fn start(url: GnssUrl) -> std::io::Result<Self> {
+        let (tx, rx) = mpsc::channel();
+        let view = Arc::new(Mutex::new(GnssView {
+            source: url.describe(),
+            ..GnssView::default()
+        }));
+        let stop = Arc::new(AtomicBool::new(false));
+        let (v, st) = (Arc::clone(&view), Arc::clone(&stop));
+        let thread = std::thread::Builder::new()
+            .name("pdr-gnss".into())
+            .spawn(move || run(&url, &tx, &v, &st))?;
+        Ok(Self {
+            rx,
+            view,
+            stop,
+            thread: Some(thread),
+        })
+    }
+
+    /// The fixes that came since the last call.
+    pub fn fixes(&self) -> Vec<GnssFix> {
+        self.rx.try_iter().collect()
+    }
+
+    pub fn view(&self) -> GnssView {
+        lock(&self.view).clone()
+    }
+}
+
+impl Drop for GnssReceiver {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+fn run(url: &GnssUrl, tx: &mpsc::Sender<GnssFix>, view: &Mutex<GnssView>, stop: &AtomicBool) {
+    let mut parser = match url {
+        GnssUrl::Gpsd { .. } => Parser::Gpsd(GpsdParser::default()),
+        GnssUrl::Nmea { .. } => Parser::Nmea(NmeaParser::default()),
+    };
+    let mut backoff = 0.25f64;
+    let mut connected_before = false;
+    let mut buf = vec![0u8; 4096];
+    let mut line: Vec<u8> = Vec::with_capacity(256);
+    while !stop.load(Ordering::Relaxed) {
+        let mut src = match open(url) {
+            Ok(s) => s,
+            Err(e) => {
+                {
+                    let mut g = lock(view);
+                    g.connected = false;
+                    g.last_error = Some(format!("{}: {e}", url.describe()));
+                }
+                let until = std::time::Instant::now() + Duration::from_secs_f64(backoff);
+                while std::time::Instant::now() < until && !stop.load(Ordering::Relaxed) {
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+                backoff = (backoff * 2.0).min(5.0);
+                continue;
+            }
+        };
+        backoff = 0.25;
+        {
+            let mut g = lock(view);
+            if connected_before {
+                g.reconnects += 1;
+            }
+            g.connected = true;
+            g.last_error = None;
+        }
+        connected_before = true;
+        line.clear();
+        while !stop.load(Ordering::Relaxed) {
+            match src.read(&mut buf) {
+                Ok(0) => {
+                    lock(view).last_error = Some(format!("{}: end of stream", url.describe()));
+                    break;
+                }
+                Ok(n) => {
+                    for &b in &buf[..n] {
+                        if b == b'\n' {
+                            let text = String::from_utf8_lossy(&line);
+                            if let Some(f) = parser.line(&text) {
+                                // The session is gone: nothing to hand fixes to.
+                                if tx.send(f).is_err() {
+                                    return;
+                                }
+                            }
+                            line.clear();
+                        } else if line.len() < MAX_LINE {
+                            line.push(b);
+                        }
+                    }
+                    lock(view).counters = parser.counters();
+                }
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::TimedOut
+                            | std::io::ErrorKind::WouldBlock
+                            | std::io::ErrorKind::Interrupted
+                    ) => {}
+                Err(e) => {
+                    lock(view).last_error = Some(format!("{}: {e}", url.describe()));
+                    break;
+                }
+            }
+        }
+        lock(view).connected = false;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn urls() {
+        assert_eq!(
+            GnssUrl::parse("gpsd://", 9600).unwrap(),
+            GnssUrl::Gpsd {
+                addr: "127.0.0.1:2947".into()
+            }
+        );
+        assert_eq!(
+            GnssUrl::parse("gpsd://127.0.0.1:3000", 9600).unwrap(),
+            GnssUrl::Gpsd {
+                addr: "127.0.0.1:3000".into()
+            }
+        );
+        assert_eq!(
+            GnssUrl::parse("nmea:/dev/ttyUSB1", 4800).unwrap(),
+            GnssUrl::Nmea {
+                path: "/dev/ttyUSB1".into(),
+                baud: 4800
+            }
+        );
+        assert!(GnssUrl::parse("http://x", 9600).is_err() && GnssUrl::parse("nmea:", 1).is_err());
+    }
+}

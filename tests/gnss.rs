@@ -1,0 +1,294 @@
+//! GNSS at the door: the simulated long walk bounded by fixes outdoors, placed on the
+//! earth without a typed origin, bad fixes refused and counted, and a live session
+//! reading a real gpsd (fed by gpsfake from the gpsd project's own receiver logs, in
+//! `tests/gnss/` with their licence) while its IMU streams through a pseudo-terminal.
+
+mod common;
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use common::broker::{free_port, tmp, tool};
+use common::skipped;
+use pdr::nav::geo::Origin;
+use pdr::sim::Scenario;
+
+fn pdr() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_pdr"))
+}
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn paper_table_6_with_gnss_is_bounded() {
+    let out = pdr()
+        .args(["paper", "--gnss", "--json", "--filter", "table-6"])
+        .current_dir(repo())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let t = &v["tables"][0];
+    let avg = t["average_e_r_pct"].as_f64().unwrap();
+    eprintln!("table 6 with GNSS: average E_r {avg:.3} %");
+    assert!(avg <= 0.5, "average E_r {avg} % (bar 0.5 %)");
+    for w in t["walks"].as_array().unwrap() {
+        let g = &w["gnss"];
+        assert!(g["used"].as_u64().unwrap() > 100, "{g}");
+        // Inside there are no fixes, near the door poor ones: refused, not used.
+        assert!(g["refused_by"]["inaccurate"].as_u64().unwrap() > 0, "{g}");
+        assert!(g["origin_error_m"].as_f64().unwrap() < 5.0, "{g}");
+    }
+    // Without the receiver the same walks end far off (the bar is GNSS's doing).
+    let plain = pdr()
+        .args(["paper", "--json", "--filter", "table-6"])
+        .current_dir(repo())
+        .output()
+        .unwrap();
+    let p: serde_json::Value = serde_json::from_slice(&plain.stdout).unwrap();
+    assert!(p["tables"][0]["average_e_r_pct"].as_f64().unwrap() > 2.0);
+    assert!(p["tables"][0]["walks"][0].get("gnss").is_none());
+}
+
+/// The first track point of a GPX, (lat, lon).
+fn first_trkpt(gpx: &str) -> (f64, f64) {
+    let i = gpx.find("<trkpt").unwrap();
+    let attr = |k: &str| -> f64 {
+        let s = &gpx[i..];
+        let a = s.find(&format!("{k}=\"")).unwrap() + k.len() + 2;
+        s[a..a + s[a..].find('"').unwrap()].parse().unwrap()
+    };
+    (attr("lat"), attr("lon"))
+}
+
+#[test]
+fn a_simulated_walk_with_gnss_exports_gpx_without_an_origin() {
+    for name in ["paper-long-walk-ccw", "paper-long-walk-cw"] {
+        let dir = tmp(&format!("gnss-gpx-{name}"));
+        let sc = repo().join(format!("config/scenarios/{name}.toml"));
+        let o = pdr()
+            .args(["simulate"])
+            .arg(&sc)
+            .arg("-o")
+            .arg(&dir)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert!(dir.join("walk-gnss.csv").is_file());
+        let gpx = dir.join("w.gpx");
+        let o = pdr()
+            .arg("export")
+            .arg(dir.join("walk.csv"))
+            .args(["-f", "gpx", "-o"])
+            .arg(&gpx)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let (lat, lon) = first_trkpt(&std::fs::read_to_string(&gpx).unwrap());
+        let origin = Scenario::load(&sc).unwrap().gnss.unwrap().origin;
+        let (e, n) = pdr::nav::geo::east_north_m((origin.lat_deg, origin.lon_deg), (lat, lon));
+        eprintln!(
+            "{name}: first point {:.2} m from the scenario's origin",
+            e.hypot(n)
+        );
+        assert!(e.hypot(n) <= 5.0, "{name}: {:.2} m", e.hypot(n));
+        // Without the fixes the walk cannot be placed.
+        std::fs::remove_file(dir.join("walk-gnss.csv")).unwrap();
+        let o = pdr()
+            .arg("export")
+            .arg(dir.join("walk.csv"))
+            .args(["-f", "gpx", "-o"])
+            .arg(dir.join("x.gpx"))
+            .output()
+            .unwrap();
+        assert!(!o.status.success());
+        assert!(String::from_utf8_lossy(&o.stderr).contains("needs an origin"));
+    }
+}
+
+#[test]
+fn bad_fixes_are_refused_and_counted_and_harmless() {
+    let sc = Scenario::load(&repo().join("config/scenarios/paper-long-walk-ccw.toml")).unwrap();
+    let walk = sc.simulate(Some(1));
+    let nav = pdr::sim::paper::nav_config_for(&sc.sensor, &pdr::nav::NavConfig::default());
+    let n = walk.fixes.len();
+    let spoiled = [n - 60, n - 50, n - 40, n - 30, n - 20];
+    // The same walk without those fixes: what the bad ones must leave it as.
+    let without: Vec<pdr::nav::GnssFix> = (0..n)
+        .filter(|i| !spoiled.contains(i))
+        .map(|i| walk.fixes[i])
+        .collect();
+    let good = pdr::walk::navigate_with_fixes(&walk.samples, &without, &nav, sc.rate_hz);
+    let mut fixes = walk.fixes.clone();
+    // Late in the walk (after the fit): one fix 100 km away, one whose receiver time
+    // runs backwards, one 2-D, one with no accuracy at all, and one not on the earth.
+    let mut far = fixes[n - 60];
+    far.lat_deg += 0.9;
+    fixes[n - 60] = far;
+    let mut back = fixes[n - 50];
+    back.utc_s = back.utc_s.map(|u| u - 100.0);
+    fixes[n - 50] = back;
+    fixes[n - 40].mode = pdr::nav::FixMode::TwoD;
+    fixes[n - 30].eph_m = None;
+    fixes[n - 30].hdop = None;
+    fixes[n - 20].lat_deg = f64::NAN;
+    let bad = pdr::walk::navigate_with_fixes(&walk.samples, &fixes, &nav, sc.rate_hz);
+    let (g, b) = (good.final_state.gnss, bad.final_state.gnss);
+    assert!(g.georef.is_some() && b.georef.is_some());
+    assert_eq!(b.refused.gate, g.refused.gate + 1, "{b:?}");
+    assert_eq!(b.refused.stale, g.refused.stale + 1, "{b:?}");
+    assert_eq!(b.refused.not_3d, g.refused.not_3d + 1);
+    assert_eq!(b.refused.inaccurate, g.refused.inaccurate + 1);
+    assert_eq!(b.refused.unusable, g.refused.unusable + 1);
+    assert_eq!(b.corrections, 0);
+    let d = (bad.final_state.position_n - good.final_state.position_n)
+        .xy()
+        .norm();
+    assert!(d < 1e-9, "the bad fixes moved the end by {d} m");
+}
+
+#[test]
+fn a_fix_regained_far_off_is_a_visible_correction() {
+    // The same walk, its fixes after the fit shifted 30 m east from a point on: the
+    // dead-reckoned track is 30 m off what the receiver says (as after a long indoor
+    // stretch); after a few fixes that agree, the position jumps to them, said.
+    let sc = Scenario::load(&repo().join("config/scenarios/paper-long-walk-cw.toml")).unwrap();
+    let walk = sc.simulate(Some(2));
+    let nav = pdr::sim::paper::nav_config_for(&sc.sensor, &pdr::nav::NavConfig::default());
+    let o: Origin = sc.gnss.as_ref().unwrap().origin;
+    let mut fixes = walk.fixes.clone();
+    let n = fixes.len();
+    for f in &mut fixes[n - 200..] {
+        let p = o.local_of(f.lat_deg, f.lon_deg, f.height_m.unwrap());
+        let shifted = o.enu(&p) + nalgebra::Vector3::new(30.0, 0.0, 0.0);
+        let back = Origin {
+            heading_deg: 90.0,
+            ..o
+        };
+        (f.lat_deg, f.lon_deg, _) = back.geodetic(&shifted);
+    }
+    let w = pdr::walk::navigate_with_fixes(&walk.samples, &fixes, &nav, sc.rate_hz);
+    let g = w.final_state.gnss;
+    assert!(g.corrections >= 1, "{g:?}");
+    assert!(g.last_correction_m.unwrap() > 10.0, "{g:?}");
+}
+
+/// The demo walk's samples as the text lines `--protocol csv` reads.
+fn demo_lines() -> Vec<String> {
+    let (_, rec) = pdr::imu::recording::parse_pdr_recording(
+        &std::fs::read_to_string(repo().join("assets/demo/walk.csv")).unwrap(),
+        Path::new("walk.csv"),
+    )
+    .unwrap();
+    let fmt = pdr::imu::csvline::CsvFormat::default();
+    rec.samples
+        .iter()
+        .map(|s| pdr::imu::csvline::encode_line(s, &fmt))
+        .collect()
+}
+
+#[test]
+fn live_with_gpsd_records_the_fixes_beside_the_samples() {
+    let test = "live_with_gpsd_records_the_fixes_beside_the_samples";
+    let Some(gpsfake) = tool("gpsfake").filter(|_| tool("gpsd").is_some()) else {
+        if std::env::var_os("CI").is_some() {
+            panic!("gpsd and gpsfake are missing: CI must have them (Debian gpsd, gpsd-clients)");
+        }
+        skipped(
+            test,
+            "gpsd/gpsfake not installed (Debian packages gpsd, gpsd-clients)",
+        );
+        return;
+    };
+    let dir = tmp("gnss-live");
+    let port = free_port();
+    // gpsd on a port of its own, fed a real receiver's log (an NMEA GlobalSat BU-353S4),
+    // a sentence every 0.1 s.
+    let mut fake = Command::new(gpsfake)
+        .args(["-q", "-1", "-c", "0.1", "-P", &port.to_string()])
+        .arg(repo().join("tests/gnss/bu353s4.log"))
+        .current_dir(&dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let (mut master, slave) = serialport::TTYPort::pair().unwrap();
+    let pty = serialport::SerialPort::name(&slave).unwrap();
+    drop(slave);
+    // gpsfake starts its gpsd when asked; pdr retries until it listens.
+    let live = pdr()
+        .args([
+            "live",
+            "--no-tui",
+            "--protocol",
+            "csv",
+            "--duration",
+            "14",
+            "--port",
+        ])
+        .arg(&pty)
+        .arg("--gnss")
+        .arg(format!("gpsd://127.0.0.1:{port}"))
+        .arg("--record")
+        .arg(&dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(800));
+    // The IMU, at its rate, for 12 s.
+    let start = Instant::now();
+    for (k, l) in demo_lines().iter().take(2400).enumerate() {
+        let due = Duration::from_secs_f64(k as f64 / 200.0);
+        if let Some(w) = due.checked_sub(start.elapsed()) {
+            std::thread::sleep(w);
+        }
+        if std::io::Write::write_all(&mut master, l.as_bytes()).is_err() {
+            break;
+        }
+    }
+    let out = live.wait_with_output().unwrap();
+    let _ = fake.kill();
+    let _ = fake.wait();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("GNSS gpsd 127.0.0.1"), "{stdout}");
+    let gnss: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.to_string_lossy().ends_with("-gnss.csv"))
+        .collect();
+    assert_eq!(gnss.len(), 1, "{gnss:?}");
+    let fixes = pdr::imu::gnss_log::read_fixes(&gnss[0]).unwrap();
+    assert!(fixes.len() >= 5, "{} fixes\n{stdout}", fixes.len());
+    for f in &fixes {
+        // Hamilton, New Zealand (the log's receiver), on the recording's clock.
+        assert!(
+            (f.lat_deg + 37.78).abs() < 0.01 && (f.lon_deg - 175.31).abs() < 0.01,
+            "{f:?}"
+        );
+        assert!(f.t_s >= 0.0 && f.t_s < 20.0, "{f:?}");
+    }
+    assert!(fixes.windows(2).all(|w| w[0].t_s <= w[1].t_s));
+    // A replay reads them beside the recording.
+    let rec = gnss[0].to_string_lossy().replace("-gnss.csv", ".csv");
+    let o = pdr()
+        .args(["replay", "--no-tui"])
+        .arg(&rec)
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let _ = std::io::stderr().write_all(b"");
+}
