@@ -256,7 +256,8 @@ fn live_with_gpsd_records_the_fixes_beside_the_samples() {
         }
     }
     let out = live.wait_with_output().unwrap();
-    let _ = fake.kill();
+    // Asked to end, gpsfake takes its gpsd with it.
+    let _ = Command::new("kill").arg(fake.id().to_string()).status();
     let _ = fake.wait();
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
@@ -291,4 +292,141 @@ fn live_with_gpsd_records_the_fixes_beside_the_samples() {
         .unwrap();
     assert!(o.status.success());
     let _ = std::io::stderr().write_all(b"");
+}
+
+/// Every line of a receiver log through the NMEA parser: the fixes it makes.
+fn parse_log(name: &str) -> (Vec<pdr::nav::GnssFix>, pdr::session::gnss::LineCounters) {
+    let text = std::fs::read_to_string(repo().join("tests/gnss").join(name)).unwrap();
+    let mut p = pdr::session::gnss::NmeaParser::default();
+    let fixes = text
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .filter_map(|l| p.line(l))
+        .collect();
+    (fixes, p.counters)
+}
+
+#[test]
+fn real_receiver_logs_parse_to_fixes() {
+    // A GlobalSat BU-353S4 (SiRF IV): GGA, GSA, RMC, no GST; accuracy from HDOP.
+    let (f, c) = parse_log("bu353s4.log");
+    assert_eq!((f.len(), c.bad_checksums, c.garbled), (25, 0, 0));
+    assert!(f.iter().all(|x| x.mode == pdr::nav::FixMode::ThreeD));
+    assert!(f.iter().all(|x| matches!(x.sats, Some(7 | 8))));
+    assert!(
+        f.iter()
+            .all(|x| x.eph_m.is_none() && x.hdop.is_some_and(|h| h > 0.5 && h < 2.0))
+    );
+    assert!(f.windows(2).all(|w| w[1].utc_s > w[0].utc_s));
+    // A u-blox ZED-F9P: GST gives the accuracy (centimetres: an RTK receiver).
+    let (f, c) = parse_log("ublox-zed-f9p-nmea.log");
+    assert!(f.len() >= 20, "{}", f.len());
+    assert_eq!(c.bad_checksums, 0);
+    assert!(f.iter().filter(|x| x.eph_m.is_some()).count() >= 20);
+    assert!(f.iter().all(|x| (x.lat_deg + 45.8776).abs() < 0.01));
+}
+
+#[test]
+fn bad_nmea_is_counted_and_harmless() {
+    let text = std::fs::read_to_string(repo().join("tests/gnss/bu353s4.log")).unwrap();
+    let mut p = pdr::session::gnss::NmeaParser::default();
+    let mut fixes = 0;
+    for (k, l) in text.lines().filter(|l| !l.starts_with('#')).enumerate() {
+        let l = match k % 7 {
+            // A flipped character: the checksum no longer matches.
+            3 => l.replacen('7', "8", 1),
+            5 => l[..l.len() / 2].to_string(),
+            _ => l.to_string(),
+        };
+        fixes += usize::from(p.line(&l).is_some());
+        assert!(p.line("\u{0}\u{ff}$GP,,,*ZZ garbage").is_none());
+    }
+    assert!(fixes > 10 && fixes < 25, "{fixes}");
+    assert!(p.counters.bad_checksums > 5, "{:?}", p.counters);
+    assert!(p.counters.garbled > 90, "{:?}", p.counters);
+}
+
+#[test]
+fn an_nmea_receiver_on_a_serial_port() {
+    let (mut master, slave) = serialport::TTYPort::pair().unwrap();
+    let path = serialport::SerialPort::name(&slave).unwrap();
+    drop(slave);
+    let rx = pdr::session::gnss::GnssReceiver::start(
+        pdr::session::gnss::GnssUrl::parse(&format!("nmea:{path}"), 4800).unwrap(),
+    )
+    .unwrap();
+    let text = std::fs::read_to_string(repo().join("tests/gnss/bu353s4.log")).unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    for l in text.lines().filter(|l| !l.starts_with('#')) {
+        std::io::Write::write_all(&mut master, format!("{l}\r\n").as_bytes()).unwrap();
+    }
+    let until = Instant::now() + Duration::from_secs(10);
+    let mut got = Vec::new();
+    while got.len() < 25 && Instant::now() < until {
+        got.extend(rx.fixes());
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert_eq!(got.len(), 25);
+    assert!(rx.view().connected);
+}
+
+/// gpsfake replaying `log` on `port`, a sentence every `cycle` s.
+fn gpsfake(port: u16, log: &str, cycle: &str, dir: &Path) -> std::process::Child {
+    Command::new(tool("gpsfake").unwrap())
+        .args(["-q", "-c", cycle, "-P", &port.to_string()])
+        .arg(repo().join("tests/gnss").join(log))
+        .current_dir(dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
+#[test]
+fn gpsd_that_vanishes_and_comes_back_is_reconnected() {
+    let test = "gpsd_that_vanishes_and_comes_back_is_reconnected";
+    if tool("gpsfake").is_none() || tool("gpsd").is_none() {
+        if std::env::var_os("CI").is_some() {
+            panic!("gpsd and gpsfake are missing: CI must have them");
+        }
+        skipped(
+            test,
+            "gpsd/gpsfake not installed (Debian packages gpsd, gpsd-clients)",
+        );
+        return;
+    }
+    let dir = tmp("gnss-vanish");
+    let port = free_port();
+    let rx = pdr::session::gnss::GnssReceiver::start(
+        pdr::session::gnss::GnssUrl::parse(&format!("gpsd://127.0.0.1:{port}"), 9600).unwrap(),
+    )
+    .unwrap();
+    let wait_fixes = |n: usize, secs: u64| {
+        let until = Instant::now() + Duration::from_secs(secs);
+        let mut got = 0;
+        while got < n && Instant::now() < until {
+            got += rx.fixes().len();
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        got
+    };
+    let mut a = gpsfake(port, "bu353s4.log", "0.05", &dir);
+    assert!(wait_fixes(3, 20) >= 3, "{:?}", rx.view());
+    // Asked to end, gpsfake takes its gpsd with it.
+    let _ = Command::new("kill").arg(a.id().to_string()).status();
+    let _ = a.wait();
+    // Gone: the link says so.
+    let until = Instant::now() + Duration::from_secs(10);
+    while rx.view().connected && Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(!rx.view().connected);
+    let _ = rx.fixes();
+    // Back (another receiver's log): fixes flow again.
+    let mut b = gpsfake(port, "ublox-zed-f9p-nmea.log", "0.02", &dir);
+    let got = wait_fixes(3, 30);
+    let _ = Command::new("kill").arg(b.id().to_string()).status();
+    let _ = b.wait();
+    assert!(got >= 3, "{:?}", rx.view());
+    assert!(rx.view().reconnects >= 1, "{:?}", rx.view());
 }
