@@ -256,9 +256,7 @@ fn live_with_gpsd_records_the_fixes_beside_the_samples() {
         }
     }
     let out = live.wait_with_output().unwrap();
-    // Asked to end, gpsfake takes its gpsd with it.
-    let _ = Command::new("kill").arg(fake.id().to_string()).status();
-    let _ = fake.wait();
+    stop_gpsfake(&mut fake, port);
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
         out.status.success(),
@@ -370,6 +368,26 @@ fn an_nmea_receiver_on_a_serial_port() {
     assert!(rx.view().connected);
 }
 
+/// Ends a gpsfake and its gpsd on `port`. Asked to end (SIGTERM), gpsfake ends its gpsd
+/// and then itself; but when its gpsd has died first, gpsfake (3.22) never reaps it and
+/// signals the zombie for ever. So after 5 s it is killed, and a gpsd left on the port
+/// with it.
+fn stop_gpsfake(fake: &mut std::process::Child, port: u16) {
+    let _ = Command::new("kill").arg(fake.id().to_string()).status();
+    let until = Instant::now() + Duration::from_secs(5);
+    while Instant::now() < until {
+        if matches!(fake.try_wait(), Ok(Some(_))) {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let _ = fake.kill();
+    let _ = fake.wait();
+    let _ = Command::new("pkill")
+        .args(["-KILL", "-f", &format!("gpsd -b -N -S {port} ")])
+        .status();
+}
+
 /// gpsfake replaying `log` on `port`, a sentence every `cycle` s.
 fn gpsfake(port: u16, log: &str, cycle: &str, dir: &Path) -> std::process::Child {
     Command::new(tool("gpsfake").unwrap())
@@ -412,9 +430,7 @@ fn gpsd_that_vanishes_and_comes_back_is_reconnected() {
     };
     let mut a = gpsfake(port, "bu353s4.log", "0.05", &dir);
     assert!(wait_fixes(3, 20) >= 3, "{:?}", rx.view());
-    // Asked to end, gpsfake takes its gpsd with it.
-    let _ = Command::new("kill").arg(a.id().to_string()).status();
-    let _ = a.wait();
+    stop_gpsfake(&mut a, port);
     // Gone: the link says so.
     let until = Instant::now() + Duration::from_secs(10);
     while rx.view().connected && Instant::now() < until {
@@ -425,8 +441,7 @@ fn gpsd_that_vanishes_and_comes_back_is_reconnected() {
     // Back (another receiver's log): fixes flow again.
     let mut b = gpsfake(port, "ublox-zed-f9p-nmea.log", "0.02", &dir);
     let got = wait_fixes(3, 30);
-    let _ = Command::new("kill").arg(b.id().to_string()).status();
-    let _ = b.wait();
+    stop_gpsfake(&mut b, port);
     assert!(got >= 3, "{:?}", rx.view());
     assert!(rx.view().reconnects >= 1, "{:?}", rx.view());
 }
