@@ -3,6 +3,7 @@
 
 pub mod gnss;
 pub mod jet;
+pub mod lift;
 pub mod noise;
 pub mod output;
 pub mod paper;

@@ -22,6 +22,9 @@ pub enum Leg {
     },
     /// The walker stands still here for a while (a door, a crossing).
     Stand { duration_s: f64 },
+    /// The walker stands in a lift that moves this far up (down when negative), then
+    /// walks out: the path goes on this much higher.
+    Lift { height_m: f64 },
 }
 
 impl Leg {
@@ -47,13 +50,15 @@ impl Leg {
             Leg::Arc {
                 radius_m, turn_rad, ..
             } => radius_m * turn_rad.abs(),
-            Leg::Stand { .. } => 0.0,
+            Leg::Stand { .. } | Leg::Lift { .. } => 0.0,
         }
     }
 
+    /// How much higher the leg ends than it starts, m.
     pub fn rise_m(&self) -> f64 {
         match *self {
             Leg::Straight { rise_m, .. } | Leg::Arc { rise_m, .. } => rise_m,
+            Leg::Lift { height_m } => height_m,
             Leg::Stand { .. } => 0.0,
         }
     }
@@ -197,6 +202,9 @@ impl Path {
                         rise_m: -rise_m,
                     }
                 }
+                Leg::Lift { height_m } => Leg::Lift {
+                    height_m: -height_m,
+                },
                 Leg::Stand { .. } => continue,
             });
         }
@@ -249,6 +257,10 @@ fn point_on(leg: &Leg, at: &PathPoint, s: f64) -> PathPoint {
     let psi = at.heading_rad;
     match *leg {
         Leg::Stand { .. } => *at,
+        Leg::Lift { height_m } => PathPoint {
+            position: at.position + Vector3::new(0.0, 0.0, height_m),
+            heading_rad: psi,
+        },
         Leg::Straight { .. } => PathPoint {
             position: at.position + Vector3::new(s * psi.cos(), s * psi.sin(), dz),
             heading_rad: psi,

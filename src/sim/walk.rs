@@ -7,6 +7,7 @@
 //! new one on the way. Every profile is C2 in time, written with [`Jet`]s, so the body
 //! rates and the specific force (gravity included) are exact derivatives.
 
+use super::lift::{LIFT_WAIT_AFTER_S, LIFT_WAIT_BEFORE_S, Ride, RideAt};
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 
 use super::jet::Jet;
@@ -131,6 +132,8 @@ pub struct FootMotion {
     duration_s: f64,
     /// Sensor to boot (the mounting).
     mount_bs: Rotation3<f64>,
+    /// Lift rides, in time order (the foot stands on the lift's floor).
+    rides: Vec<Ride>,
 }
 
 impl FootMotion {
@@ -161,14 +164,26 @@ impl FootMotion {
         // Footprints of one loop (the start excluded), each leg in equal strides.
         let path = &plan.path;
         let mut start_stand = 0.0;
-        // (footprint, standing time after it).
-        let mut loop_points: Vec<(PathPoint, f64)> = Vec::new();
+        // Lift rides at the start, before the first footprint: (after s, height).
+        let mut start_rides: Vec<RideAt> = Vec::new();
+        // (footprint, standing time after it, rides while standing there).
+        let mut loop_points: Vec<(PathPoint, f64, Vec<RideAt>)> = Vec::new();
         for (i, leg) in path.legs().iter().enumerate() {
             if let Leg::Stand { duration_s } = leg {
                 match loop_points.last_mut() {
                     Some(last) => last.1 += duration_s,
                     None => start_stand += duration_s,
                 }
+                continue;
+            }
+            if let Leg::Lift { height_m } = *leg {
+                let d = Ride::new(0.0, height_m).duration_s();
+                let (stand, rides) = match loop_points.last_mut() {
+                    Some(last) => (&mut last.1, &mut last.2),
+                    None => (&mut start_stand, &mut start_rides),
+                };
+                rides.push((*stand + LIFT_WAIT_BEFORE_S, height_m));
+                *stand += LIFT_WAIT_BEFORE_S + d + LIFT_WAIT_AFTER_S;
                 continue;
             }
             let len = leg.length_m();
@@ -183,13 +198,18 @@ impl FootMotion {
             };
             let n = ((len / per).round() as usize).max(1);
             for k in 1..=n {
-                loop_points.push((path.point(i, len * k as f64 / n as f64), 0.0));
+                loop_points.push((path.point(i, len * k as f64 / n as f64), 0.0, Vec::new()));
             }
         }
         let start = foot(&path.start(), false, rng);
         let mut strides = Vec::new();
-        let mut t = plan.start_still_s + start_stand;
+        let mut rides = Vec::new();
         let mut at = start;
+        for (after, h) in &start_rides {
+            rides.push(Ride::new(plan.start_still_s + after, *h));
+            at.position.z += h;
+        }
+        let mut t = plan.start_still_s + start_stand;
         let period = gait.stride_period_s();
         let closed = path.is_closed();
         for l in 0..plan.loops.max(1) {
@@ -201,7 +221,7 @@ impl FootMotion {
             };
             let last = loop_points.len().saturating_sub(1);
             let mut prev_pt = path.start();
-            for (k, (pt, stand_s)) in loop_points.iter().enumerate() {
+            for (k, (pt, stand_s, at_rides)) in loop_points.iter().enumerate() {
                 let shifted = PathPoint {
                     position: pt.position + offset,
                     heading_rad: pt.heading_rad + turn,
@@ -224,8 +244,13 @@ impl FootMotion {
                     roll_rad: gait.swing_roll_deg.to_radians() * amp,
                     clearance_m: gait.clearance_m + (to.position.z - at.position.z).abs(),
                 });
+                // Rides start once the natural stance is over.
+                for (after, h) in at_rides {
+                    rides.push(Ride::new(t + swing + stance + after, *h));
+                }
                 t += tp + stand_s;
                 at = to;
+                at.position.z += at_rides.iter().map(|r| r.1).sum::<f64>();
             }
             // The last stance merges into the standstill after the loop.
             if let Some(s) = strides.last() {
@@ -237,7 +262,13 @@ impl FootMotion {
             strides,
             duration_s: t,
             mount_bs,
+            rides,
         }
+    }
+
+    /// The lift rides, in time order.
+    pub fn rides(&self) -> &[Ride] {
+        &self.rides
     }
 
     pub fn duration_s(&self) -> f64 {
@@ -307,14 +338,20 @@ impl FootMotion {
         let (pos, vel, acc, euler, rates) = match swing {
             Some(s) => swing_kinematics(s, t_s),
             None => {
-                let rest = i
-                    .checked_sub(1)
-                    .and_then(|k| self.strides.get(k))
-                    .map_or(self.start, |s| s.to);
+                let prev = i.checked_sub(1).and_then(|k| self.strides.get(k));
+                let rest = prev.map_or(self.start, |s| s.to);
+                // Standing on a lift's floor: the rides since this footprint move it.
+                let since = prev.map_or(f64::NEG_INFINITY, |s| s.land_s);
+                let (mut dz, mut vz, mut az) = (0.0, 0.0, 0.0);
+                let first = self.rides.partition_point(|r| r.start_s < since);
+                for r in self.rides[first..].iter().take_while(|r| r.start_s <= t_s) {
+                    let (d, v, a) = r.at(t_s);
+                    (dz, vz, az) = (dz + d, vz + v, az + a);
+                }
                 (
-                    rest.position,
-                    Vector3::zeros(),
-                    Vector3::zeros(),
+                    rest.position + Vector3::new(0.0, 0.0, dz),
+                    Vector3::new(0.0, 0.0, vz),
+                    Vector3::new(0.0, 0.0, az),
                     Vector3::new(0.0, 0.0, rest.heading_rad),
                     Vector3::zeros(),
                 )

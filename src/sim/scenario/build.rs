@@ -213,6 +213,31 @@ fn build_legs(file: &FsPath, p: &PathSpec) -> Result<Path, ScenarioError> {
             for (i, l) in specs.iter().enumerate() {
                 let key = |k: &str| format!("path.legs[{i}].{k}");
                 let leg = match (l.straight_m, l.turn_deg) {
+                    (None, None) if l.lift_m.is_some() => {
+                        if l.radius_m.is_some()
+                            || l.rise_m.is_some()
+                            || l.stairs.is_some()
+                            || l.stand_s.is_some()
+                        {
+                            return Err(invalid(
+                                file,
+                                &format!("path.legs[{i}]"),
+                                "a lift ride takes only lift_m",
+                            ));
+                        }
+                        let h = l.lift_m.unwrap_or(0.0);
+                        if !(h.is_finite() && h.abs() >= 0.5 && h.abs() <= 500.0) {
+                            return Err(invalid(
+                                file,
+                                &key("lift_m"),
+                                "must be 0.5..500 m up or down",
+                            ));
+                        }
+                        Leg::Lift { height_m: h }
+                    }
+                    _ if l.lift_m.is_some() => {
+                        return Err(invalid(file, &key("lift_m"), "is a leg of its own"));
+                    }
                     (None, None) if l.stand_s.is_some() => {
                         if l.radius_m.is_some() || l.rise_m.is_some() || l.stairs.is_some() {
                             return Err(invalid(

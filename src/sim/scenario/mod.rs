@@ -53,6 +53,8 @@ pub struct LegSpec {
     pub stand_s: Option<f64>,
     /// Under open sky (a simulated GNSS receiver fixes here; see `[gnss]`).
     pub outdoors: Option<bool>,
+    /// `{ lift_m = 6 }`: ride a lift this far up (down when negative), standing.
+    pub lift_m: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
