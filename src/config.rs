@@ -43,6 +43,15 @@ impl AppConfig {
                 Invalid::new("heading", "has moved: the heading aids are `[nav.heading]`"),
             ));
         }
+        if table.contains_key("floors") {
+            return Err(ConfigError::invalid(
+                path,
+                Invalid::new(
+                    "floors",
+                    "the storeys are set in `[nav.floors]` (storey_m, learn_storey, start_floor, hold_height)",
+                ),
+            ));
+        }
         let mut cfg: AppConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
             path: path.to_path_buf(),
             message: e.to_string(),

@@ -133,6 +133,9 @@ pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
                     out,
                     "{t_s:6.1} s  GNSS regained: the position corrected by {shift_m:.1} m"
                 )?,
+                NavEvent::Lift { t_s, dz_m, floor } => {
+                    writeln!(out, "{t_s:6.1} s  lift ride {dz_m:+.1} m, to floor {floor}")?
+                }
                 _ => {}
             }
         }
@@ -150,7 +153,7 @@ pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
             let sn = p.snapshot();
             writeln!(
                 out,
-                "{:6.1} s  steps {:3}  distance {:6.1} m  position ({:6.1}, {:6.1}) m  heading {:6.1} deg  +-{:.1} m{}",
+                "{:6.1} s  steps {:3}  distance {:6.1} m  position ({:6.1}, {:6.1}) m  heading {:6.1} deg  +-{:.1} m  floor {}{}",
                 sn.t_s,
                 sn.steps,
                 sn.distance_m,
@@ -158,6 +161,7 @@ pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
                 sn.position_n.y,
                 sn.heading_rad.to_degrees(),
                 sn.drift.position_sigma_m,
+                sn.floor,
                 integrity_note(&sn)
             )?;
             if let Some(u) = uplink.as_mut() {
@@ -182,6 +186,7 @@ pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
     }
     let sn = navigator.pipeline().snapshot();
     let back = start_p.map_or(f64::NAN, |p0| (sn.position_n - p0).xy().norm());
+    writeln!(out, "{}", floors_line(&sn))?;
     writeln!(
         out,
         "done: {} steps, {:.1} m walked, ended at ({:.2}, {:.2}, {:.2}) m, {:.2} m from the start ({:.2} % of the distance)",
@@ -204,4 +209,20 @@ pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
         writeln!(out, "TRACK UNRELIABLE at the end: {u}")?;
     }
     Ok(())
+}
+
+/// Where the walk ended in the building: its floor, the storey height and the lifts.
+pub fn floors_line(sn: &pdr::nav::NavSnapshot) -> String {
+    format!(
+        "floor {} at the end; storey {:.2} m ({}); {} lift ride{}",
+        sn.floor,
+        sn.storey_m,
+        if sn.storey_learned {
+            "measured on the stairs"
+        } else {
+            "as configured"
+        },
+        sn.lifts,
+        if sn.lifts == 1 { "" } else { "s" }
+    )
 }

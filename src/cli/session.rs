@@ -274,13 +274,14 @@ pub(crate) fn run_live(
         let l = &st.link;
         writeln!(
             out,
-            "{:6.1} s  steps {:4}  distance {:7.1} m  position ({:7.1}, {:7.1}) m  +-{:.1} m{}  link {} {:.0} Hz{}{}",
+            "{:6.1} s  steps {:4}  distance {:7.1} m  position ({:7.1}, {:7.1}) m  +-{:.1} m  floor {}{}  link {} {:.0} Hz{}{}",
             sn.t_s,
             sn.steps,
             sn.distance_m,
             sn.position_n.x,
             sn.position_n.y,
             sn.drift.position_sigma_m,
+            sn.floor,
             integrity_note(sn),
             l.state.label(),
             l.rate_hz,
@@ -314,12 +315,13 @@ pub(crate) fn run_live(
     let sn = &st.snapshot;
     writeln!(
         out,
-        "stopped: {} steps, {:.1} m, position ({:.2}, {:.2}, {:.2}) m, {} samples, {} reconnects{}",
+        "stopped: {} steps, {:.1} m, position ({:.2}, {:.2}, {:.2}) m, floor {}, {} samples, {} reconnects{}",
         sn.steps,
         sn.distance_m,
         sn.position_n.x,
         sn.position_n.y,
         sn.position_n.z,
+        sn.floor,
         st.link.samples,
         st.link.reconnects,
         st.link

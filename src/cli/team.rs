@@ -76,8 +76,8 @@ pub(crate) fn team(a: TeamArgs) -> Result<()> {
             for r in rows {
                 let r = r.map(|c| pdr::files::printable(&c).into_owned());
                 s.push_str(&format!(
-                    "  {:<12} steps {:>5}  {:>8} m  {:<24} {:<8} age {:>5} s  queued {}  {}\n",
-                    r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7]
+                    "  {:<12} steps {:>5}  {:>8} m  floor {:>3}  {:<24} {:<8} age {:>5} s  queued {}  {}\n",
+                    r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8]
                 ));
             }
             if let Some(c) = &g.cot {

@@ -275,6 +275,8 @@ pub struct NavConfig {
     pub heading: super::heading::HeadingConfig,
     /// GNSS fixes: which are good enough, and how they are used.
     pub gnss: super::gnss::GnssConfig,
+    /// Storeys: their height, and the floor the walk starts on.
+    pub floors: super::floors::FloorConfig,
 }
 
 impl Default for NavConfig {
@@ -297,6 +299,7 @@ impl Default for NavConfig {
             compensation: SensorCompensation::default(),
             heading: super::heading::HeadingConfig::default(),
             gnss: super::gnss::GnssConfig::default(),
+            floors: super::floors::FloorConfig::default(),
         }
     }
 }
@@ -444,6 +447,7 @@ impl NavConfig {
             .validate()
             .map_err(|e| e.within("nav.compensation"))?;
         self.gnss.validate().map_err(|e| e.within("nav.gnss"))?;
+        self.floors.validate().map_err(|e| e.within("nav.floors"))?;
         Ok(())
     }
 }

@@ -171,6 +171,17 @@ impl Cov15 {
         Some(dx)
     }
 
+    /// A component held to a value the caller sets (a pseudo-measurement of it alone,
+    /// with a gain of one for it and zero for every other state: a consider update):
+    /// it keeps no correlation with the rest, and its variance becomes `var`.
+    pub fn hold_component(&mut self, h: usize, c: usize, var: f64) {
+        for j in 0..5 {
+            self.b[h][j].row_mut(c).fill(0.0);
+            self.b[j][h].column_mut(c).fill(0.0);
+        }
+        self.b[h][h][(c, c)] = var.max(0.0);
+    }
+
     /// Scalar measurement of one component: `y = x[h][c] + noise`, variance `r`.
     pub fn update_scalar(
         &mut self,

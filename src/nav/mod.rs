@@ -22,6 +22,7 @@ mod config;
 mod detector;
 pub mod drift;
 mod eskf;
+pub mod floors;
 pub mod geo;
 pub mod gnss;
 pub mod heading;
@@ -38,6 +39,7 @@ pub use config::{
 };
 pub use detector::{SegmentDetector, ShoeDetector};
 pub use eskf::{Cov15, ErrorStateFilter};
+pub use floors::{FloorConfig, FloorTracker};
 pub use gnss::{FixMode, Georef, GnssConfig, GnssFix, GnssStatus};
 pub use heading::{HeadingAidStatus, HeadingConfig, HeadingMode};
 pub use navigator::Navigator;

@@ -57,7 +57,8 @@ impl Navigator {
                 NavEvent::StandstillEnd { duration_s, .. } => self.standstill_s += duration_s,
                 NavEvent::Aligned { .. }
                 | NavEvent::Georeferenced { .. }
-                | NavEvent::GnssCorrection { .. } => {}
+                | NavEvent::GnssCorrection { .. }
+                | NavEvent::Lift { .. } => {}
             }
         }
     }

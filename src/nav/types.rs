@@ -119,6 +119,8 @@ pub struct Footfall {
     pub stride_time_s: f64,
     /// How the walker moved over this stride.
     pub motion: MotionClass,
+    /// The storey the foot is on (see [`crate::nav::floors`]).
+    pub floor: i32,
 }
 
 fn ser_vec3<S: serde::Serializer>(v: &Vector3<f64>, s: S) -> Result<S::Ok, S::Error> {
@@ -158,6 +160,13 @@ pub enum NavEvent {
     Gap {
         t_s: f64,
         dt_s: f64,
+    },
+    /// A lift ride, found when the walker stepped out: it moved them `dz_m` (up
+    /// positive), to `floor`.
+    Lift {
+        t_s: f64,
+        dz_m: f64,
+        floor: i32,
     },
     /// GNSS fixes placed the local frame on the earth.
     Georeferenced {
@@ -261,6 +270,12 @@ pub struct NavSnapshot {
     pub counters: InputCounters,
     /// What GNSS is doing, and the geo-reference once fitted.
     pub gnss: super::gnss::GnssStatus,
+    /// The storey the walker is on, the storey height in use (m) and whether the
+    /// stairs measured it, and the lift rides found.
+    pub floor: i32,
+    pub storey_m: f64,
+    pub storey_learned: bool,
+    pub lifts: u32,
 }
 
 impl Default for NavSnapshot {
@@ -288,6 +303,10 @@ impl Default for NavSnapshot {
             drift: DriftStatus::default(),
             counters: InputCounters::default(),
             gnss: super::gnss::GnssStatus::default(),
+            floor: 0,
+            storey_m: 3.0,
+            storey_learned: false,
+            lifts: 0,
         }
     }
 }

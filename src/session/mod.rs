@@ -145,6 +145,9 @@ impl Outbox {
                     crate::nav::NavEvent::GnssCorrection { t_s, shift_m } => tracing::warn!(
                         "{t_s:.1} s: GNSS regained far off: the position corrected by {shift_m:.1} m"
                     ),
+                    crate::nav::NavEvent::Lift { t_s, dz_m, floor } => {
+                        tracing::info!("{t_s:.1} s: a lift ride of {dz_m:+.1} m, to floor {floor}")
+                    }
                     _ => {}
                 }
             }
@@ -302,6 +305,7 @@ mod tests {
             stride_length_m: 0.0,
             stride_time_s: 0.0,
             motion: Default::default(),
+            floor: 0,
         };
         shared.lock().unwrap().footfalls = vec![ff(1.0), ff(2.0)];
         let mut st = LiveState::default();

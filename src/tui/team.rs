@@ -131,8 +131,8 @@ pub fn draw(f: &mut Frame, st: &PostState, now_s: f64, cfg: &TeamConfig, view: &
     let table = b.table(now_s, cfg);
     let alarms: Vec<String> = table
         .iter()
-        .filter(|r| !r[7].is_empty())
-        .map(|r| format!("{} {}", r[0], r[7].trim_start_matches("ALARM ")))
+        .filter(|r| !r[8].is_empty())
+        .map(|r| format!("{} {}", r[0], r[8].trim_start_matches("ALARM ")))
         .collect();
     let link = match &st.link {
         PostLink::Connecting => ("connecting".to_string(), Color::Yellow),
@@ -200,13 +200,13 @@ pub fn draw(f: &mut Frame, st: &PostState, now_s: f64, cfg: &TeamConfig, view: &
     f.render_widget(Paragraph::new(Line::from(foot)), rows[2]);
 }
 
-fn draw_table(f: &mut Frame, table: &[[String; 8]], r: Rect, view: &PostView) {
+fn draw_table(f: &mut Frame, table: &[[String; 9]], r: Rect, view: &PostView) {
     let head = [
-        "", "walker", "steps", "dist m", "drift", "motion", "age s", "queued",
+        "", "walker", "steps", "dist m", "floor", "drift", "motion", "age s", "queued",
     ];
     let visible = r.height.saturating_sub(3) as usize;
     let first = view.scroll.min(table.len().saturating_sub(visible.max(1)));
-    let shown: Vec<(usize, &[String; 8])> =
+    let shown: Vec<(usize, &[String; 9])> =
         table.iter().enumerate().skip(first).take(visible).collect();
     // Columns as wide as what they show (the drift word takes the rest).
     let width = |k: usize, h: &str| -> u16 {
@@ -223,34 +223,36 @@ fn draw_table(f: &mut Frame, table: &[[String; 8]], r: Rect, view: &PostView) {
         Constraint::Length(width(0, head[1])),
         Constraint::Length(width(1, head[2])),
         Constraint::Length(width(2, head[3])),
+        Constraint::Length(width(3, head[4])),
         // The drift word gives way first: every count stays whole.
         Constraint::Fill(1),
-        Constraint::Length(width(4, head[5])),
         Constraint::Length(width(5, head[6])),
         Constraint::Length(width(6, head[7])),
+        Constraint::Length(width(7, head[8])),
     ];
     let header =
         Row::new(head.map(|h| Cell::from(h).style(Style::default().add_modifier(Modifier::BOLD))));
     let trs: Vec<Row> = shown
         .iter()
         .map(|(i, r)| {
-            let alarm = !r[7].is_empty();
+            let alarm = !r[8].is_empty();
             let style = if alarm {
                 Style::default().fg(Color::Red).add_modifier(Modifier::BOLD)
             } else {
                 Style::default()
             };
-            let drift = if alarm { &r[7] } else { &r[3] };
+            let drift = if alarm { &r[8] } else { &r[4] };
             let cell = |s: &str| Cell::from(crate::files::printable(s).into_owned());
             Row::new(vec![
                 Cell::from(mark(*i)).style(Style::default().fg(COLOURS[i % COLOURS.len()])),
                 cell(&r[0]),
                 cell(&r[1]),
                 cell(&r[2]),
+                cell(&r[3]),
                 cell(drift),
-                cell(&r[4]),
                 cell(&r[5]),
                 cell(&r[6]),
+                cell(&r[7]),
             ])
             .style(style)
         })

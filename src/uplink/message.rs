@@ -195,7 +195,14 @@ pub struct StateMessage {
     /// navigation with GNSS (absent in older messages: `m-n`).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub how: Option<String>,
+    /// The storey the walker is on (0 the start's, or counted from the configured
+    /// start floor; absent in older messages).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub floor: Option<i32>,
 }
+
+/// The floors a state message may carry.
+pub const FLOOR_RANGE: std::ops::RangeInclusive<i32> = -1000..=1000;
 
 /// The `how` codes a state message may carry.
 pub const HOW_CODES: [&str; 3] = ["m-n", "m-g-n", "m-g"];
@@ -277,6 +284,15 @@ impl StateMessage {
             return Err(Refusal::Invalid(
                 "lat without lon, or lon without lat".into(),
             ));
+        }
+        if let Some(f) = self.floor
+            && !FLOOR_RANGE.contains(&f)
+        {
+            return Err(Refusal::Invalid(format!(
+                "floor {f} is not within {}..{}",
+                FLOOR_RANGE.start(),
+                FLOOR_RANGE.end()
+            )));
         }
         if let Some(h) = &self.how
             && !HOW_CODES.contains(&h.as_str())

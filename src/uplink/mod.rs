@@ -380,6 +380,10 @@ impl Composer {
             at.reverse();
             for (f, d) in all.iter().zip(at) {
                 let m = self.message(&sn, "footfall", f.t_s, f.step, d, &f.position_n);
+                let m = StateMessage {
+                    floor: Some(f.floor),
+                    ..m
+                };
                 self.last_sent_t = f.t_s;
                 send(m);
             }
@@ -435,6 +439,7 @@ impl Composer {
             lon: geo.map(|g| g.1),
             alt_m: geo.map(|g| g.2),
             how: Some(sn.gnss.cot_how(t_s).into()),
+            floor: Some(sn.floor),
         }
     }
 }

@@ -184,8 +184,8 @@ fn write_local(w: &Walk, opt: &Options, out: &mut dyn Write) -> std::io::Result<
         let p = c.rel(&f.position_n);
         let _ = writeln!(
             s,
-            "    <fp step=\"{}\" t_s=\"{:.3}\" x=\"{:.4}\" y=\"{:.4}\" z=\"{:.4}\" stride_m=\"{:.4}\" motion=\"{}\"/>",
-            f.step, f.t_s, p.x, p.y, p.z, f.stride_length_m, f.motion
+            "    <fp step=\"{}\" t_s=\"{:.3}\" x=\"{:.4}\" y=\"{:.4}\" z=\"{:.4}\" stride_m=\"{:.4}\" motion=\"{}\" floor=\"{}\"/>",
+            f.step, f.t_s, p.x, p.y, p.z, f.stride_length_m, f.motion, f.floor
         );
     }
     let _ = writeln!(s, "  </footfalls>\n</pdrtrack>");
@@ -234,7 +234,8 @@ fn write_gpx(w: &Walk, opt: &Options, o: &Origin, out: &mut dyn Write) -> std::i
                  indent: &str,
                  t_s: f64,
                  p: &Vector3<f64>,
-                 name: Option<&str>| {
+                 name: Option<&str>,
+                 floor: Option<i32>| {
         let (lat, lon, h) = o.geodetic(p);
         let _ = write!(
             s,
@@ -253,15 +254,25 @@ fn write_gpx(w: &Walk, opt: &Options, o: &Origin, out: &mut dyn Write) -> std::i
             Some(n) => format!(" step=\"{}\"", esc(n)),
             None => String::new(),
         };
+        // A footfall's extension carries its floor too.
+        let floor = floor.map(|f| format!(" floor=\"{f}\"")).unwrap_or_default();
         let _ = writeln!(
             s,
-            "<extensions><pdr:local x=\"{:.4}\" y=\"{:.4}\" z=\"{:.4}\" t_s=\"{t_s:.3}\"{step}/></extensions></{tag}>",
+            "<extensions><pdr:local x=\"{:.4}\" y=\"{:.4}\" z=\"{:.4}\" t_s=\"{t_s:.3}\"{step}{floor}/></extensions></{tag}>",
             p.x, p.y, p.z
         );
     };
     for (k, m) in w.marks.iter().enumerate() {
         let p = c.rel(&w.position_at(m.t_s));
-        point(&mut s, "wpt", "  ", m.t_s, &p, Some(&format!("M{}", k + 1)));
+        point(
+            &mut s,
+            "wpt",
+            "  ",
+            m.t_s,
+            &p,
+            Some(&format!("M{}", k + 1)),
+            None,
+        );
     }
     // One track: the thinned path with the footfalls in time order among its points
     // (a footfall point carries its step number), so viewers draw the walk once.
@@ -275,6 +286,7 @@ fn write_gpx(w: &Walk, opt: &Options, o: &Origin, out: &mut dyn Write) -> std::i
             tp.t_s,
             &c.rel(&tp.p),
             step.as_deref(),
+            tp.floor,
         );
         if s.len() > 48 * 1024 {
             out.write_all(s.as_bytes())?;
@@ -397,7 +409,7 @@ fn write_csv(w: &Walk, opt: &Options, out: &mut dyn Write) -> std::io::Result<()
     } else {
         let _ = writeln!(
             s,
-            "step,t_s,time_utc,x_m,y_m,z_m,stride_m,stride_time_s,distance_m,motion{geo_head}"
+            "step,t_s,time_utc,x_m,y_m,z_m,stride_m,stride_time_s,distance_m,motion,floor{geo_head}"
         );
         let mut dist = 0.0;
         for f in &w.footfalls {
@@ -405,7 +417,7 @@ fn write_csv(w: &Walk, opt: &Options, out: &mut dyn Write) -> std::io::Result<()
             let p = c.rel(&f.position_n);
             let _ = writeln!(
                 s,
-                "{},{:.3},{},{:.4},{:.4},{:.4},{:.4},{:.3},{:.3},{}{}",
+                "{},{:.3},{},{:.4},{:.4},{:.4},{:.4},{:.3},{:.3},{},{}{}",
                 f.step,
                 f.t_s,
                 c.time(f.t_s).unwrap_or_default(),
@@ -416,6 +428,7 @@ fn write_csv(w: &Walk, opt: &Options, out: &mut dyn Write) -> std::io::Result<()
                 f.stride_time_s,
                 dist,
                 f.motion,
+                f.floor,
                 geo(&p)
             );
         }
@@ -457,7 +470,7 @@ fn write_geojson(w: &Walk, opt: &Options, o: &Origin, out: &mut dyn Write) -> st
             "geometry": { "type": "Point", "coordinates": ll(&f.position_n) },
             "properties": { "kind": "footfall", "step": f.step, "t_s": f.t_s,
                             "x_m": p.x, "y_m": p.y, "z_m": p.z, "stride_m": f.stride_length_m,
-                            "motion": f.motion.name() }
+                            "motion": f.motion.name(), "floor": f.floor }
         }));
     }
     for (k, m) in w.marks.iter().enumerate() {

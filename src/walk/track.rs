@@ -32,12 +32,13 @@ impl Ctx {
 }
 
 /// A point of the exported track: its time on the recording's clock, its position
-/// (navigation frame), and the step number when it is a footfall.
+/// (navigation frame), and the step number and floor when it is a footfall.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackPoint {
     pub t_s: f64,
     pub p: Vector3<f64>,
     pub step: Option<u64>,
+    pub floor: Option<i32>,
 }
 
 /// The track thinned to `rate_hz` with every footfall among its points in time order
@@ -61,6 +62,7 @@ pub fn track_points(w: &Walk, rate_hz: f64) -> Vec<TrackPoint> {
                 t_s: f.t_s,
                 p: f.position_n,
                 step: Some(f.step),
+                floor: Some(f.floor),
             });
             j += 1;
         } else {
@@ -69,6 +71,7 @@ pub fn track_points(w: &Walk, rate_hz: f64) -> Vec<TrackPoint> {
                 t_s: t,
                 p,
                 step: None,
+                floor: None,
             });
             i += 1;
         }

@@ -17,6 +17,7 @@ use super::types::{
 
 mod align;
 mod gnss;
+mod lift;
 mod snapshot;
 mod stride;
 
@@ -140,6 +141,8 @@ pub struct Pipeline {
     /// `CLIP_REL_200HZ` at this rate.
     clip_rel: f64,
     gnss: gnss::GnssState,
+    lift: lift::LiftState,
+    floors: super::floors::FloorTracker,
 }
 
 fn yaw_of(q: &UnitQuaternion<f64>, fwd_b: &Vector3<f64>) -> f64 {
@@ -225,6 +228,8 @@ impl Pipeline {
             flat_run: 0,
             clip_rel: CLIP_REL_200HZ * (200.0 * (1.0 / rate_hz)).powi(2),
             gnss: gnss::GnssState::default(),
+            lift: lift::LiftState::default(),
+            floors: super::floors::FloorTracker::new(&cfg.floors),
             cfg,
         }
     }
@@ -366,6 +371,7 @@ impl Pipeline {
         let dt = s.dt_s;
         let w1 = s.gyro_rps - nav.bg;
         let f1 = s.accel_mps2 - nav.ba;
+        let a_up;
         if dt <= self.cfg.max_bridge_s {
             let w0 = prev.gyro_rps - nav.bg;
             let f0 = prev.accel_mps2 - nav.ba;
@@ -387,6 +393,7 @@ impl Pipeline {
                 _ => IntervalFit::linear(&w0, &w1, &f0, &f1, dt),
             };
             let f_n = nav.sd.step_fit(&fit);
+            a_up = f_n.z - self.cfg.gravity_mps2;
             let c = nav.sd.q_nb.to_rotation_matrix().into_inner();
             nav.kf.predict(&Transition::new(&c, &f_n, dt));
         } else {
@@ -394,6 +401,7 @@ impl Pipeline {
             // uncertainty grow as if it had been integrated.
             let c = nav.sd.q_nb.to_rotation_matrix().into_inner();
             let f_n = nav.sd.q_nb * f1;
+            a_up = f_n.z - self.cfg.gravity_mps2;
             nav.kf.predict(&Transition::new(&c, &f_n, dt.min(10.0)));
         }
 
@@ -485,6 +493,7 @@ impl Pipeline {
             nav.still_since = None;
         }
 
+        self.track_lift(s, zupt, &w1, a_up, ev);
         self.on_stance(s, zupt, ev);
     }
 

@@ -11,6 +11,10 @@ impl Pipeline {
             counters: self.counters,
             stance: self.stance,
             gnss: self.gnss.status,
+            floor: self.floors.floor(),
+            storey_m: self.floors.storey_m().0,
+            storey_learned: self.floors.storey_m().1,
+            lifts: self.floors.lifts,
             ..NavSnapshot::default()
         };
         let Some(nav) = &self.nav else {

@@ -3,6 +3,11 @@
 
 use super::*;
 
+/// A GNSS fix used this recently: the walker is outdoors, s.
+const OUTDOORS_S: f64 = 10.0;
+/// The height of a foot on a level floor about the floor's level, 1 sigma, m.
+const HOLD_SIGMA_M: f64 = 0.01;
+
 impl Pipeline {
     /// After the updates of a sample that may be in a stance (`zupt`: it got its
     /// zero-velocity update).
@@ -89,14 +94,36 @@ impl Pipeline {
                 }
                 nav.last_fall_p = p;
                 nav.last_fall_t = Some(t);
+                let z_sigma = nav.kf.cov.b[P][P][(2, 2)].max(0.0).sqrt();
+                let floor = self.floors.on_footfall(p.z, z_sigma, d.z, len);
+                // On a level floor the height is held to the floor's level (as first
+                // walked): the filter's height and its uncertainty stop drifting
+                // between flights, and the drift since a floor was last walked is
+                // taken out when it is walked again. The hold corrects the height
+                // alone (it says nothing of the rest).
+                // Not under open sky: outdoors the fixes measure the height, and a
+                // street or a yard is no floor.
+                let outdoors = self
+                    .gnss
+                    .status
+                    .last_used_t_s
+                    .is_some_and(|u| t - u < OUTDOORS_S);
+                if let Some((h, sigma)) = self.floors.hold_height().filter(|_| !outdoors) {
+                    nav.kf
+                        .cov
+                        .hold_component(P, 2, sigma * sigma + HOLD_SIGMA_M * HOLD_SIGMA_M);
+                    nav.sd.p_n.z = h;
+                    nav.last_fall_p.z = h;
+                }
                 ev.push(NavEvent::Footfall(Footfall {
                     step: nav.steps,
                     t_s: t,
-                    position_n: p,
+                    position_n: nav.last_fall_p,
                     stride_n: d,
                     stride_length_m: len,
                     stride_time_s: stride_t,
                     motion,
+                    floor,
                 }));
                 // Heading aids, once per stride with the foot at rest.
                 let sigma = nav.kf.cov.b[TH][TH][(2, 2)].max(0.0).sqrt();

@@ -52,21 +52,71 @@ pub(super) fn draw_panel(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
     // The figures as large as the panel allows: 5-row digits when it is tall enough
     // for both figures and the status below them, else 3-row ones.
     let tall = r.height >= 36;
-    let figure = |label: &str, value: String, lines: &mut Vec<Line>| {
-        lines.push(Line::from(Span::styled(
-            label.to_string(),
-            fg(app, Color::Cyan),
-        )));
-        if tall && tall_width(&value) <= inner_w {
-            for row in tall_digits(&value) {
-                lines.push(Line::from(Span::styled(row, bold())));
+    // Figures side by side when they fit on the panel together, else one under the
+    // other; each as large as it fits.
+    let figures = |figs: &[(&str, String)], lines: &mut Vec<Line>| {
+        const GAP: usize = 3;
+        let rows_of = |v: &str| -> Vec<String> {
+            if tall && tall_width(v) <= inner_w {
+                tall_digits(v).to_vec()
+            } else if big_width(v) <= inner_w {
+                big(v).to_vec()
+            } else {
+                vec![v.to_string()]
             }
-        } else if big_width(&value) <= inner_w {
-            for row in big(&value) {
-                lines.push(Line::from(Span::styled(row, bold())));
+        };
+        let side: Option<Vec<Vec<String>>> = {
+            let fit = |w: fn(&str) -> usize| {
+                figs.iter()
+                    .map(|(l, v)| w(v).max(l.chars().count()))
+                    .sum::<usize>()
+                    + GAP * (figs.len().saturating_sub(1))
+                    <= inner_w
+            };
+            if tall && fit(tall_width) {
+                Some(figs.iter().map(|(_, v)| tall_digits(v).to_vec()).collect())
+            } else if fit(big_width) {
+                Some(figs.iter().map(|(_, v)| big(v).to_vec()).collect())
+            } else {
+                None
             }
-        } else {
-            lines.push(Line::from(Span::styled(value, bold())));
+        };
+        match side {
+            Some(glyphs) if figs.len() > 1 => {
+                let widths: Vec<usize> = figs
+                    .iter()
+                    .zip(&glyphs)
+                    .map(|((l, _), g)| g[0].chars().count().max(l.chars().count()) + GAP)
+                    .collect();
+                let head: String = figs
+                    .iter()
+                    .zip(&widths)
+                    .map(|((l, _), w)| format!("{l:<w$}"))
+                    .collect();
+                lines.push(Line::from(Span::styled(
+                    head.trim_end().to_string(),
+                    fg(app, Color::Cyan),
+                )));
+                for r in 0..glyphs[0].len() {
+                    let row: String = glyphs
+                        .iter()
+                        .zip(&widths)
+                        .map(|(g, w)| format!("{:<w$}", g[r]))
+                        .collect();
+                    lines.push(Line::from(Span::styled(row.trim_end().to_string(), bold())));
+                }
+            }
+            _ => {
+                for (label, value) in figs {
+                    lines.push(Line::from(Span::styled(
+                        label.to_string(),
+                        fg(app, Color::Cyan),
+                    )));
+                    for row in rows_of(value) {
+                        lines.push(Line::from(Span::styled(row, bold())));
+                    }
+                }
+            }
         }
     };
     let steps_label = if sn.aligned {
@@ -74,8 +124,17 @@ pub(super) fn draw_panel(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
     } else {
         "STEPS".to_string()
     };
-    figure(&steps_label, format!("{}", sn.steps), &mut lines);
-    figure("DISTANCE m", format!("{:.1}", sn.distance_m), &mut lines);
+    figures(
+        &[
+            (steps_label.as_str(), format!("{}", sn.steps)),
+            ("FLOOR", format!("{}", sn.floor)),
+        ],
+        &mut lines,
+    );
+    figures(
+        &[("DISTANCE m", format!("{:.1}", sn.distance_m))],
+        &mut lines,
+    );
     lines.push(Line::from(format!(
         "speed {:.1} m/s  cadence {:.0}/min",
         sn.speed_mps, sn.cadence_spm

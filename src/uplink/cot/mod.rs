@@ -252,7 +252,7 @@ impl CotEmitter {
         );
         let _ = write!(
             s,
-            "<detail><contact callsign=\"{}\"/><__group name=\"{}\" role=\"{}\"/><track course=\"{course:.1}\" speed=\"{speed:.2}\"/><precisionlocation geopointsrc=\"DR\" altsrc=\"DR\"/><remarks>pdr dead reckoning: steps {}, {:.1} m walked, {}, {}</remarks></detail></event>",
+            "<detail><contact callsign=\"{}\"/><__group name=\"{}\" role=\"{}\"/><track course=\"{course:.1}\" speed=\"{speed:.2}\"/><precisionlocation geopointsrc=\"DR\" altsrc=\"DR\"/><remarks>pdr dead reckoning: steps {}, {:.1} m walked, {}, {}{}</remarks></detail></event>",
             esc(&callsign),
             esc(&self.cfg.group),
             esc(&self.cfg.role),
@@ -260,6 +260,7 @@ impl CotEmitter {
             m.distance_m,
             esc(&m.drift),
             esc(&m.motion),
+            m.floor.map_or(String::new(), |f| format!(", floor {f}")),
         );
         s
     }

@@ -362,7 +362,7 @@ impl TeamBoard {
     }
 
     /// The table: walker, steps, distance, drift word, motion, age, queued, alarm.
-    pub fn table(&self, now_s: f64, cfg: &TeamConfig) -> Vec<[String; 8]> {
+    pub fn table(&self, now_s: f64, cfg: &TeamConfig) -> Vec<[String; 9]> {
         self.walkers
             .values()
             .map(|w| {
@@ -372,6 +372,7 @@ impl TeamBoard {
                     w.name.clone(),
                     m.steps.to_string(),
                     format!("{:.1}", m.distance_m),
+                    m.floor.map_or("-".into(), |f| f.to_string()),
                     if w.signed_off {
                         format!("signed off: {}", m.drift)
                     } else {
@@ -421,6 +422,7 @@ mod tests {
             lon: None,
             alt_m: None,
             how: None,
+            floor: None,
         }
     }
 
