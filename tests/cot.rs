@@ -579,6 +579,25 @@ fn a_real_tak_server_relays_the_walker_to_another_client() {
     .env("FTS_PERSISTENCE_PATH", p(""))
     .env("FTS_DB_PATH", p("fts.db"))
     .env("FTS_CERTS_PATH", p("certs"))
+    // Every certificate and key in the test's folder too: their defaults are under
+    // /opt/fts whatever FTS_CERTS_PATH says (the CA among them: without these, a machine
+    // with no /opt/fts/certs gets a server that exits at once).
+    .envs(
+        [
+            ("FTS_SERVER_KEYDIR", "server.key"),
+            ("FTS_SERVER_PEMDIR", "server.pem"),
+            ("FTS_TESTCLIENT_PEMDIR", "server.pem"),
+            ("FTS_TESTCLIENT_KEYDIR", "server.key"),
+            ("FTS_UNENCRYPTED_KEYDIR", "server.key.unencrypted"),
+            ("FTS_SERVER_P12DIR", "server.p12"),
+            ("FTS_CADIR", "ca.pem"),
+            ("FTS_CAKEYDIR", "ca.key"),
+            ("FTS_FEDERATION_CERTDIR", "server.pem"),
+            ("FTS_FEDERATION_KEYDIR", "server.key"),
+            ("FTS_CRLDIR", "FTS_CRL.json"),
+        ]
+        .map(|(k, f)| (k, p(&format!("certs/{f}")))),
+    )
     .env("FTS_LOGFILE_PATH", p("logs"))
     .env("FTS_DATAPACKAGE_PATH", p("dp"))
     .env("FTS_EXCHECK_PATH", p("excheck"))
