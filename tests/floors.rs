@@ -244,3 +244,37 @@ fn the_floor_is_in_every_export() {
     assert!(text.contains("floor 0"), "{text}");
     std::fs::remove_dir_all(&base).ok();
 }
+
+/// A state message as a walker sends it, with `floor` when given.
+fn state(walker: &str, seq: u64, floor: Option<i64>) -> Vec<u8> {
+    let mut m = serde_json::json!({
+        "walker": walker, "team": "t", "session": "s1", "seq": seq, "kind": "footfall",
+        "t_utc": "2026-12-20T12:00:00.000Z", "t_s": seq as f64, "steps": seq,
+        "distance_m": 1.4 * seq as f64, "x_m": seq as f64, "y_m": 0.0, "z_m": 3.0,
+        "heading_deg": 0.0, "pos_sigma_m": 0.1, "drift": "DRIFT OK", "motion": "walk",
+        "link": "ok", "queued": 0
+    });
+    if let Some(f) = floor {
+        m["floor"] = f.into();
+    }
+    serde_json::to_vec(&m).unwrap()
+}
+
+#[test]
+fn the_post_believes_a_floor_in_range_and_shows_it() {
+    use pdr::uplink::team::{Received, TeamBoard, TeamConfig};
+    let mut b = TeamBoard::new("t");
+    let topic = "pdr/v1/t/w1/state";
+    assert!(matches!(
+        b.on_message(topic, &state("w1", 1, Some(100_000)), 0.0),
+        Received::Refused(_)
+    ));
+    assert_eq!(
+        b.on_message(topic, &state("w1", 2, Some(-2)), 0.1),
+        Received::State("w1".into())
+    );
+    // An older walker's message, without a floor: shown as unknown.
+    b.on_message("pdr/v1/t/w2/state", &state("w2", 1, None), 0.1);
+    let rows = b.table(0.2, &TeamConfig::default());
+    assert_eq!((rows[0][3].as_str(), rows[1][3].as_str()), ("-2", "-"));
+}

@@ -91,8 +91,8 @@ pub fn write_kml(
             "  ",
             "end",
             &format!(
-                "{} steps, {:.1} m",
-                w.final_state.steps, w.final_state.distance_m
+                "{} steps, {:.1} m, floor {}",
+                w.final_state.steps, w.final_state.distance_m, w.final_state.floor
             ),
             *last,
         );

@@ -427,35 +427,6 @@ mod tests {
     }
 
     #[test]
-    fn the_floor_is_believed_within_range_and_shown() {
-        let mut b = TeamBoard::new("t");
-        let j = |m: &StateMessage| serde_json::to_vec(m).unwrap();
-        let topic = "pdr/v1/t/w1/state";
-        let m = StateMessage {
-            floor: Some(100_000),
-            ..msg("w1", 1, 1)
-        };
-        assert!(matches!(
-            b.on_message(topic, &j(&m), 0.0),
-            Received::Refused(_)
-        ));
-        let m = StateMessage {
-            floor: Some(-2),
-            ..msg("w1", 2, 2)
-        };
-        assert_eq!(
-            b.on_message(topic, &j(&m), 0.1),
-            Received::State("w1".into())
-        );
-        let rows = b.table(0.2, &TeamConfig::default());
-        assert_eq!(rows[0][3], "-2");
-        // An older walker's message, without a floor: shown as unknown.
-        b.on_message("pdr/v1/t/w2/state", &j(&msg("w2", 1, 1)), 0.1);
-        let rows = b.table(0.2, &TeamConfig::default());
-        assert_eq!(rows[1][3], "-");
-    }
-
-    #[test]
     fn duplicates_and_foreign_messages_are_left_out() {
         let mut b = TeamBoard::new("t");
         let j = |m: &StateMessage| serde_json::to_vec(m).unwrap();
