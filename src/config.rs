@@ -25,6 +25,9 @@ pub struct AppConfig {
     pub team: crate::uplink::team::TeamConfig,
     pub cot: crate::uplink::cot::CotConfig,
     pub gnss: crate::session::gnss::GnssSourceConfig,
+    /// `[floors]`: the storeys, the same keys as `[nav.floors]` (either, not both).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub floors: Option<crate::nav::FloorConfig>,
 }
 
 impl AppConfig {
@@ -43,12 +46,13 @@ impl AppConfig {
                 Invalid::new("heading", "has moved: the heading aids are `[nav.heading]`"),
             ));
         }
-        if table.contains_key("floors") {
+        let nav_floors = table.get("nav").and_then(|n| n.get("floors")).is_some();
+        if table.contains_key("floors") && nav_floors {
             return Err(ConfigError::invalid(
                 path,
                 Invalid::new(
                     "floors",
-                    "the storeys are set in `[nav.floors]` (storey_m, learn_storey, start_floor, hold_height)",
+                    "is set twice: as `[floors]` and as `[nav.floors]` (keep one)",
                 ),
             ));
         }
@@ -56,6 +60,9 @@ impl AppConfig {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
+        if let Some(f) = cfg.floors.take() {
+            cfg.nav.floors = f;
+        }
         if !cfg.nav.imu.profile.is_empty() {
             // The keys the file sets win over the profile's numbers.
             let given: Vec<String> = table

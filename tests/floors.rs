@@ -278,3 +278,51 @@ fn the_post_believes_a_floor_in_range_and_shows_it() {
     let rows = b.table(0.2, &TeamConfig::default());
     assert_eq!((rows[0][3].as_str(), rows[1][3].as_str()), ("-2", "-"));
 }
+
+#[test]
+fn the_start_floor_is_set_in_floors_or_nav_floors() {
+    let base = tmp("floors-start");
+    let dir = base.join("walk");
+    run(pdr()
+        .arg("simulate")
+        .arg(repo().join("config/scenarios/building-lift.toml"))
+        .arg("-o")
+        .arg(&dir));
+    let first_floors = |cfg: &str| {
+        let c = base.join("pdr.toml");
+        std::fs::write(&c, cfg).unwrap();
+        let csv = run(pdr()
+            .arg("export")
+            .arg(dir.join("walk.csv"))
+            .args(["-f", "csv", "-o", "-", "--config"])
+            .arg(&c));
+        let mut lines = csv.lines();
+        let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let k = head.iter().position(|h| *h == "floor").unwrap();
+        let floors: Vec<i64> = lines
+            .map(|l| l.split(',').nth(k).unwrap().parse().unwrap())
+            .collect();
+        (floors[0], *floors.iter().max().unwrap())
+    };
+    // The lift goes up four storeys from the ground floor at most.
+    assert_eq!(first_floors("[floors]\nstart_floor = 2\n"), (2, 6));
+    assert_eq!(first_floors("[nav.floors]\nstart_floor = -1\n"), (-1, 3));
+    // Both at once is an error that says so.
+    let c = base.join("both.toml");
+    std::fs::write(
+        &c,
+        "[floors]\nstart_floor = 1\n[nav.floors]\nstart_floor = 1\n",
+    )
+    .unwrap();
+    let o = pdr()
+        .arg("export")
+        .arg(dir.join("walk.csv"))
+        .args(["-f", "csv", "-o", "-", "--config"])
+        .arg(&c)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("both.toml") && e.contains("set twice"), "{e}");
+    std::fs::remove_dir_all(&base).ok();
+}
