@@ -5,17 +5,13 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
-use common::broker::tmp;
+use common::broker::{repo, tmp};
 
 fn pdr() -> Command {
     Command::new(env!("CARGO_BIN_EXE_pdr"))
-}
-
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
 fn run(cmd: &mut Command) -> String {
@@ -27,6 +23,39 @@ fn run(cmd: &mut Command) -> String {
         String::from_utf8_lossy(&out.stderr)
     );
     String::from_utf8(out.stdout).unwrap()
+}
+
+/// Simulates `scenario` into `dir` (with `seed`, else the scenario's).
+fn simulate(scenario: &Path, dir: &Path, seed: Option<u64>) {
+    let mut cmd = pdr();
+    cmd.arg("simulate").arg(scenario).arg("-o").arg(dir);
+    if let Some(seed) = seed {
+        cmd.args(["--seed", &seed.to_string()]);
+    }
+    run(&mut cmd);
+}
+
+/// The footfall CSV of `walk` (with `config`, else the defaults): the columns `cols` of
+/// every row.
+fn footfall_columns(walk: &Path, config: Option<&Path>, cols: &[&str]) -> Vec<Vec<f64>> {
+    let mut cmd = pdr();
+    cmd.arg("export").arg(walk).args(["-f", "csv", "-o", "-"]);
+    if let Some(c) = config {
+        cmd.arg("--config").arg(c);
+    }
+    let csv = run(&mut cmd);
+    let mut lines = csv.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let ks: Vec<usize> = cols
+        .iter()
+        .map(|k| head.iter().position(|h| h == k).unwrap())
+        .collect();
+    lines
+        .map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            ks.iter().map(|k| c[*k].parse().unwrap()).collect()
+        })
+        .collect()
 }
 
 /// A building of 3.5 m storeys: a stair up one (the storey is learned from it), a lift
@@ -88,35 +117,12 @@ fn walk_building(
     config: Option<&Path>,
     dir: &Path,
 ) -> Scored {
-    run(pdr()
-        .arg("simulate")
-        .arg(scenario)
-        .arg("-o")
-        .arg(dir)
-        .args(["--seed", &seed.to_string()]));
-    let mut export = pdr();
-    export
-        .arg("export")
-        .arg(dir.join("walk.csv"))
-        .args(["-f", "csv", "-o", "-"]);
-    if let Some(c) = config {
-        export.arg("--config").arg(c);
-    }
-    let csv = run(&mut export);
-    let mut lines = csv.lines();
-    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let col = |k: &str| head.iter().position(|h| *h == k).unwrap();
-    let (ct, cz, cf) = (col("t_s"), col("z_m"), col("floor"));
-    let rows: Vec<(f64, f64, i64)> = lines
-        .map(|l| {
-            let c: Vec<&str> = l.split(',').collect();
-            (
-                c[ct].parse().unwrap(),
-                c[cz].parse().unwrap(),
-                c[cf].parse().unwrap(),
-            )
-        })
-        .collect();
+    simulate(scenario, dir, Some(seed));
+    let rows: Vec<(f64, f64, i64)> =
+        footfall_columns(&dir.join("walk.csv"), config, &["t_s", "z_m", "floor"])
+            .into_iter()
+            .map(|r| (r[0], r[1], r[2] as i64))
+            .collect();
     assert!(rows.len() > 50, "{} footfalls", rows.len());
     let truth = true_heights(dir, &rows.iter().map(|r| r.0).collect::<Vec<_>>());
     let mut s = Scored {
@@ -191,11 +197,11 @@ fn every_footfall_is_on_its_storey() {
 fn the_floor_is_in_every_export() {
     let base = tmp("floors-exports");
     let dir = base.join("walk");
-    run(pdr()
-        .arg("simulate")
-        .arg(repo().join("config/scenarios/building-lift.toml"))
-        .arg("-o")
-        .arg(&dir));
+    simulate(
+        &repo().join("config/scenarios/building-lift.toml"),
+        &dir,
+        None,
+    );
     let walk = dir.join("walk.csv");
     let export = |f: &str, extra: &[&str]| {
         run(pdr()
@@ -225,17 +231,10 @@ fn the_floor_is_in_every_export() {
     if let Some(xmllint) = common::broker::tool("xmllint") {
         let f = base.join("walk.xml");
         std::fs::write(&f, &local).unwrap();
-        let out = Command::new(xmllint)
+        run(Command::new(xmllint)
             .args(["--noout", "--schema"])
             .arg(repo().join("assets/schema/pdr-local-1.xsd"))
-            .arg(&f)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+            .arg(&f));
     } else {
         common::skipped("the_floor_is_in_every_export: xmllint", "the schema check");
     }
@@ -283,24 +282,17 @@ fn the_post_believes_a_floor_in_range_and_shows_it() {
 fn the_start_floor_is_set_in_floors_or_nav_floors() {
     let base = tmp("floors-start");
     let dir = base.join("walk");
-    run(pdr()
-        .arg("simulate")
-        .arg(repo().join("config/scenarios/building-lift.toml"))
-        .arg("-o")
-        .arg(&dir));
+    simulate(
+        &repo().join("config/scenarios/building-lift.toml"),
+        &dir,
+        None,
+    );
     let first_floors = |cfg: &str| {
         let c = base.join("pdr.toml");
         std::fs::write(&c, cfg).unwrap();
-        let csv = run(pdr()
-            .arg("export")
-            .arg(dir.join("walk.csv"))
-            .args(["-f", "csv", "-o", "-", "--config"])
-            .arg(&c));
-        let mut lines = csv.lines();
-        let head: Vec<&str> = lines.next().unwrap().split(',').collect();
-        let k = head.iter().position(|h| *h == "floor").unwrap();
-        let floors: Vec<i64> = lines
-            .map(|l| l.split(',').nth(k).unwrap().parse().unwrap())
+        let floors: Vec<i64> = footfall_columns(&dir.join("walk.csv"), Some(&c), &["floor"])
+            .iter()
+            .map(|r| r[0] as i64)
             .collect();
         (floors[0], *floors.iter().max().unwrap())
     };

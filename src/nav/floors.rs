@@ -142,7 +142,7 @@ impl FloorTracker {
     }
 
     /// The start: the walker stands on the start floor at height `z`.
-    pub fn start_at(&mut self, z: f64) {
+    fn start_at(&mut self, z: f64) {
         if self.levels.is_empty() {
             self.levels.push(Level {
                 floor: self.cfg.start_floor,
@@ -275,9 +275,9 @@ impl FloorTracker {
             && self.cfg.learn_storey
             && self.stairs_since_level >= LEARN_MIN_STAIRS
         {
+            // One storey (not two or more at once), within the range a storey can be.
             let dh = (h - prev).abs();
-            let k = (dh / self.storey_m).round().max(1.0);
-            if k == 1.0 && (LEARN_RANGE_M.0..=LEARN_RANGE_M.1).contains(&dh) {
+            if dh < 1.5 * self.storey_m && (LEARN_RANGE_M.0..=LEARN_RANGE_M.1).contains(&dh) {
                 self.learned_sum += dh;
                 self.learned_n += 1;
                 self.storey_m = self.learned_sum / f64::from(self.learned_n);

@@ -65,24 +65,25 @@ pub(super) fn draw_panel(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
                 vec![v.to_string()]
             }
         };
-        let side: Option<Vec<Vec<String>>> = {
-            let fit = |w: fn(&str) -> usize| {
-                figs.iter()
-                    .map(|(l, v)| w(v).max(l.chars().count()))
-                    .sum::<usize>()
-                    + GAP * (figs.len().saturating_sub(1))
-                    <= inner_w
-            };
-            if tall && fit(tall_width) {
-                Some(figs.iter().map(|(_, v)| tall_digits(v).to_vec()).collect())
-            } else if fit(big_width) {
-                Some(figs.iter().map(|(_, v)| big(v).to_vec()).collect())
-            } else {
-                None
-            }
+        // Several figures: side by side in the largest digits they all fit in.
+        let fit = |w: fn(&str) -> usize| {
+            figs.iter()
+                .map(|(l, v)| w(v).max(l.chars().count()))
+                .sum::<usize>()
+                + GAP * figs.len().saturating_sub(1)
+                <= inner_w
+        };
+        let side: Option<Vec<Vec<String>>> = if figs.len() < 2 {
+            None
+        } else if tall && fit(tall_width) {
+            Some(figs.iter().map(|(_, v)| tall_digits(v).to_vec()).collect())
+        } else if fit(big_width) {
+            Some(figs.iter().map(|(_, v)| big(v).to_vec()).collect())
+        } else {
+            None
         };
         match side {
-            Some(glyphs) if figs.len() > 1 => {
+            Some(glyphs) => {
                 let widths: Vec<usize> = figs
                     .iter()
                     .zip(&glyphs)
@@ -106,7 +107,7 @@ pub(super) fn draw_panel(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
                     lines.push(Line::from(Span::styled(row.trim_end().to_string(), bold())));
                 }
             }
-            _ => {
+            None => {
                 for (label, value) in figs {
                     lines.push(Line::from(Span::styled(
                         label.to_string(),
