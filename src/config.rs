@@ -61,6 +61,9 @@ impl AppConfig {
             message: e.to_string(),
         })?;
         if let Some(f) = cfg.floors.take() {
+            // Checked under the name the file gave it.
+            f.validate()
+                .map_err(|e| ConfigError::invalid(path, e.within("floors")))?;
             cfg.nav.floors = f;
         }
         if !cfg.nav.imu.profile.is_empty() {

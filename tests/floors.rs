@@ -316,5 +316,19 @@ fn the_start_floor_is_set_in_floors_or_nav_floors() {
     assert!(!o.status.success());
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(e.contains("both.toml") && e.contains("set twice"), "{e}");
+    // A bad value is named where the file put it.
+    std::fs::write(&c, "[floors]\nstorey_m = 40\n").unwrap();
+    let o = pdr()
+        .arg("export")
+        .arg(dir.join("walk.csv"))
+        .args(["-f", "csv", "-o", "-", "--config"])
+        .arg(&c)
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && e.contains("`floors.storey_m`"),
+        "{e}"
+    );
     std::fs::remove_dir_all(&base).ok();
 }
