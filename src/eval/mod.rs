@@ -235,12 +235,21 @@ pub fn load_waypoints(path: &Path) -> Result<Vec<(f64, Vector2<f64>)>, EvalError
 /// waypoints: both tracks from the first waypoint, the estimate rotated about it by the
 /// one angle that puts its first point at least `ALIGN_M` from the start onto the
 /// truth's point at that time (no fit, no scale), then the mean of
-/// sqrt((dx^2 + dy^2) / 2). NaN when the estimate never gets that far.
-pub fn armse(pairs: &[(Vector2<f64>, Vector2<f64>)]) -> f64 {
+/// sqrt((dx^2 + dy^2) / 2). An estimate that never gets that far is aligned on the
+/// pair `fallback` instead, as PyShoe does (its sample 300, 1.5 s in at 200 Hz). NaN
+/// when even that point is at the start.
+pub fn armse(pairs: &[(Vector2<f64>, Vector2<f64>)], fallback: usize) -> f64 {
     const ALIGN_M: f64 = 0.8;
-    let Some((e, t)) = pairs.iter().find(|(e, _)| e.norm() >= ALIGN_M) else {
+    let Some((e, t)) = pairs
+        .iter()
+        .find(|(e, _)| e.norm() >= ALIGN_M)
+        .or_else(|| pairs.get(fallback))
+    else {
         return f64::NAN;
     };
+    if e.norm() == 0.0 || t.norm() == 0.0 {
+        return f64::NAN;
+    }
     let th = t.y.atan2(t.x) - e.y.atan2(e.x);
     let (s, c) = th.sin_cos();
     let sum: f64 = pairs
@@ -252,6 +261,10 @@ pub fn armse(pairs: &[(Vector2<f64>, Vector2<f64>)]) -> f64 {
         .sum();
     sum / pairs.len() as f64
 }
+
+/// PyShoe aligns a track that never gets 0.8 m from the start on its sample 300: this
+/// long after the start at its 200 Hz.
+const ARMSE_FALLBACK_S: f64 = 1.5;
 
 /// Waypoint metrics: both tracks relative to the first waypoint, the estimate rotated
 /// by the single best-fitting rotation (no reflection, no scale).
@@ -286,7 +299,10 @@ pub fn waypoint_metrics(walk: &Walk, wps: &[(f64, Vector2<f64>)]) -> TruthMetric
     let rmse = (sq / pairs.len() as f64).sqrt();
     let path: f64 = wps.windows(2).map(|w| (w[1].1 - w[0].1).norm()).sum();
     TruthMetrics::Waypoints {
-        armse_m: armse(&pairs),
+        armse_m: armse(
+            &pairs,
+            wps.partition_point(|(t, _)| *t < wps[0].0 + ARMSE_FALLBACK_S),
+        ),
         waypoint_rmse_m: rmse,
         waypoint_max_m: mx,
         final_error_m: last,
@@ -562,31 +578,4 @@ pub fn format_table(rep: &EvalReport) -> String {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn armse_aligns_on_the_first_point_past_the_radius() {
-        // The truth walks along x; the estimate is the same walk turned 30 degrees and
-        // half a metre off sideways from the third point on.
-        let truth: Vec<Vector2<f64>> = (0..10).map(|k| Vector2::new(0.5 * k as f64, 0.0)).collect();
-        let (s, c) = 30f64.to_radians().sin_cos();
-        let pairs: Vec<(Vector2<f64>, Vector2<f64>)> = truth
-            .iter()
-            .map(|t| (Vector2::new(c * t.x, s * t.x), *t))
-            .collect();
-        assert!(armse(&pairs).abs() < 1e-12);
-        // A constant 0.3 m error along y after alignment: sqrt(0.09 / 2) at every point
-        // but the first (which is 0 by construction).
-        let shifted: Vec<(Vector2<f64>, Vector2<f64>)> = truth
-            .iter()
-            .enumerate()
-            .map(|(k, t)| (*t + Vector2::new(0.0, if k == 0 { 0.0 } else { 0.3 }), *t))
-            .collect();
-        // Aligned on the point at 1.0 m: its angle atan(0.3/1.0) is turned away.
-        let a = armse(&shifted);
-        assert!(a > 0.0 && a < 0.3, "{a}");
-        // Never 0.8 m from the start: no alignment, no number.
-        assert!(armse(&[(Vector2::new(0.1, 0.0), Vector2::new(0.1, 0.0))]).is_nan());
-    }
-}
+mod tests;
