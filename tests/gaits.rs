@@ -269,8 +269,10 @@ fn kneeling_lifts_do_not_ratchet_the_height() {
     assert!(p.xy().norm() < 0.1);
 }
 
-/// Five seconds of a foot that never rests (shaken): the drift status says so at once,
-/// with the reason, and the position uncertainty grows; the next stances clear it.
+/// Five seconds of a foot that never rests (shaken, turning at 4 rad/s about an axis
+/// that goes round three times a second, so there is no instant of rest in it): the
+/// drift status says so at once, with the reason, and the position uncertainty grows;
+/// the next stances clear it.
 #[test]
 fn no_stance_while_moving_makes_the_track_unreliable_at_once() {
     let mut walk = rectangle(1.3, 3.0, 0.0);
@@ -278,7 +280,7 @@ fn no_stance_while_moving_makes_the_track_unreliable_at_once() {
     for s in walk.samples.iter_mut() {
         if s.t_s >= from && s.t_s <= to {
             s.gyro_rps.x += 4.0 * (TAU * 3.0 * (s.t_s - from)).sin();
-            s.gyro_rps.z += 3.0 * (TAU * 2.3 * (s.t_s - from)).cos();
+            s.gyro_rps.z += 4.0 * (TAU * 3.0 * (s.t_s - from)).cos();
         }
     }
     let mut p = Pipeline::new(NavConfig::default(), 200.0);

@@ -64,6 +64,8 @@ pub struct ShoeDetector {
     last_stance_end_t: Option<f64>,
     /// Recent swing durations (previous stance end to the next stance start), s.
     swings: VecDeque<f64>,
+    /// Swings in a row too long to be one (see `measure_swing`), s.
+    long_swings: Vec<f64>,
     /// Least statistic of the current valley so far.
     valley_min: f64,
     /// Least statistic of the last few stances.
@@ -71,6 +73,13 @@ pub struct ShoeDetector {
     depth_factor: f64,
     /// The plain threshold for this walker now (see `update_plain`).
     plain: f64,
+    /// In a swing (the statistic above the valley ceiling); its samples of the last
+    /// `SWING_PEAK_S` that can still be its peak (time, statistic), and that peak.
+    in_swing: bool,
+    recent_swing: VecDeque<(f64, f64)>,
+    swing_peak: f64,
+    /// The valley ceiling now: `valley_threshold`, or higher after a violent swing.
+    valley_now: f64,
 }
 
 /// A sample of a valley: sequence number, statistic, time.
@@ -94,6 +103,23 @@ struct Held {
 const SWING_HISTORY: usize = 5;
 /// A "swing" longer than this is a pause, not a stride's swing, s.
 const MAX_SWING_S: f64 = 2.0;
+/// A swing more than this many times the typical one spans a missed stance: a
+/// stride's swing varies by a few tens of percent within a gait, and one spanning a
+/// miss is two swings and a stance.
+const MISSED_STANCE_SWING: f64 = 1.6;
+/// A valley this many times quieter than the swing before it is a stance however
+/// shallow it is: the fastest runners' feet keep rolling through a stance under a
+/// swing two or three orders of magnitude more violent, and a lull in the swing is a
+/// few times quieter than the swing around it, not twenty.
+const SHALLOW_PROMINENCE: f64 = 20.0;
+/// The swing just before the valley, s: a valley after a violent swing that has
+/// since calmed (a foot shaken, a slow drag) is measured against the calm.
+const SWING_PEAK_S: f64 = 0.15;
+/// ... up to this many times the valley threshold: a "stance" rolling faster than
+/// that is no rest.
+const SHALLOW_CEILING: f64 = 3.0;
+/// This many such swings in a row are the gait slowing down instead.
+const SLOWER_GAIT_SWINGS: usize = 3;
 /// The running sums are summed afresh this often, samples, and when more than this
 /// many times their size has passed through them.
 const RESUM_EVERY: usize = 4096;
@@ -129,10 +155,15 @@ impl ShoeDetector {
             valley_zupt: None,
             last_stance_end_t: None,
             swings: VecDeque::with_capacity(SWING_HISTORY + 1),
+            long_swings: Vec::with_capacity(SLOWER_GAIT_SWINGS),
             valley_min: f64::INFINITY,
             depths: VecDeque::with_capacity(SWING_HISTORY + 1),
             depth_factor: cfg.depth_factor,
             plain: cfg.threshold,
+            in_swing: false,
+            recent_swing: VecDeque::new(),
+            swing_peak: 0.0,
+            valley_now: cfg.valley_threshold,
         }
     }
 
@@ -190,17 +221,47 @@ impl ShoeDetector {
         }
     }
 
+    /// The typical swing now: the median of the last few measured, s.
+    fn typical_swing_s(&self) -> Option<f64> {
+        let mut v: Vec<f64> = self.swings.iter().copied().collect();
+        if v.is_empty() {
+            return None;
+        }
+        v.sort_by(f64::total_cmp);
+        Some(v[v.len() / 2])
+    }
+
     /// The least gap between the previous stance's end and a valley that can be a
     /// stance, s.
     fn min_swing_s(&self) -> f64 {
-        let mut v: Vec<f64> = self.swings.iter().copied().collect();
-        let typical = if v.is_empty() {
-            self.prior_swing_s
-        } else {
-            v.sort_by(f64::total_cmp);
-            v[v.len() / 2]
-        };
-        self.min_swing_fraction * typical
+        self.min_swing_fraction * self.typical_swing_s().unwrap_or(self.prior_swing_s)
+    }
+
+    /// Measures a swing (the previous stance's end to this one's start). A "swing"
+    /// far longer than the typical one spans a stance that was missed: it is not
+    /// the walker's swing, and kept, it would raise the typical swing until the next
+    /// real stances, which come sooner, read as lulls and are missed too. Only when
+    /// several in a row are that long has the gait slowed, and they start the
+    /// history afresh.
+    fn measure_swing(&mut self, swing: f64) {
+        if !(swing > 0.0 && swing < MAX_SWING_S) {
+            return;
+        }
+        if let Some(typical) = self.typical_swing_s()
+            && swing > MISSED_STANCE_SWING * typical
+        {
+            self.long_swings.push(swing);
+            if self.long_swings.len() >= SLOWER_GAIT_SWINGS {
+                self.swings.clear();
+                self.swings.extend(self.long_swings.drain(..));
+            }
+            return;
+        }
+        self.long_swings.clear();
+        if self.swings.len() == SWING_HISTORY {
+            self.swings.pop_front();
+        }
+        self.swings.push_back(swing);
     }
 
     /// The plain threshold for this walker now, after each stance: a walker whose
@@ -226,13 +287,7 @@ impl ShoeDetector {
         self.depths.push_back(depth);
         self.update_plain();
         if let Some(end) = self.last_stance_end_t {
-            let swing = first - end;
-            if swing > 0.0 && swing < MAX_SWING_S {
-                if self.swings.len() == SWING_HISTORY {
-                    self.swings.pop_front();
-                }
-                self.swings.push_back(swing);
-            }
+            self.measure_swing(first - end);
         }
         self.last_stance_end_t = Some(last);
     }
@@ -279,8 +334,8 @@ impl ShoeDetector {
     fn close_valley(&mut self, d: &mut VecDeque<Prepared>, final_part: bool) {
         let pending = std::mem::take(&mut self.pending);
         let tmin = pending.iter().map(|p| p.stat).fold(f64::INFINITY, f64::min);
-        let thr = (tmin * self.rescue_factor).min(self.valley);
-        let mut stance = tmin < self.rescue;
+        let thr = (tmin * self.rescue_factor).min(self.valley_now);
+        let mut stance = tmin < self.rescue || tmin * SHALLOW_PROMINENCE <= self.swing_peak;
         // A valley continuing a stance already accepted needs no timing check.
         let continues = self.valley_zupt.is_some();
         if stance && !continues {
@@ -332,15 +387,35 @@ impl ShoeDetector {
             }
         }
         let plain = self.plain;
-        if c.stat >= self.valley {
+        if c.stat >= self.valley_now {
             if !self.pending.is_empty() {
                 self.close_valley(d, false);
             }
             self.end_valley();
+            if !self.in_swing {
+                self.in_swing = true;
+                self.recent_swing.clear();
+            }
+            // The swing's peak over its last `SWING_PEAK_S` (a sliding maximum).
+            while self.recent_swing.back().is_some_and(|b| b.1 <= c.stat) {
+                self.recent_swing.pop_back();
+            }
+            self.recent_swing.push_back((c.t_s, c.stat));
+            while self
+                .recent_swing
+                .front()
+                .is_some_and(|f| f.0 < c.t_s - SWING_PEAK_S)
+            {
+                self.recent_swing.pop_front();
+            }
+            self.swing_peak = self.recent_swing.front().map_or(0.0, |f| f.1);
+            self.valley_now = (self.swing_peak / SHALLOW_PROMINENCE)
+                .clamp(self.valley, SHALLOW_CEILING * self.valley);
             self.satisfied = false;
             self.mark_current(d, c, false);
             return;
         }
+        self.in_swing = false;
         self.valley_min = self.valley_min.min(c.stat);
         if c.stat < plain && !self.satisfied {
             self.satisfied = true;
@@ -438,57 +513,4 @@ impl ShoeDetector {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn prepared(seq: u64, f: Vector3<f64>, w: Vector3<f64>) -> Prepared {
-        Prepared {
-            seq,
-            t_s: seq as f64 / 400.0,
-            dt_s: 1.0 / 400.0,
-            gyro_rps: w,
-            accel_mps2: f,
-            mag_ut: None,
-            gap: false,
-            clipped: false,
-            zupt: false,
-            decided: false,
-            still: false,
-            still_decided: true,
-        }
-    }
-
-    /// The running sums give the statistic the window summed afresh gives, on a long
-    /// stream of large and small values (rounding does not pile up between resums).
-    #[test]
-    fn running_sums_match_the_windowed_statistic() {
-        let mut det = ShoeDetector::new(&ShoeConfig::default(), 400.0, 9.81);
-        let mut d = VecDeque::new();
-        let mut x = 0x9e3779b97f4a7c15u64;
-        let mut rnd = || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
-        let mut worst: f64 = 0.0;
-        for k in 0..50_000u64 {
-            // Stance-like quiet stretches between violent swings.
-            let big: f64 = if (k / 150) % 2 == 0 { 0.01 } else { 80.0 };
-            let f = Vector3::new(rnd(), rnd(), 9.81 + rnd()) * big.max(1.0)
-                + Vector3::new(rnd(), rnd(), rnd()) * big;
-            let w = Vector3::new(rnd(), rnd(), rnd()) * big;
-            d.push_back(prepared(k, f, w));
-            det.on_push(&mut d);
-            let r = det.ring.len();
-            let running = det.statistic_of(det.sums, r);
-            let windowed = det.statistic(0, r);
-            let rel = (running - windowed).abs() / windowed.abs().max(1.0);
-            worst = worst.max(rel);
-            while d.len() > 4 * det.w {
-                d.pop_front();
-            }
-        }
-        assert!(worst < 1e-9, "worst relative difference {worst:e}");
-    }
-}
+mod tests;

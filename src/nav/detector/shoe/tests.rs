@@ -1,0 +1,155 @@
+use super::*;
+
+fn prepared(seq: u64, f: Vector3<f64>, w: Vector3<f64>) -> Prepared {
+    Prepared {
+        seq,
+        t_s: seq as f64 / 400.0,
+        dt_s: 1.0 / 400.0,
+        gyro_rps: w,
+        accel_mps2: f,
+        mag_ut: None,
+        gap: false,
+        clipped: false,
+        zupt: false,
+        decided: false,
+        still: false,
+        still_decided: true,
+    }
+}
+
+/// Runs the detector on a stream whose statistic, sample by sample, is `stat(t)`
+/// (the accelerometer reads gravity exactly, the gyro carries it all) at 200 Hz;
+/// returns the stances found as (first, last) zero-velocity times.
+fn stances(stat: impl Fn(f64) -> f64, secs: f64) -> Vec<(f64, f64)> {
+    let cfg = ShoeConfig::default();
+    let g = 9.81;
+    let mut det = ShoeDetector::new(&cfg, 200.0, g);
+    let mut d = VecDeque::new();
+    let mut flags = Vec::new();
+    let n = (secs * 200.0) as u64;
+    let mut pop = |d: &mut VecDeque<Prepared>, all: bool| {
+        while d.front().is_some_and(|p: &Prepared| p.decided || all) {
+            if let Some(p) = d.pop_front() {
+                flags.push((p.t_s, p.zupt));
+            }
+        }
+    };
+    for k in 0..n {
+        let t = k as f64 / 200.0;
+        let w = cfg.gyro_tol_rps * stat(t).sqrt();
+        let mut p = prepared(k, Vector3::new(0.0, 0.0, g), Vector3::new(w, 0.0, 0.0));
+        p.t_s = t;
+        d.push_back(p);
+        det.on_push(&mut d);
+        pop(&mut d, false);
+    }
+    det.flush(&mut d);
+    pop(&mut d, true);
+    let mut out: Vec<(f64, f64)> = Vec::new();
+    let mut prev = false;
+    for (t, z) in flags {
+        match (prev, z) {
+            (false, true) => out.push((t, t)),
+            (true, true) => {
+                if let Some(last) = out.last_mut() {
+                    last.1 = t;
+                }
+            }
+            _ => {}
+        }
+        prev = z;
+    }
+    out
+}
+
+/// A stride of `period` s: a stance of `stance` s at statistic `quiet`, then a
+/// swing at `swing` (the stream starts in a swing).
+fn gait(period: f64, stance: f64, quiet: f64, swing: f64) -> impl Fn(f64) -> f64 {
+    move |t: f64| {
+        let phase = (t + period - 0.2) % period;
+        if phase < stance { quiet } else { swing }
+    }
+}
+
+/// The fastest runners' stances never get under the rescue's ceiling, nor even
+/// under the valley threshold, yet they are valleys two orders of magnitude
+/// quieter than the swings around them: each is a stance.
+#[test]
+fn a_shallow_valley_between_violent_swings_is_a_stance() {
+    let found = stances(gait(0.7, 0.08, 12.0, 2000.0), 10.0);
+    assert!(
+        found.len() >= 13,
+        "{} of 14 stances: {found:?}",
+        found.len()
+    );
+    // Each inside its valley, one per stride.
+    for w in found.windows(2) {
+        let gap = w[1].0 - w[0].0;
+        assert!((gap - 0.7).abs() < 0.05, "{found:?}");
+    }
+}
+
+/// The same valley between swings only a few times louder is a lull of a slow,
+/// stiff motion, not a stance.
+#[test]
+fn a_shallow_valley_between_mild_swings_is_not_a_stance() {
+    let found = stances(gait(0.7, 0.08, 12.0, 150.0), 10.0);
+    assert!(found.is_empty(), "{found:?}");
+    // And a quiet valley there is an ordinary stance, as before.
+    let found = stances(gait(0.7, 0.08, 0.5, 150.0), 10.0);
+    assert!(found.len() >= 13, "{found:?}");
+}
+
+/// A "swing" that spans a missed stance is two swings and a stance: it does not
+/// raise the typical swing, so the next real stances do not read as lulls. Three in
+/// a row are the gait slowing down.
+#[test]
+fn a_swing_spanning_a_missed_stance_is_not_the_typical_swing() {
+    let mut det = ShoeDetector::new(&ShoeConfig::default(), 200.0, 9.81);
+    for _ in 0..5 {
+        det.measure_swing(0.6);
+    }
+    det.measure_swing(1.4);
+    det.measure_swing(1.35);
+    assert_eq!(det.typical_swing_s(), Some(0.6));
+    det.measure_swing(0.62);
+    det.measure_swing(1.4);
+    det.measure_swing(1.3);
+    assert_eq!(det.typical_swing_s(), Some(0.6));
+    det.measure_swing(1.2);
+    assert_eq!(det.typical_swing_s(), Some(1.3));
+}
+
+/// The running sums give the statistic the window summed afresh gives, on a long
+/// stream of large and small values (rounding does not pile up between resums).
+#[test]
+fn running_sums_match_the_windowed_statistic() {
+    let mut det = ShoeDetector::new(&ShoeConfig::default(), 400.0, 9.81);
+    let mut d = VecDeque::new();
+    let mut x = 0x9e3779b97f4a7c15u64;
+    let mut rnd = || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    let mut worst: f64 = 0.0;
+    for k in 0..50_000u64 {
+        // Stance-like quiet stretches between violent swings.
+        let big: f64 = if (k / 150) % 2 == 0 { 0.01 } else { 80.0 };
+        let f = Vector3::new(rnd(), rnd(), 9.81 + rnd()) * big.max(1.0)
+            + Vector3::new(rnd(), rnd(), rnd()) * big;
+        let w = Vector3::new(rnd(), rnd(), rnd()) * big;
+        d.push_back(prepared(k, f, w));
+        det.on_push(&mut d);
+        let r = det.ring.len();
+        let running = det.statistic_of(det.sums, r);
+        let windowed = det.statistic(0, r);
+        let rel = (running - windowed).abs() / windowed.abs().max(1.0);
+        worst = worst.max(rel);
+        while d.len() > 4 * det.w {
+            d.pop_front();
+        }
+    }
+    assert!(worst < 1e-9, "worst relative difference {worst:e}");
+}
