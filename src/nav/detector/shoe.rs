@@ -73,11 +73,11 @@ pub struct ShoeDetector {
     depth_factor: f64,
     /// The plain threshold for this walker now (see `update_plain`).
     plain: f64,
-    /// In a swing (the statistic above the valley ceiling); its samples of the last
-    /// `SWING_PEAK_S` that can still be its peak (time, statistic), and that peak.
+    /// In a swing (the statistic above the valley ceiling), and the samples of its
+    /// last `SWING_PEAK_S` that can still be its peak (time, statistic): a sliding
+    /// maximum, kept through the valley after it.
     in_swing: bool,
     recent_swing: VecDeque<(f64, f64)>,
-    swing_peak: f64,
     /// The valley ceiling now: `valley_threshold`, or higher after a violent swing.
     valley_now: f64,
 }
@@ -162,7 +162,6 @@ impl ShoeDetector {
             plain: cfg.threshold,
             in_swing: false,
             recent_swing: VecDeque::new(),
-            swing_peak: 0.0,
             valley_now: cfg.valley_threshold,
         }
     }
@@ -219,6 +218,12 @@ impl ShoeDetector {
             let first = self.valley_zupt.map_or(c.t_s, |(a, _)| a);
             self.valley_zupt = Some((first, c.t_s));
         }
+    }
+
+    /// The peak of the statistic over the last `SWING_PEAK_S` of the swing now or the
+    /// one before the current valley.
+    fn swing_peak(&self) -> f64 {
+        self.recent_swing.front().map_or(0.0, |f| f.1)
     }
 
     /// The typical swing now: the median of the last few measured, s.
@@ -335,7 +340,7 @@ impl ShoeDetector {
         let pending = std::mem::take(&mut self.pending);
         let tmin = pending.iter().map(|p| p.stat).fold(f64::INFINITY, f64::min);
         let thr = (tmin * self.rescue_factor).min(self.valley_now);
-        let mut stance = tmin < self.rescue || tmin * SHALLOW_PROMINENCE <= self.swing_peak;
+        let mut stance = tmin < self.rescue || tmin * SHALLOW_PROMINENCE <= self.swing_peak();
         // A valley continuing a stance already accepted needs no timing check.
         let continues = self.valley_zupt.is_some();
         if stance && !continues {
@@ -408,8 +413,7 @@ impl ShoeDetector {
             {
                 self.recent_swing.pop_front();
             }
-            self.swing_peak = self.recent_swing.front().map_or(0.0, |f| f.1);
-            self.valley_now = (self.swing_peak / SHALLOW_PROMINENCE)
+            self.valley_now = (self.swing_peak() / SHALLOW_PROMINENCE)
                 .clamp(self.valley, SHALLOW_CEILING * self.valley);
             self.satisfied = false;
             self.mark_current(d, c, false);
