@@ -65,7 +65,8 @@ pub struct ShoeConfig {
     pub accel_tol_mps2: f64,
     /// Threshold on the normalised statistic (stance when below).
     pub threshold: f64,
-    /// A valley is a run of samples under this between two swings.
+    /// A valley is a run of samples under this between two swings (after a violent
+    /// swing, under a twentieth of its peak, up to three times this).
     pub valley_threshold: f64,
     /// A valley that never goes under `threshold` is still a stance when its least
     /// statistic is under this (and the samples within `rescue_factor` of that least

@@ -17,8 +17,11 @@ use crate::nav::config::ShoeConfig;
 /// Gait adaptation. A stance is a *valley* of T between two swings. A valley that
 /// reaches the plain threshold is an ordinary stance. One that does not (running, fast
 /// walking, stiff soles: the foot keeps rolling through a short stance) is *rescued*
-/// as a stance when its least T is under `rescue_threshold`, unless it is a lull of
-/// the swing, which shows in its timing and in what follows it:
+/// as a stance when its least T is under `rescue_threshold`, or when it is
+/// `SHALLOW_PROMINENCE` times quieter than the swing just before it however shallow
+/// (the fastest runs; the valley ceiling rises with that swing, up to
+/// `SHALLOW_CEILING` x `valley_threshold`), unless it is a lull of the swing, which
+/// shows in its timing and in what follows it:
 /// - a lull just after toe-off begins sooner than `min_swing_fraction` of the typical
 ///   swing (the median of the last few measured) after the previous stance;
 /// - the foot slowing before heel strike makes a brief valley shortly before the real
@@ -27,7 +30,8 @@ use crate::nav::config::ShoeConfig;
 ///
 /// Nothing here depends on the navigation solution, so a missed stance cannot make the
 /// next one harder to accept: after a miss the next valley is later than usual, and
-/// the timing test passes.
+/// the timing test passes; and the "swing" across a miss is not measured as one (see
+/// `measure_swing`), so it does not raise the typical swing either.
 #[derive(Debug, Clone)]
 pub struct ShoeDetector {
     w: usize,
