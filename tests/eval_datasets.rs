@@ -61,6 +61,10 @@ fn accuracy_bars_on_the_shared_datasets() {
                 "{name}: waypoint RMSE {rmse:.3} m, distance {d:.2} of {truth:.2} m ({derr:.2}%)"
             );
             assert!(rmse <= 0.5, "{name}: waypoint RMSE {rmse} m > 0.5 m");
+            if name == "gait-driven-exp34" {
+                // The second accuracy round's bar for the surveyed walk.
+                assert!(rmse <= 0.45, "{name}: waypoint RMSE {rmse} m > 0.45 m");
+            }
             assert!(derr <= 3.0, "{name}: distance off by {derr}%");
             for key in ["waypoint_max_m", "final_error_m", "rmse_pct"] {
                 assert!(r.get(key).is_some(), "missing {key}");

@@ -184,7 +184,9 @@ pub struct ImuNoise {
     /// 1-sigma of the accelerometer bias at the start, mg.
     pub initial_accel_bias_mg: f64,
     /// 1-sigma of the gyro bias when navigation starts without a standstill (the
-    /// sensor's turn-on bias, unmeasured), deg/s.
+    /// sensor's turn-on bias, unmeasured), deg/s. A start standstill whose rate ramps
+    /// on an axis (the foot still settling or turning) weighs that axis's mean
+    /// against a zero bias of this spread.
     pub moving_start_gyro_bias_deg_s: f64,
 }
 

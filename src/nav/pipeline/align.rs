@@ -11,6 +11,11 @@ pub(super) struct AlignAcc {
     sum_w: Vector3<f64>,
     sum_m: Vector3<f64>,
     n_m: usize,
+    /// Sums for the rate's linear trend over the window (time from `t0`).
+    sum_t: f64,
+    sum_tt: f64,
+    sum_tw: Vector3<f64>,
+    sum_ww: Vector3<f64>,
 }
 
 impl AlignAcc {
@@ -21,10 +26,56 @@ impl AlignAcc {
         self.n += 1;
         self.sum_f += s.accel_mps2;
         self.sum_w += s.gyro_rps;
+        let t = s.t_s - self.t0;
+        self.sum_t += t;
+        self.sum_tt += t * t;
+        self.sum_tw += s.gyro_rps * t;
+        self.sum_ww += s.gyro_rps.component_mul(&s.gyro_rps);
         if let Some(m) = s.mag_ut {
             self.sum_m += m;
             self.n_m += 1;
         }
+    }
+}
+
+/// A trend in the rate this many standard errors from zero is motion, not noise.
+const TREND_SIGMAS: f64 = 3.0;
+
+impl AlignAcc {
+    /// The gyro bias the standstill's mean rate gives, where the foot was still.
+    ///
+    /// A bias is constant, and noise has no trend. A rate that ramps across the window
+    /// (a foot still settling, or pivoting slowly before it sets off) is motion. Its
+    /// mean is then off from the bias by about half the ramp: a ramp from 0.3 to
+    /// 1.9 deg/s over half a second, in a recording whose bias is 0.3 at its end,
+    /// measures 1.4. On an axis whose trend is significant, the mean is weighed
+    /// against the sensor's turn-on bias (zero, 1-sigma `prior_rps`), with half the
+    /// ramp as its error. An axis without a significant trend keeps its mean.
+    pub(super) fn bias_estimate(&self, prior_rps: f64) -> Vector3<f64> {
+        let n = self.n as f64;
+        let mut bias = self.sum_w / n.max(1.0);
+        if self.n < 10 {
+            return bias;
+        }
+        let tm = self.sum_t / n;
+        let stt = self.sum_tt - n * tm * tm;
+        if stt <= 0.0 {
+            return bias;
+        }
+        // The samples span about twice their mean time from the first.
+        let span = 2.0 * tm;
+        let p0 = prior_rps * prior_rps;
+        for i in 0..3 {
+            let mean = bias[i];
+            let slope = (self.sum_tw[i] - tm * self.sum_w[i]) / stt;
+            let resid = (self.sum_ww[i] - n * mean * mean - slope * slope * stt) / (n - 2.0);
+            let se = (resid.max(0.0) / stt).sqrt();
+            if slope.abs() > TREND_SIGMAS * se {
+                let err = (slope * span / 2.0).powi(2);
+                bias[i] = mean * p0 / (p0 + err);
+            }
+        }
+        bias
     }
 }
 
@@ -87,10 +138,11 @@ impl Pipeline {
     fn align_now(&mut self, a: &AlignAcc, moving: bool, s: &Prepared, ev: &mut Vec<NavEvent>) {
         let n = a.n.max(1) as f64;
         let mean_f = a.sum_f / n;
+        let imu = &self.cfg.imu;
         let mean_w = if moving {
             Vector3::zeros()
         } else {
-            a.sum_w / n
+            a.bias_estimate(imu.moving_start_gyro_bias_deg_s * DEG)
         };
         let g = self.cfg.gravity_mps2;
         // At rest the accelerometer must read gravity; anything else is a wrong unit, a
@@ -105,7 +157,6 @@ impl Pipeline {
             self.aids
                 .learn_field(&(a.sum_m / a.n_m as f64), &q.to_rotation_matrix());
         }
-        let imu = &self.cfg.imu;
         let (roll, pitch, _) = q.euler_angles();
         // Initial covariance: position known (the origin), at rest, tilt from gravity,
         // heading defined as 0, biases from the datasheet-level priors.
@@ -177,5 +228,68 @@ impl Pipeline {
         self.nav = Some(nav);
         self.align = AlignAcc::default();
         self.align_stance = AlignAcc::default();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 0.5 s standstill at 200 Hz whose rate is `w(t)` plus white noise of 0.5 deg/s.
+    fn window(w: impl Fn(f64) -> Vector3<f64>) -> AlignAcc {
+        let mut a = AlignAcc::default();
+        let mut seed: u64 = 12345;
+        let mut noise = || {
+            // Sum of uniforms: near-Gaussian, unit variance.
+            let mut s = 0.0;
+            for _ in 0..12 {
+                seed = seed
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                s += (seed >> 11) as f64 / (1u64 << 53) as f64;
+            }
+            s - 6.0
+        };
+        for k in 0..100 {
+            let t = 2.0 + k as f64 / 200.0;
+            let n = Vector3::new(noise(), noise(), noise()) * (0.5 * DEG);
+            a.add(&Prepared {
+                seq: k,
+                t_s: t,
+                dt_s: 0.005,
+                gyro_rps: w(t - 2.0) + n,
+                accel_mps2: Vector3::new(0.0, 0.0, 9.81),
+                mag_ut: None,
+                gap: false,
+                clipped: false,
+                zupt: true,
+                decided: true,
+                still: true,
+                still_decided: true,
+            });
+        }
+        a
+    }
+
+    #[test]
+    fn a_still_foot_gives_its_mean_rate_as_the_bias() {
+        let bias = Vector3::new(0.8, -1.5, 0.4) * DEG;
+        let a = window(|_| bias);
+        let b = a.bias_estimate(0.5 * DEG);
+        assert!((b - a.sum_w / a.n as f64).norm() < 1e-12, "{:?}", b / DEG);
+        assert!((b - bias).norm() < 0.2 * DEG, "{:?}", b / DEG);
+    }
+
+    #[test]
+    fn a_foot_pivoting_in_the_window_is_not_taken_for_bias() {
+        // z ramps from 0.3 to 1.9 deg/s (the foot starting to turn); x is a plain bias.
+        let a = window(|t| Vector3::new(1.0, 0.0, 0.3 + 3.2 * t) * DEG);
+        let mean = a.sum_w / a.n as f64 / DEG;
+        let b = a.bias_estimate(0.5 * DEG) / DEG;
+        assert!(mean.z > 1.0, "{mean:?}");
+        // Weighed against a zero turn-on bias, with half the ramp as its error.
+        assert!(b.z < 0.6 && b.z > 0.2, "{b:?}");
+        assert!((b.x - mean.x).abs() < 1e-12, "{b:?} {mean:?}");
+        assert!((b.y - mean.y).abs() < 1e-12, "{b:?} {mean:?}");
     }
 }
