@@ -28,6 +28,15 @@ use crate::nav::config::ShoeConfig;
 ///   stance: a rescued valley is held for `lull_merge_s`, and a deeper valley starting
 ///   within that time takes its place.
 ///
+/// The stance core. Under the threshold the foot may still be moving slowly: lowered
+/// onto the heel, rolled onto the toe, dragged (crawling), lifted slowly. Within an
+/// ordinary stance the updates go where the foot is at rest, turning under 10 deg/s
+/// (the same statistic with that gyro tolerance, the accelerometer's unchanged; and
+/// within half the window of such a sample, as the window smears its edges); a
+/// stance with no such sample (running: the foot rolls through it) takes them where
+/// the statistic is under the threshold. The stance is decided when it ends (or each
+/// `max_valley_s` of a long one), which adds its length to the look-ahead.
+///
 /// Nothing here depends on the navigation solution, so a missed stance cannot make the
 /// next one harder to accept: after a miss the next valley is later than usual, and
 /// the timing test passes; and the "swing" across a miss is not measured as one (see
@@ -38,6 +47,8 @@ pub struct ShoeDetector {
     half: usize,
     inv_gtol2: f64,
     inv_atol2: f64,
+    /// The same for the stance core (the accelerometer's tolerance is the same).
+    inv_core_gtol2: f64,
     threshold: f64,
     valley: f64,
     rescue: f64,
@@ -58,6 +69,9 @@ pub struct ShoeDetector {
     churn: f64,
     /// Samples of the current valley not yet decided.
     pending: Vec<Candidate>,
+    /// Samples of the current ordinary stance, decided when it ends (or every
+    /// `max_valley_s` of a long one): its core, if it has one, takes the updates.
+    stance: Vec<Candidate>,
     /// Some sample of the current valley was under the threshold.
     satisfied: bool,
     /// A rescued valley waiting for its look-ahead.
@@ -91,6 +105,8 @@ pub struct ShoeDetector {
 struct Candidate {
     seq: u64,
     stat: f64,
+    /// The same window's statistic against the stance-core tolerances.
+    core: f64,
     t_s: f64,
 }
 
@@ -122,6 +138,10 @@ const SWING_PEAK_S: f64 = 0.15;
 /// ... up to this many times the valley threshold: a "stance" rolling faster than
 /// that is no rest.
 const SHALLOW_CEILING: f64 = 3.0;
+/// The stance core: the foot at rest, turning under 10 deg/s (a foot turning at
+/// 10 deg/s about a contact 10 cm from the sensor moves at under 2 cm/s, the
+/// zero-velocity update's own noise).
+const CORE_GYRO_RPS: f64 = 10.0 * std::f64::consts::PI / 180.0;
 /// This many such swings in a row are the gait slowing down instead.
 const SLOWER_GAIT_SWINGS: usize = 3;
 /// The running sums are summed afresh this often, samples, and when more than this
@@ -140,6 +160,7 @@ impl ShoeDetector {
             half: w / 2,
             inv_gtol2: 1.0 / (cfg.gyro_tol_rps * cfg.gyro_tol_rps),
             inv_atol2: 1.0 / (cfg.accel_tol_mps2 * cfg.accel_tol_mps2),
+            inv_core_gtol2: 1.0 / (CORE_GYRO_RPS * CORE_GYRO_RPS),
             threshold: cfg.threshold,
             valley: cfg.valley_threshold,
             rescue: cfg.rescue_threshold,
@@ -154,6 +175,7 @@ impl ShoeDetector {
             pushes: 0,
             churn: 0.0,
             pending: Vec::new(),
+            stance: Vec::new(),
             satisfied: false,
             held: None,
             valley_zupt: None,
@@ -189,20 +211,24 @@ impl ShoeDetector {
         (sf, sf2, sw2)
     }
 
-    /// The normalised statistic over ring entries `lo..hi`, summed afresh.
-    fn statistic(&self, lo: usize, hi: usize) -> f64 {
-        self.statistic_of(self.window_sums(lo, hi), hi.saturating_sub(lo))
+    /// The statistic and the core statistic over ring entries `lo..hi`, summed afresh.
+    fn statistics(&self, lo: usize, hi: usize) -> (f64, f64) {
+        self.statistics_of(self.window_sums(lo, hi), hi.saturating_sub(lo))
     }
 
-    /// The normalised statistic of `n` samples with these sums.
-    fn statistic_of(&self, (sf, sf2, sw2): (Vector3<f64>, f64, f64), n: usize) -> f64 {
+    /// The normalised statistic of `n` samples with these sums, and the same against
+    /// the stance-core tolerances.
+    fn statistics_of(&self, (sf, sf2, sw2): (Vector3<f64>, f64, f64), n: usize) -> (f64, f64) {
         if n == 0 {
-            return f64::INFINITY;
+            return (f64::INFINITY, f64::INFINITY);
         }
         let nf = n as f64;
         // sum |f_k - g u|^2 = sum|f|^2 - 2 g |sum f| + n g^2
         let acc = (sf2 - 2.0 * self.g * sf.norm() + nf * self.g * self.g).max(0.0);
-        (sw2 * self.inv_gtol2 + acc * self.inv_atol2) / nf
+        (
+            (sw2 * self.inv_gtol2 + acc * self.inv_atol2) / nf,
+            (sw2 * self.inv_core_gtol2 + acc * self.inv_atol2) / nf,
+        )
     }
 
     fn mark(d: &mut VecDeque<Prepared>, seq: u64, zupt: bool) {
@@ -386,6 +412,35 @@ impl ShoeDetector {
         }
     }
 
+    /// Decides the buffered samples of an ordinary stance. Where the foot comes to
+    /// rest in it (its core), the updates are there and only there: a foot lowered,
+    /// rolled or dragged at the stance's ends is not at rest though its statistic is
+    /// under the threshold. A stance with no core (running: the foot rolls through
+    /// it) takes its updates where the statistic is under the threshold.
+    fn decide_stance(&mut self, d: &mut VecDeque<Prepared>) {
+        let samples = std::mem::take(&mut self.stance);
+        let has_core = samples.iter().any(|c| c.core < 1.0);
+        // The window smears the core's edges by half its width: a sample that near a
+        // core sample is part of the core.
+        let dil = self.half;
+        let n = samples.len();
+        let near: Vec<bool> = (0..n)
+            .map(|i| {
+                let lo = i.saturating_sub(dil);
+                let hi = (i + dil + 1).min(n);
+                samples[lo..hi].iter().any(|c| c.core < 1.0)
+            })
+            .collect();
+        for (i, c) in samples.into_iter().enumerate() {
+            let zupt = if has_core {
+                near[i] && c.stat < self.threshold
+            } else {
+                c.stat < self.threshold
+            };
+            self.mark_current(d, c, zupt);
+        }
+    }
+
     fn classify(&mut self, d: &mut VecDeque<Prepared>, c: Candidate) {
         // The held valley is a stance once the look-ahead has passed with no valley
         // begun inside it (a valley that began inside it decides, when it is decided).
@@ -400,6 +455,7 @@ impl ShoeDetector {
             if !self.pending.is_empty() {
                 self.close_valley(d, false);
             }
+            self.decide_stance(d);
             self.end_valley();
             if !self.in_swing {
                 self.in_swing = true;
@@ -429,14 +485,15 @@ impl ShoeDetector {
             self.satisfied = true;
             let start = self.pending.first().map_or(c.t_s, |p| p.t_s);
             self.next_valley_at(d, start, 0.0);
-            // The valley is an ordinary stance: its earlier samples follow the plain
-            // threshold.
-            for p in std::mem::take(&mut self.pending) {
-                self.mark_current(d, p, p.stat < self.threshold);
-            }
+            // The valley is an ordinary stance: its earlier samples are part of it.
+            let earlier = std::mem::take(&mut self.pending);
+            self.stance.extend(earlier);
         }
         if self.satisfied {
-            self.mark_current(d, c, c.stat < self.threshold);
+            self.stance.push(c);
+            if self.stance.len() >= self.max_pending {
+                self.decide_stance(d);
+            }
         } else {
             self.pending.push(c);
             if self.pending.len() >= self.max_pending {
@@ -476,11 +533,12 @@ impl ShoeDetector {
         if n > self.half && r > self.half {
             // The window centred on the sample `half` back is the whole ring (fewer at
             // the start of the stream): the running sums are its sums.
-            let stat = self.statistic_of(self.sums, r);
+            let (stat, core) = self.statistics_of(self.sums, r);
             let p = &d[n - 1 - self.half];
             let c = Candidate {
                 seq: p.seq,
                 stat,
+                core,
                 t_s: p.t_s,
             };
             self.classify(d, c);
@@ -501,9 +559,11 @@ impl ShoeDetector {
                 let ri = r + i - n;
                 let lo = ri.saturating_sub(self.half);
                 let hi = (ri + self.half + 1).min(r);
+                let (stat, core) = self.statistics(lo, hi);
                 let c = Candidate {
                     seq: d[i].seq,
-                    stat: self.statistic(lo, hi),
+                    stat,
+                    core,
                     t_s: d[i].t_s,
                 };
                 self.classify(d, c);
@@ -512,6 +572,7 @@ impl ShoeDetector {
         if !self.pending.is_empty() {
             self.close_valley(d, true);
         }
+        self.decide_stance(d);
         self.release_held(d, true);
         self.end_valley();
         for p in d.iter_mut() {

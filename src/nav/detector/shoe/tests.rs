@@ -143,13 +143,53 @@ fn running_sums_match_the_windowed_statistic() {
         d.push_back(prepared(k, f, w));
         det.on_push(&mut d);
         let r = det.ring.len();
-        let running = det.statistic_of(det.sums, r);
-        let windowed = det.statistic(0, r);
-        let rel = (running - windowed).abs() / windowed.abs().max(1.0);
-        worst = worst.max(rel);
+        let running = det.statistics_of(det.sums, r);
+        let windowed = det.statistics(0, r);
+        for (a, b) in [(running.0, windowed.0), (running.1, windowed.1)] {
+            worst = worst.max((a - b).abs() / b.abs().max(1.0));
+        }
         while d.len() > 4 * det.w {
             d.pop_front();
         }
     }
     assert!(worst < 1e-9, "worst relative difference {worst:e}");
+}
+
+/// A foot lowered or rolled onto the ground turns too fast to be at rest though its
+/// statistic is under the threshold: the updates are where it then rests (the core),
+/// not over the roll.
+#[test]
+fn the_updates_are_on_the_stance_core() {
+    // Per 1 s stride: 0.15 s rolling at 24 deg/s (statistic 0.5), 0.25 s at rest
+    // (3 deg/s, statistic 0.01), then the swing.
+    let stat = |t: f64| {
+        let phase = (t + 0.8) % 1.0;
+        if phase < 0.15 {
+            0.5
+        } else if phase < 0.4 {
+            0.01
+        } else {
+            200.0
+        }
+    };
+    let found = stances(stat, 12.0);
+    assert!(found.len() >= 10, "{found:?}");
+    for (a, b) in &found[1..found.len() - 1] {
+        // The rest begins 0.35 s into each second and lasts 0.25 s; the window's half
+        // width (0.02 s) either side is the core's uncertainty.
+        let start = (a + 0.8) % 1.0;
+        assert!((0.13..=0.175).contains(&start), "{a} {b}: starts {start}");
+        assert!((b - a - 0.25).abs() <= 0.05, "{a} {b}");
+    }
+}
+
+/// A stance with no sample at rest (a runner's foot rolls through it) keeps its
+/// updates where the statistic is under the threshold.
+#[test]
+fn a_stance_with_no_core_keeps_its_updates() {
+    let found = stances(gait(0.8, 0.3, 0.5, 200.0), 12.0);
+    assert!(found.len() >= 12, "{found:?}");
+    for (a, b) in &found[1..found.len() - 1] {
+        assert!((b - a - 0.3).abs() <= 0.05, "{a} {b}");
+    }
 }
