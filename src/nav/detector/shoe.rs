@@ -256,6 +256,28 @@ impl ShoeDetector {
         self.recent_swing.front().map_or(0.0, |f| f.1)
     }
 
+    /// A sample of a swing: keeps its peak over the last `SWING_PEAK_S` (a sliding
+    /// maximum) and the valley ceiling that peak sets.
+    fn swing_sample(&mut self, c: Candidate) {
+        if !self.in_swing {
+            self.in_swing = true;
+            self.recent_swing.clear();
+        }
+        while self.recent_swing.back().is_some_and(|b| b.1 <= c.stat) {
+            self.recent_swing.pop_back();
+        }
+        self.recent_swing.push_back((c.t_s, c.stat));
+        while self
+            .recent_swing
+            .front()
+            .is_some_and(|f| f.0 < c.t_s - SWING_PEAK_S)
+        {
+            self.recent_swing.pop_front();
+        }
+        self.valley_now = (self.swing_peak() / SHALLOW_PROMINENCE)
+            .clamp(self.valley, SHALLOW_CEILING * self.valley);
+    }
+
     /// The typical swing now: the median of the last few measured, s.
     fn typical_swing_s(&self) -> Option<f64> {
         let mut v: Vec<f64> = self.swings.iter().copied().collect();
@@ -419,24 +441,19 @@ impl ShoeDetector {
     /// it) takes its updates where the statistic is under the threshold.
     fn decide_stance(&mut self, d: &mut VecDeque<Prepared>) {
         let samples = std::mem::take(&mut self.stance);
-        let has_core = samples.iter().any(|c| c.core < 1.0);
         // The window smears the core's edges by half its width: a sample that near a
         // core sample is part of the core.
-        let dil = self.half;
         let n = samples.len();
-        let near: Vec<bool> = (0..n)
+        let in_core: Vec<bool> = (0..n)
             .map(|i| {
-                let lo = i.saturating_sub(dil);
-                let hi = (i + dil + 1).min(n);
+                let lo = i.saturating_sub(self.half);
+                let hi = (i + self.half + 1).min(n);
                 samples[lo..hi].iter().any(|c| c.core < 1.0)
             })
             .collect();
-        for (i, c) in samples.into_iter().enumerate() {
-            let zupt = if has_core {
-                near[i] && c.stat < self.threshold
-            } else {
-                c.stat < self.threshold
-            };
+        let has_core = in_core.contains(&true);
+        for (c, core) in samples.into_iter().zip(in_core) {
+            let zupt = c.stat < self.threshold && (core || !has_core);
             self.mark_current(d, c, zupt);
         }
     }
@@ -457,24 +474,7 @@ impl ShoeDetector {
             }
             self.decide_stance(d);
             self.end_valley();
-            if !self.in_swing {
-                self.in_swing = true;
-                self.recent_swing.clear();
-            }
-            // The swing's peak over its last `SWING_PEAK_S` (a sliding maximum).
-            while self.recent_swing.back().is_some_and(|b| b.1 <= c.stat) {
-                self.recent_swing.pop_back();
-            }
-            self.recent_swing.push_back((c.t_s, c.stat));
-            while self
-                .recent_swing
-                .front()
-                .is_some_and(|f| f.0 < c.t_s - SWING_PEAK_S)
-            {
-                self.recent_swing.pop_front();
-            }
-            self.valley_now = (self.swing_peak() / SHALLOW_PROMINENCE)
-                .clamp(self.valley, SHALLOW_CEILING * self.valley);
+            self.swing_sample(c);
             self.satisfied = false;
             self.mark_current(d, c, false);
             return;

@@ -1,7 +1,11 @@
 //! Initial alignment: on a standstill (roll and pitch from gravity, the gyro bias from
-//! the mean rate), or, when the walker sets off at once, on the first stance.
+//! the mean rate where it has no trend), or, when the walker sets off at once, on the
+//! first stance.
 
 use super::*;
+
+/// A trend in the rate this many standard errors from zero is motion, not noise.
+const TREND_SIGMAS: f64 = 3.0;
 
 #[derive(Debug, Default, Clone)]
 pub(super) struct AlignAcc {
@@ -36,12 +40,7 @@ impl AlignAcc {
             self.n_m += 1;
         }
     }
-}
 
-/// A trend in the rate this many standard errors from zero is motion, not noise.
-const TREND_SIGMAS: f64 = 3.0;
-
-impl AlignAcc {
     /// The gyro bias the standstill's mean rate gives, where the foot was still.
     ///
     /// A bias is constant, and noise has no trend. A rate that ramps across the window
