@@ -124,7 +124,9 @@ fn accuracy_bars_on_every_gait() {
     let worst = pcts[12];
     eprintln!("median {median:.3} %, worst {worst:.3} %");
     assert!(median <= 1.0, "median RMSE {median} % > 1 %");
-    assert!(worst <= 5.0, "worst RMSE {worst} % > 5 %");
+    // No trial over 2 % of its path (the kneeling one was 4.8 % while its slow
+    // motions passed as stances).
+    assert!(worst <= 2.0, "worst RMSE {worst} % > 2 %");
     let s = &v["summary"];
     assert_eq!(s["failed"], 0);
     assert_eq!(s["scored"], 13);

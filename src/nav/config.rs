@@ -74,7 +74,9 @@ pub struct ShoeConfig {
     /// moving a little through the whole stance.
     pub rescue_threshold: f64,
     pub rescue_factor: f64,
-    /// A valley is decided at the latest after this long (bounds the delay), s.
+    /// A valley is decided at the latest after this long (bounds the delay; a stance
+    /// with no sample at rest waits up to 1 s), s. A valley this long that has not
+    /// reached the threshold is a foot moving slowly, not a stance: no rescue.
     pub max_valley_s: f64,
     /// A rescued valley is a mid-swing lull, not a stance, when it begins sooner than
     /// this fraction of the typical swing (the median of the last few) after the

@@ -32,6 +32,9 @@ pub(crate) struct Prepared {
     pub clipped: bool,
     /// Set by the detector: apply a zero-velocity update at this sample.
     pub zupt: bool,
+    /// Set by the detector: the foot is moving slowly though the stance test holds
+    /// (dragged, lifted or lowered: crawling, kneeling). No update; a crawl's stride.
+    pub slow: bool,
     /// The detector has decided this sample's flag.
     pub decided: bool,
     /// Set by the [`StillDetector`]: no motion at all around this sample.

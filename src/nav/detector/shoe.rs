@@ -7,6 +7,9 @@ use nalgebra::Vector3;
 use super::Prepared;
 use crate::nav::config::ShoeConfig;
 
+mod rescue;
+use rescue::Held;
+
 /// SHOE (Skog et al., "Zero-velocity detection: an algorithm evaluation", 2010): the
 /// generalised likelihood ratio of "stationary" over a centred window of W samples,
 ///   T = 1/W sum( |w|^2 / sw^2 + |f - g u|^2 / sa^2 ),  u = mean(f)/|mean(f)|,
@@ -17,11 +20,12 @@ use crate::nav::config::ShoeConfig;
 /// Gait adaptation. A stance is a *valley* of T between two swings. A valley that
 /// reaches the plain threshold is an ordinary stance. One that does not (running, fast
 /// walking, stiff soles: the foot keeps rolling through a short stance) is *rescued*
-/// as a stance when its least T is under `rescue_threshold`, or when it is
-/// `SHALLOW_PROMINENCE` times quieter than the swing just before it however shallow
-/// (the fastest runs; the valley ceiling rises with that swing, up to
-/// `SHALLOW_CEILING` x `valley_threshold`), unless it is a lull of the swing, which
-/// shows in its timing and in what follows it:
+/// as a stance, if it is over within `max_valley_s` (longer, it is a foot moving
+/// slowly: dragged, lifted or lowered), when its least T is under `rescue_threshold`,
+/// or when it is `SHALLOW_PROMINENCE` times quieter than the swing just before it
+/// however shallow (the fastest runs; the valley ceiling rises with that swing, up
+/// to `SHALLOW_CEILING` x `valley_threshold`), unless it is a lull of the swing,
+/// which shows in its timing and in what follows it:
 /// - a lull just after toe-off begins sooner than `min_swing_fraction` of the typical
 ///   swing (the median of the last few measured) after the previous stance;
 /// - the foot slowing before heel strike makes a brief valley shortly before the real
@@ -34,8 +38,10 @@ use crate::nav::config::ShoeConfig;
 /// (the same statistic with that gyro tolerance, the accelerometer's unchanged; and
 /// within half the window of such a sample, as the window smears its edges); a
 /// stance with no such sample (running: the foot rolls through it) takes them where
-/// the statistic is under the threshold. The stance is decided when it ends (or each
-/// `max_valley_s` of a long one), which adds its length to the look-ahead.
+/// the statistic is under the threshold, if it is over within `MAX_ROLLING_STANCE_S`
+/// (a foot moving slowly for longer, with no rest, is crawling or kneeling). The
+/// stance is decided when it ends (or each `max_valley_s` of a long one, once it has
+/// a core; `MAX_ROLLING_STANCE_S` if not), which adds its length to the look-ahead.
 ///
 /// Nothing here depends on the navigation solution, so a missed stance cannot make the
 /// next one harder to accept: after a miss the next valley is later than usual, and
@@ -54,6 +60,8 @@ pub struct ShoeDetector {
     rescue: f64,
     rescue_factor: f64,
     max_pending: usize,
+    /// `MAX_ROLLING_STANCE_S`, samples.
+    max_rolling: usize,
     min_swing_fraction: f64,
     prior_swing_s: f64,
     lull_merge_s: f64,
@@ -70,8 +78,17 @@ pub struct ShoeDetector {
     /// Samples of the current valley not yet decided.
     pending: Vec<Candidate>,
     /// Samples of the current ordinary stance, decided when it ends (or every
-    /// `max_valley_s` of a long one): its core, if it has one, takes the updates.
+    /// `max_valley_s` of a long one with a core, `MAX_ROLLING_STANCE_S` of one with
+    /// none): its core, if it has one, takes the updates.
     stance: Vec<Candidate>,
+    /// Some sample of `stance` is in a core.
+    stance_core: bool,
+    /// Part of the current ordinary stance has been decided already, and that part
+    /// was a slow motion.
+    stance_continued: bool,
+    stance_slow: bool,
+    /// The current valley has gone on for `max_valley_s` over the threshold.
+    valley_too_long: bool,
     /// Some sample of the current valley was under the threshold.
     satisfied: bool,
     /// A rescued valley waiting for its look-ahead.
@@ -110,15 +127,6 @@ struct Candidate {
     t_s: f64,
 }
 
-#[derive(Debug, Clone)]
-struct Held {
-    samples: Vec<Candidate>,
-    /// Zero-velocity updates where the statistic is at most this.
-    thr: f64,
-    tmin: f64,
-    end_t: f64,
-}
-
 /// Swings measured for the median (a longer history follows a change of gait later).
 const SWING_HISTORY: usize = 5;
 /// A "swing" longer than this is a pause, not a stride's swing, s.
@@ -142,6 +150,11 @@ const SHALLOW_CEILING: f64 = 3.0;
 /// 10 deg/s about a contact 10 cm from the sensor moves at under 2 cm/s, the
 /// zero-velocity update's own noise).
 const CORE_GYRO_RPS: f64 = 10.0 * std::f64::consts::PI / 180.0;
+/// A stance with no core is one the foot rolls through (running, or a rolling
+/// walker's heel-to-toe) only if it is over within this, s: a walker's stance phase
+/// lasts well under a second. One going on longer without the foot coming to rest is
+/// a foot moving slowly (dragged, lifted, lowered: crawling, kneeling).
+const MAX_ROLLING_STANCE_S: f64 = 1.0;
 /// This many such swings in a row are the gait slowing down instead.
 const SLOWER_GAIT_SWINGS: usize = 3;
 /// The running sums are summed afresh this often, samples, and when more than this
@@ -166,6 +179,7 @@ impl ShoeDetector {
             rescue: cfg.rescue_threshold,
             rescue_factor: cfg.rescue_factor,
             max_pending: (cfg.max_valley_s * rate_hz).ceil().max(1.0) as usize,
+            max_rolling: (MAX_ROLLING_STANCE_S * rate_hz).ceil() as usize,
             min_swing_fraction: cfg.min_swing_fraction,
             prior_swing_s: cfg.prior_swing_s,
             lull_merge_s: cfg.lull_merge_s,
@@ -176,6 +190,10 @@ impl ShoeDetector {
             churn: 0.0,
             pending: Vec::new(),
             stance: Vec::new(),
+            stance_core: false,
+            stance_continued: false,
+            stance_slow: false,
+            valley_too_long: false,
             satisfied: false,
             held: None,
             valley_zupt: None,
@@ -231,12 +249,23 @@ impl ShoeDetector {
         )
     }
 
+    fn entry(d: &mut VecDeque<Prepared>, seq: u64) -> Option<&mut Prepared> {
+        let i = seq.checked_sub(d.front()?.seq)?;
+        d.get_mut(usize::try_from(i).ok()?)
+    }
+
     fn mark(d: &mut VecDeque<Prepared>, seq: u64, zupt: bool) {
-        let Some(front) = d.front() else { return };
-        if let Some(i) = seq.checked_sub(front.seq)
-            && let Some(e) = d.get_mut(i as usize)
-        {
+        if let Some(e) = Self::entry(d, seq) {
             e.zupt = zupt;
+            e.decided = true;
+        }
+    }
+
+    /// Marks a sample as the foot moving slowly under the stance test (no update).
+    fn mark_slow(d: &mut VecDeque<Prepared>, seq: u64) {
+        if let Some(e) = Self::entry(d, seq) {
+            e.zupt = false;
+            e.slow = true;
             e.decided = true;
         }
     }
@@ -351,86 +380,10 @@ impl ShoeDetector {
 
     /// The current valley has ended (a swing began, or the stream ended).
     fn end_valley(&mut self) {
+        self.valley_too_long = false;
         let depth = std::mem::replace(&mut self.valley_min, f64::INFINITY);
         if let Some((first, last)) = self.valley_zupt.take() {
             self.stance_done(first, last, depth);
-        }
-    }
-
-    /// Decides the held valley: a stance (`accept`) or a lull.
-    fn release_held(&mut self, d: &mut VecDeque<Prepared>, accept: bool) {
-        let Some(h) = self.held.take() else { return };
-        let mut span: Option<(f64, f64)> = None;
-        for c in &h.samples {
-            let z = accept && c.stat <= h.thr;
-            Self::mark(d, c.seq, z);
-            if z {
-                span = Some((span.map_or(c.t_s, |s| s.0), c.t_s));
-            }
-        }
-        if accept && let Some((a, b)) = span {
-            self.stance_done(a, b, h.tmin);
-        }
-    }
-
-    /// A valley of least statistic `tmin` begins at `t` while one is held. Within the
-    /// look-ahead the deeper of the two is the stance and the other a lull (the foot
-    /// slowing before heel strike); later, the held one was a stance of its own.
-    /// Returns true when the held valley won.
-    fn next_valley_at(&mut self, d: &mut VecDeque<Prepared>, t: f64, tmin: f64) -> bool {
-        let Some(h) = &self.held else { return false };
-        let held_wins = t - h.end_t > self.lull_merge_s || tmin >= h.tmin;
-        let within = t - h.end_t <= self.lull_merge_s;
-        self.release_held(d, held_wins);
-        held_wins && within
-    }
-
-    /// Decides the pending samples of a valley that never went under the threshold.
-    /// `final_part`: the valley went on longer than `max_valley_s` (a lull never
-    /// does, so it is decided at once).
-    fn close_valley(&mut self, d: &mut VecDeque<Prepared>, final_part: bool) {
-        let pending = std::mem::take(&mut self.pending);
-        let tmin = pending.iter().map(|p| p.stat).fold(f64::INFINITY, f64::min);
-        let thr = (tmin * self.rescue_factor).min(self.valley_now);
-        let mut stance = tmin < self.rescue || tmin * SHALLOW_PROMINENCE <= self.swing_peak();
-        // A valley continuing a stance already accepted needs no timing check.
-        let continues = self.valley_zupt.is_some();
-        if stance && !continues {
-            let first = pending
-                .iter()
-                .find(|p| p.stat <= thr)
-                .map_or(0.0, |p| p.t_s);
-            if let Some(end) = self.last_stance_end_t
-                && first - end < self.min_swing_s()
-                && self.held.is_none()
-            {
-                stance = false;
-            }
-        }
-        if stance
-            && !continues
-            && !final_part
-            && let Some(t0) = pending.first().map(|p| p.t_s)
-        {
-            if self.next_valley_at(d, t0, tmin) {
-                // The held valley was deeper: this one is a lull.
-                stance = false;
-            } else {
-                let end_t = pending.last().map_or(t0, |p| p.t_s);
-                self.held = Some(Held {
-                    samples: pending,
-                    thr,
-                    tmin,
-                    end_t,
-                });
-                return;
-            }
-        }
-        if stance && !continues {
-            self.release_held(d, true);
-        }
-        for c in pending {
-            self.mark_current(d, c, stance && c.stat <= thr);
         }
     }
 
@@ -438,9 +391,14 @@ impl ShoeDetector {
     /// rest in it (its core), the updates are there and only there: a foot lowered,
     /// rolled or dragged at the stance's ends is not at rest though its statistic is
     /// under the threshold. A stance with no core (running: the foot rolls through
-    /// it) takes its updates where the statistic is under the threshold.
-    fn decide_stance(&mut self, d: &mut VecDeque<Prepared>) {
+    /// it) takes its updates where the statistic is under the threshold, if it is
+    /// short (the whole stance, over within `MAX_ROLLING_STANCE_S`).
+    /// `ends`: the stance is over (else this is a part of a long one).
+    fn decide_stance(&mut self, d: &mut VecDeque<Prepared>, ends: bool) {
         let samples = std::mem::take(&mut self.stance);
+        let rolled = !self.stance_continued && samples.len() < self.max_rolling;
+        self.stance_core = false;
+        self.stance_continued = !ends && !samples.is_empty();
         // The window smears the core's edges by half its width: a sample that near a
         // core sample is part of the core.
         let n = samples.len();
@@ -452,9 +410,17 @@ impl ShoeDetector {
             })
             .collect();
         let has_core = in_core.contains(&true);
+        // A slow motion: no rest for `MAX_ROLLING_STANCE_S`, and what follows it
+        // until the foot rests.
+        let slow = !has_core && (n >= self.max_rolling || self.stance_slow);
+        self.stance_slow = !ends && slow;
         for (c, core) in samples.into_iter().zip(in_core) {
-            let zupt = c.stat < self.threshold && (core || !has_core);
-            self.mark_current(d, c, zupt);
+            let under = c.stat < self.threshold;
+            if under && slow {
+                Self::mark_slow(d, c.seq);
+            } else {
+                self.mark_current(d, c, under && (core || (!has_core && rolled)));
+            }
         }
     }
 
@@ -472,7 +438,7 @@ impl ShoeDetector {
             if !self.pending.is_empty() {
                 self.close_valley(d, false);
             }
-            self.decide_stance(d);
+            self.decide_stance(d, true);
             self.end_valley();
             self.swing_sample(c);
             self.satisfied = false;
@@ -487,12 +453,17 @@ impl ShoeDetector {
             self.next_valley_at(d, start, 0.0);
             // The valley is an ordinary stance: its earlier samples are part of it.
             let earlier = std::mem::take(&mut self.pending);
+            self.stance_core = earlier.iter().any(|p| p.core < 1.0);
             self.stance.extend(earlier);
         }
         if self.satisfied {
             self.stance.push(c);
-            if self.stance.len() >= self.max_pending {
-                self.decide_stance(d);
+            self.stance_core |= c.core < 1.0;
+            let n = self.stance.len();
+            // A long stance is decided in parts; one with no core yet waits to see
+            // whether it is a short one rolled through.
+            if n >= self.max_pending && (self.stance_core || n >= self.max_rolling) {
+                self.decide_stance(d, false);
             }
         } else {
             self.pending.push(c);
@@ -570,9 +541,9 @@ impl ShoeDetector {
             }
         }
         if !self.pending.is_empty() {
-            self.close_valley(d, true);
+            self.close_valley(d, false);
         }
-        self.decide_stance(d);
+        self.decide_stance(d, true);
         self.release_held(d, true);
         self.end_valley();
         for p in d.iter_mut() {

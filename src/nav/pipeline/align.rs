@@ -212,7 +212,7 @@ impl Pipeline {
             stance_mag: (Vector3::zeros(), 0),
             clip_run: 0,
             stride_clip_run: 0,
-            stride_gated: false,
+            stride_dragged: false,
             motion: MotionClass::Still,
             stride_flag: None,
             integrity_var_m2: 0.0,
@@ -263,6 +263,7 @@ mod tests {
                 clipped: false,
                 zupt: true,
                 decided: true,
+                slow: false,
                 still: true,
                 still_decided: true,
             });

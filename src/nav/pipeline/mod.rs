@@ -89,8 +89,9 @@ struct Nav {
     /// Clipped samples in a row now, and the longest run in the current stride.
     clip_run: u32,
     stride_clip_run: u32,
-    /// A stance sample of the current stride was refused as a slide.
-    stride_gated: bool,
+    /// A stance sample of the current stride was refused as a slide, or the detector
+    /// found the foot moving slowly under the stance test (dragged, lifted, lowered).
+    stride_dragged: bool,
     /// The class of the last stride.
     motion: MotionClass,
     /// Why the last stride is not to be trusted.
@@ -315,6 +316,7 @@ impl Pipeline {
             clipped,
             zupt: false,
             decided: false,
+            slow: false,
             still: false,
             still_decided: false,
         });
@@ -420,7 +422,10 @@ impl Pipeline {
         let zupt = s.zupt && (nav.t_since_zupt > fc.zupt_gate_max_s || nav.sd.v_n.norm() <= gate);
         if s.zupt && !zupt {
             self.counters.gated_stance += 1;
-            nav.stride_gated = true;
+            nav.stride_dragged = true;
+        }
+        if s.slow {
+            nav.stride_dragged = true;
         }
         if s.clipped {
             nav.clip_run += 1;

@@ -42,7 +42,7 @@ impl Pipeline {
                 let len = d.xy().norm();
                 let t = nav.stance_start_t;
                 let stride_t = nav.last_fall_t.map_or(0.0, |t0| t - t0);
-                let motion = if std::mem::take(&mut nav.stride_gated) {
+                let motion = if std::mem::take(&mut nav.stride_dragged) {
                     MotionClass::Crawl
                 } else if stride_t > 0.0
                     && stride_t < RUN_STRIDE_S

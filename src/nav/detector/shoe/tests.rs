@@ -12,6 +12,7 @@ fn prepared(seq: u64, f: Vector3<f64>, w: Vector3<f64>) -> Prepared {
         clipped: false,
         zupt: false,
         decided: false,
+        slow: false,
         still: false,
         still_decided: true,
     }
@@ -19,8 +20,8 @@ fn prepared(seq: u64, f: Vector3<f64>, w: Vector3<f64>) -> Prepared {
 
 /// Runs the detector on a stream whose statistic, sample by sample, is `stat(t)`
 /// (the accelerometer reads gravity exactly, the gyro carries it all) at 200 Hz;
-/// returns the stances found as (first, last) zero-velocity times.
-fn stances(stat: impl Fn(f64) -> f64, secs: f64) -> Vec<(f64, f64)> {
+/// returns each sample's (time, zero-velocity, slow motion) flags.
+fn flags(stat: impl Fn(f64) -> f64, secs: f64) -> Vec<(f64, bool, bool)> {
     let cfg = ShoeConfig::default();
     let g = 9.81;
     let mut det = ShoeDetector::new(&cfg, 200.0, g);
@@ -30,7 +31,7 @@ fn stances(stat: impl Fn(f64) -> f64, secs: f64) -> Vec<(f64, f64)> {
     let mut pop = |d: &mut VecDeque<Prepared>, all: bool| {
         while d.front().is_some_and(|p: &Prepared| p.decided || all) {
             if let Some(p) = d.pop_front() {
-                flags.push((p.t_s, p.zupt));
+                flags.push((p.t_s, p.zupt, p.slow));
             }
         }
     };
@@ -45,9 +46,14 @@ fn stances(stat: impl Fn(f64) -> f64, secs: f64) -> Vec<(f64, f64)> {
     }
     det.flush(&mut d);
     pop(&mut d, true);
+    flags
+}
+
+/// The stances `flags` finds, as (first, last) zero-velocity times.
+fn stances(stat: impl Fn(f64) -> f64, secs: f64) -> Vec<(f64, f64)> {
     let mut out: Vec<(f64, f64)> = Vec::new();
     let mut prev = false;
-    for (t, z) in flags {
+    for (t, z, _) in flags(stat, secs) {
         match (prev, z) {
             (false, true) => out.push((t, t)),
             (true, true) => {
@@ -192,4 +198,51 @@ fn a_stance_with_no_core_keeps_its_updates() {
     for (a, b) in &found[1..found.len() - 1] {
         assert!((b - a - 0.3).abs() <= 0.05, "{a} {b}");
     }
+}
+
+/// A foot moving slowly for seconds with no rest (dragged, lifted, lowered: crawling,
+/// kneeling) is no stance, though its statistic is under the threshold: a stance
+/// with no core is one rolled through, and that is over in well under a second.
+#[test]
+fn a_slow_motion_with_no_rest_is_no_stance() {
+    // 2.5 s at 0.5 (24 deg/s, no core) between swings: no updates, a slow motion.
+    let found = stances(gait(3.0, 2.5, 0.5, 200.0), 12.0);
+    assert!(found.is_empty(), "{found:?}");
+    let f = flags(gait(3.0, 2.5, 0.5, 200.0), 12.0);
+    let slow = f.iter().filter(|x| x.2).count();
+    assert!(slow >= 4 * 490, "{slow} slow samples of 4 x 500");
+    // A runner's stance rolled through is no slow motion.
+    let f = flags(gait(0.8, 0.3, 0.5, 200.0), 12.0);
+    assert!(f.iter().all(|x| !x.2));
+    // The foot at rest for 1 s, then moving slowly in the same valley for 1.5 s:
+    // updates on the rest only (and the window's half width beside it).
+    let rest_then_drag = |t: f64| {
+        let phase = (t + 2.8) % 3.0;
+        if phase < 1.0 {
+            0.01
+        } else if phase < 2.5 {
+            0.5
+        } else {
+            200.0
+        }
+    };
+    let found = stances(rest_then_drag, 12.0);
+    assert!(found.len() >= 3, "{found:?}");
+    for (a, b) in &found {
+        assert!(b - a <= 1.05, "{a} {b}");
+    }
+}
+
+/// A valley that stays over the threshold for longer than `max_valley_s` is a foot
+/// moving slowly, not a stance rolled through: the rescue is for short ones.
+#[test]
+fn a_long_valley_over_the_threshold_is_not_rescued() {
+    // 0.15 s at 2 (under the rescue's 5) between violent swings: a stance each stride.
+    let found = stances(gait(0.7, 0.15, 2.0, 2000.0), 10.0);
+    assert!(found.len() >= 12, "{found:?}");
+    // The same valley lasting 2 s: none; a slow motion.
+    let found = stances(gait(3.0, 2.0, 2.0, 2000.0), 12.0);
+    assert!(found.is_empty(), "{found:?}");
+    let f = flags(gait(3.0, 2.0, 2.0, 2000.0), 12.0);
+    assert!(f.iter().filter(|x| x.2).count() >= 4 * 300);
 }
