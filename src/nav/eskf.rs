@@ -287,13 +287,8 @@ mod tests {
 
     fn random_spd(seed: u64) -> Cov15 {
         // Deterministic pseudo-random SPD matrix A A^T + I.
-        let mut s = seed;
-        let mut next = || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((s >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-        };
+        let mut rng = crate::nav::testing::Lcg::new(seed);
+        let mut next = || rng.uniform() - 0.5;
         let a = SMatrix::<f64, 15, 15>::from_fn(|_, _| next());
         Cov15::from_dense(&(a * a.transpose() + SMatrix::<f64, 15, 15>::identity()))
     }

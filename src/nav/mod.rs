@@ -29,6 +29,8 @@ pub mod heading;
 mod navigator;
 mod pipeline;
 pub mod strapdown;
+#[cfg(test)]
+mod testing;
 mod types;
 pub mod validate;
 

@@ -83,9 +83,9 @@ pub struct ShoeDetector {
     stance: Vec<Candidate>,
     /// Some sample of `stance` is in a core.
     stance_core: bool,
-    /// Part of the current ordinary stance has been decided already, and that part
-    /// was a slow motion.
+    /// Part of the current ordinary stance has been decided already.
     stance_continued: bool,
+    /// ... and that part was a slow motion (no rest for `MAX_ROLLING_STANCE_S`).
     stance_slow: bool,
     /// The current valley has gone on for `max_valley_s` over the threshold.
     valley_too_long: bool,

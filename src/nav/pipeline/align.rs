@@ -237,18 +237,8 @@ mod tests {
     /// A 0.5 s standstill at 200 Hz whose rate is `w(t)` plus white noise of 0.5 deg/s.
     fn window(w: impl Fn(f64) -> Vector3<f64>) -> AlignAcc {
         let mut a = AlignAcc::default();
-        let mut seed: u64 = 12345;
-        let mut noise = || {
-            // Sum of uniforms: near-Gaussian, unit variance.
-            let mut s = 0.0;
-            for _ in 0..12 {
-                seed = seed
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                s += (seed >> 11) as f64 / (1u64 << 53) as f64;
-            }
-            s - 6.0
-        };
+        let mut rng = crate::nav::testing::Lcg::new(12345);
+        let mut noise = || rng.gauss();
         for k in 0..100 {
             let t = 2.0 + k as f64 / 200.0;
             let n = Vector3::new(noise(), noise(), noise()) * (0.5 * DEG);

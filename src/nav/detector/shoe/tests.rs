@@ -71,9 +71,21 @@ fn stances(stat: impl Fn(f64) -> f64, secs: f64) -> Vec<(f64, f64)> {
 /// A stride of `period` s: a stance of `stance` s at statistic `quiet`, then a
 /// swing at `swing` (the stream starts in a swing).
 fn gait(period: f64, stance: f64, quiet: f64, swing: f64) -> impl Fn(f64) -> f64 {
+    phases(period, vec![(stance, quiet)], swing)
+}
+
+/// A stride of `period` s: the `parts` (duration s, statistic) one after another,
+/// then a swing at `swing` for the rest (the stream starts 0.2 s before the stride).
+fn phases(period: f64, parts: Vec<(f64, f64)>, swing: f64) -> impl Fn(f64) -> f64 {
     move |t: f64| {
-        let phase = (t + period - 0.2) % period;
-        if phase < stance { quiet } else { swing }
+        let mut phase = (t + period - 0.2) % period;
+        for &(len, stat) in &parts {
+            if phase < len {
+                return stat;
+            }
+            phase -= len;
+        }
+        swing
     }
 }
 
@@ -132,13 +144,8 @@ fn a_swing_spanning_a_missed_stance_is_not_the_typical_swing() {
 fn running_sums_match_the_windowed_statistic() {
     let mut det = ShoeDetector::new(&ShoeConfig::default(), 400.0, 9.81);
     let mut d = VecDeque::new();
-    let mut x = 0x9e3779b97f4a7c15u64;
-    let mut rnd = || {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-    };
+    let mut rng = crate::nav::testing::Lcg::new(0x9e3779b97f4a7c15);
+    let mut rnd = || rng.uniform() - 0.5;
     let mut worst: f64 = 0.0;
     for k in 0..50_000u64 {
         // Stance-like quiet stretches between violent swings.
@@ -168,17 +175,7 @@ fn running_sums_match_the_windowed_statistic() {
 fn the_updates_are_on_the_stance_core() {
     // Per 1 s stride: 0.15 s rolling at 24 deg/s (statistic 0.5), 0.25 s at rest
     // (3 deg/s, statistic 0.01), then the swing.
-    let stat = |t: f64| {
-        let phase = (t + 0.8) % 1.0;
-        if phase < 0.15 {
-            0.5
-        } else if phase < 0.4 {
-            0.01
-        } else {
-            200.0
-        }
-    };
-    let found = stances(stat, 12.0);
+    let found = stances(phases(1.0, vec![(0.15, 0.5), (0.25, 0.01)], 200.0), 12.0);
     assert!(found.len() >= 10, "{found:?}");
     for (a, b) in &found[1..found.len() - 1] {
         // The rest begins 0.35 s into each second and lasts 0.25 s; the window's half
@@ -216,16 +213,7 @@ fn a_slow_motion_with_no_rest_is_no_stance() {
     assert!(f.iter().all(|x| !x.2));
     // The foot at rest for 1 s, then moving slowly in the same valley for 1.5 s:
     // updates on the rest only (and the window's half width beside it).
-    let rest_then_drag = |t: f64| {
-        let phase = (t + 2.8) % 3.0;
-        if phase < 1.0 {
-            0.01
-        } else if phase < 2.5 {
-            0.5
-        } else {
-            200.0
-        }
-    };
+    let rest_then_drag = phases(3.0, vec![(1.0, 0.01), (1.5, 0.5)], 200.0);
     let found = stances(rest_then_drag, 12.0);
     assert!(found.len() >= 3, "{found:?}");
     for (a, b) in &found {
