@@ -3,7 +3,8 @@
 //!
 //! The covariance is stored as a 5x5 grid of 3x3 blocks, so the propagation can skip
 //! the zero blocks of the transition matrix: F = I + N with only four non-zero blocks
-//!   N[p][v] = dt I,  N[v][th] = -[f_n x] dt,  N[v][ba] = -C dt,  N[th][bg] = -C dt.
+//!   N[p][v] = dt I,  N[v][th] = -[f_n x] dt,  N[v][ba] = -C dt,  N[th][bg] = -C dt
+//! (its heading row zero while a standstill holds the heading).
 //! `F P F^T` then costs about twenty 3x3 products instead of two dense 15x15 ones.
 //! [`Cov15::propagate_dense`] is the plain reference it is tested against.
 
@@ -30,8 +31,14 @@ pub struct Transition {
     pub dt: f64,
     /// -[f_n x] dt
     pub v_th: Matrix3<f64>,
-    /// -C_nb dt (used for both the velocity/accel-bias and attitude/gyro-bias blocks)
+    /// -C_nb dt (the velocity/accel-bias block)
     pub neg_c_dt: Matrix3<f64>,
+    /// The attitude/gyro-bias block: -C_nb dt, with its heading row zero while the
+    /// heading is held.
+    pub th_bg: Matrix3<f64>,
+    /// The heading is held: its error neither grows from the gyro bias nor takes in
+    /// the gyro's noise.
+    pub yaw_held: bool,
 }
 
 impl Transition {
@@ -40,7 +47,17 @@ impl Transition {
             dt,
             v_th: -f_n.cross_matrix() * dt,
             neg_c_dt: -c_nb * dt,
+            th_bg: -c_nb * dt,
+            yaw_held: false,
         }
+    }
+
+    /// The same step with the heading held to its value (a standstill's heading hold
+    /// sets the solution's heading each sample, so its error stays what it was).
+    pub fn with_yaw_held(mut self) -> Self {
+        self.th_bg.row_mut(2).fill(0.0);
+        self.yaw_held = true;
+        self
     }
 
     pub fn dense(&self) -> SMatrix<f64, 15, 15> {
@@ -52,7 +69,7 @@ impl Transition {
         f.fixed_view_mut::<3, 3>(3 * V, 3 * BA)
             .copy_from(&self.neg_c_dt);
         f.fixed_view_mut::<3, 3>(3 * TH, 3 * BG)
-            .copy_from(&self.neg_c_dt);
+            .copy_from(&self.th_bg);
         f
     }
 }
@@ -110,13 +127,14 @@ impl Cov15 {
                 b[V][j] = b[V][j] + skew_mul(&t.v_th, &b[TH][j]) + t.neg_c_dt * b[BA][j];
             }
             if j >= TH {
-                b[TH][j] += t.neg_c_dt * b[BG][j];
+                b[TH][j] += t.th_bg * b[BG][j];
             }
         }
         // P' = G F^T: only columns p, v, th change; the upper triangle, in the order
         // p (reads the old column v), v (the old column th), th; then mirrored.
         let v_th_t = t.v_th.transpose();
         let nc_t = t.neg_c_dt.transpose();
+        let th_bg_t = t.th_bg.transpose();
         for i in 0..5 {
             if i == P {
                 b[i][P] += b[i][V] * dt;
@@ -125,7 +143,7 @@ impl Cov15 {
                 b[i][V] = b[i][V] + mul_skew(&b[i][TH], &v_th_t) + b[i][BA] * nc_t;
             }
             if i <= TH {
-                b[i][TH] += b[i][BG] * nc_t;
+                b[i][TH] += b[i][BG] * th_bg_t;
             }
         }
         for i in 0..5 {
@@ -136,7 +154,9 @@ impl Cov15 {
         for (i, qi) in q.iter().enumerate() {
             b[i][i][(0, 0)] += qi;
             b[i][i][(1, 1)] += qi;
-            b[i][i][(2, 2)] += qi;
+            if !(i == TH && t.yaw_held) {
+                b[i][i][(2, 2)] += qi;
+            }
         }
     }
 
@@ -146,7 +166,9 @@ impl Cov15 {
         let mut p = f * self.to_dense() * f.transpose();
         for (i, qi) in q.iter().enumerate() {
             for k in 0..3 {
-                p[(3 * i + k, 3 * i + k)] += qi;
+                if !(i == TH && k == 2 && t.yaw_held) {
+                    p[(3 * i + k, 3 * i + k)] += qi;
+                }
             }
         }
         *self = Self::from_dense(&p);
@@ -307,6 +329,37 @@ mod tests {
             let d = (a.to_dense() - b.to_dense()).abs().max();
             assert!(d < 1e-12, "max difference {d}");
         }
+    }
+
+    /// With the heading held, the structured step still matches the dense one, and the
+    /// heading error's variance and its covariance with everything else are what they
+    /// were: no growth from the gyro bias, no gyro noise.
+    #[test]
+    fn a_held_heading_keeps_its_covariance() {
+        let q_nb = UnitQuaternion::from_euler_angles(0.3, -1.1, 2.0);
+        let c = q_nb.to_rotation_matrix().into_inner();
+        let t = Transition::new(&c, &Vector3::new(1.5, -3.0, 9.0), 0.004).with_yaw_held();
+        let q = [1e-6, 2e-5, 3e-7, 1e-9, 1e-8];
+        let mut a = random_spd(3);
+        let before = a;
+        let mut b = a;
+        a.propagate(&t, &q);
+        b.propagate_dense(&t, &q);
+        assert!((a.to_dense() - b.to_dense()).abs().max() < 1e-12);
+        let yaw = 3 * TH + 2;
+        let (p0, p1) = (before.to_dense(), a.to_dense());
+        assert_eq!(p1[(yaw, yaw)], p0[(yaw, yaw)]);
+        // Its covariance with the states that do not move in the step (the biases).
+        for k in 3 * BG..15 {
+            assert_eq!(p1[(yaw, k)], p0[(yaw, k)], "column {k}");
+        }
+        // Without the hold, it grows.
+        let mut free = before;
+        free.propagate(
+            &Transition::new(&c, &Vector3::new(1.5, -3.0, 9.0), 0.004),
+            &q,
+        );
+        assert!(free.to_dense()[(yaw, yaw)] > p0[(yaw, yaw)]);
     }
 
     #[test]

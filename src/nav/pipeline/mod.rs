@@ -397,7 +397,14 @@ impl Pipeline {
             let f_n = nav.sd.step_fit(&fit);
             a_up = f_n.z - self.cfg.gravity_mps2;
             let c = nav.sd.q_nb.to_rotation_matrix().into_inner();
-            nav.kf.predict(&Transition::new(&c, &f_n, dt));
+            let t = Transition::new(&c, &f_n, dt);
+            // While the heading is held (below), the solution's heading stays where the
+            // standstill found it: its error does not grow from the gyro bias. A filter
+            // that let it grow would learn a heading "error" the hold has already taken
+            // out, and each re-estimate of the bias would then turn the held heading
+            // by it (up to 0.36 deg over a 30 s standstill in the simulated long walks).
+            let held = nav.standstill && self.cfg.filter.heading_hold;
+            nav.kf.predict(&if held { t.with_yaw_held() } else { t });
         } else {
             // A long gap: the motion inside it is unknown. Hold the state and let the
             // uncertainty grow as if it had been integrated.
