@@ -48,7 +48,8 @@ fn accuracy_bars_on_the_shared_datasets() {
         if let Some(pct) = r.get("return_error_pct") {
             let pct = pct.as_f64().unwrap();
             eprintln!("{name}: return error {pct:.3}%");
-            assert!(pct <= 0.5, "{name}: return error {pct}% > 0.5%");
+            // The second accuracy round's bar: each closed loop within 0.2 %.
+            assert!(pct <= 0.2, "{name}: return error {pct}% > 0.2%");
             assert!(r.get("return_error_m").is_some() && r.get("return_error_3d_m").is_some());
             closed.push(pct);
         }
@@ -74,8 +75,8 @@ fn accuracy_bars_on_the_shared_datasets() {
     assert_eq!(closed.len(), 3);
     let s = &v["summary"];
     let median = s["closed_loop_median_pct"].as_f64().unwrap();
-    assert!(median <= 0.3, "closed-loop median {median}% > 0.3%");
-    assert!(s["closed_loop_max_pct"].as_f64().unwrap() <= 0.5);
+    assert!(median <= 0.2, "closed-loop median {median}% > 0.2%");
+    assert!(s["closed_loop_max_pct"].as_f64().unwrap() <= 0.2);
     assert!(s.get("waypoint_median_rmse_pct").is_some());
     assert!(s.get("waypoint_max_rmse_pct").is_some());
     // No distance truth in this manifest: its summary keys are absent.

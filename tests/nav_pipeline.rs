@@ -173,6 +173,63 @@ fn standstill_reestimates_gyro_bias() {
     assert!(snap.drift.since_bias_update_s < 0.5);
 }
 
+/// A walker who sets off a second after the alignment: the standstill they aligned on
+/// is one from the alignment on, so those samples re-estimate the bias (before, a
+/// standstill began only `min_standstill_s` after the first still sample, and this
+/// walker never had one).
+#[test]
+fn the_start_standstill_goes_on_from_the_alignment() {
+    let gait = PlanarGait {
+        strides: 10,
+        start_still_s: 1.9,
+        ..PlanarGait::default()
+    };
+    let mut imu = gait.imu_samples();
+    // A rate that settles after the alignment window (0.3 deg/s on z from 1.1 s).
+    let bias = Vector3::new(0.0, 0.0, 0.3_f64.to_radians());
+    for s in &mut imu {
+        if s.t_s > 1.1 {
+            s.gyro_rps += bias;
+        }
+    }
+    let (_, ev) = run(&NavConfig::default(), &imu, gait.rate_hz);
+    let aligned = ev.iter().find_map(|e| match e {
+        NavEvent::Aligned { t_s, moving, .. } => Some((*t_s, *moving)),
+        _ => None,
+    });
+    let (t_aligned, moving) = aligned.expect("aligned");
+    assert!(!moving);
+    let starts: Vec<f64> = ev
+        .iter()
+        .filter_map(|e| match e {
+            NavEvent::StandstillStart { t_s } => Some(*t_s),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(
+        starts.first(),
+        Some(&t_aligned),
+        "{starts:?}: from the alignment"
+    );
+    assert!(t_aligned < 1.5, "aligned at {t_aligned} s");
+    // The bias as the walker sets off (the walk's end standstill re-estimates it again).
+    let ended = ev.iter().find_map(|e| match e {
+        NavEvent::StandstillEnd {
+            t_s, gyro_bias_rps, ..
+        } => Some((*t_s, *gyro_bias_rps)),
+        _ => None,
+    });
+    let (t_end, est) = ended.expect("the start standstill ends");
+    assert!(t_end < gait.start_still_s + 0.3, "ended at {t_end} s");
+    assert!(
+        // 0.8 s of rate updates at `zaru_sigma_deg_s` against the alignment's mean (which
+        // saw the bias for 0.02 s of its second): about 0.11 deg/s.
+        est.z > 0.3 * bias.z && est.z < 1.2 * bias.z,
+        "bias estimate {} deg/s vs 0.3",
+        est.z.to_degrees()
+    );
+}
+
 #[test]
 fn any_rate_from_50_to_1000_hz() {
     for rate in [50.0, 100.0, 250.0, 1000.0] {

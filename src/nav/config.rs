@@ -262,7 +262,8 @@ pub struct NavConfig {
     /// motion starts after at least `align_min_s`).
     pub align_s: f64,
     pub align_min_s: f64,
-    /// No motion for this long is a standstill: the gyro bias is re-estimated, s.
+    /// No motion for this long is a standstill: the gyro bias is re-estimated, s. (The
+    /// standstill the walk aligns on is one from the alignment on.)
     pub min_standstill_s: f64,
     /// RMS angular rate under which the stance counts as standing still, rad/s.
     pub standstill_gyro_rps: f64,

@@ -187,6 +187,12 @@ impl Pipeline {
         let ba_rw = imu.accel_bias_instability_mg * 1e-3 * g / imu.bias_tau_s.sqrt();
         let q_rate = [0.0, vrw * vrw, arw * arw, bg_rw * bg_rw, ba_rw * ba_rw];
         self.start_t = s.t_s;
+        // A full window of still samples, and the foot still at its end: the walker
+        // stands, for longer than any stance lasts. The standstill (the bias
+        // re-estimation, the heading hold) goes on from here rather than from
+        // `min_standstill_s` after the window began: most walkers set off within a
+        // second or two of the alignment, and those samples were left unused.
+        let standstill = !moving && s.still;
         let nav = Nav {
             sd: Strapdown::new(q, g),
             kf: ErrorStateFilter::new(cov, q_rate),
@@ -204,7 +210,7 @@ impl Pipeline {
             recent: VecDeque::with_capacity(self.cfg.step.speed_strides + 1),
             still_since: (!moving).then_some(a.t0),
             still_yaw_ref: 0.0,
-            standstill: false,
+            standstill,
             last_bias_update_t: s.t_s,
             moving_start: moving,
             rot_since_zupt: 0.0,
@@ -224,6 +230,9 @@ impl Pipeline {
             gyro_bias_rps: mean_w,
             moving,
         });
+        if standstill {
+            ev.push(NavEvent::StandstillStart { t_s: s.t_s });
+        }
         self.nav = Some(nav);
         self.align = AlignAcc::default();
         self.align_stance = AlignAcc::default();

@@ -465,7 +465,7 @@ impl Pipeline {
                     s.t_s
                 }
             };
-            if s.t_s - since >= self.cfg.min_standstill_s {
+            if nav.standstill || s.t_s - since >= self.cfg.min_standstill_s {
                 if !nav.standstill {
                     nav.standstill = true;
                     // The bias may have wandered since it was last seen (warm-up,
