@@ -31,14 +31,9 @@ pub struct Transition {
     pub dt: f64,
     /// -[f_n x] dt
     pub v_th: Matrix3<f64>,
-    /// -C_nb dt (the velocity/accel-bias block)
+    /// -C_nb dt (used for both the velocity/accel-bias and attitude/gyro-bias blocks;
+    /// the latter without its heading row while the heading is held)
     pub neg_c_dt: Matrix3<f64>,
-    /// The attitude/gyro-bias block: -C_nb dt, with its heading row zero while the
-    /// heading is held.
-    pub th_bg: Matrix3<f64>,
-    /// The heading is held: its error neither grows from the gyro bias nor takes in
-    /// the gyro's noise.
-    pub yaw_held: bool,
 }
 
 impl Transition {
@@ -47,20 +42,21 @@ impl Transition {
             dt,
             v_th: -f_n.cross_matrix() * dt,
             neg_c_dt: -c_nb * dt,
-            th_bg: -c_nb * dt,
-            yaw_held: false,
         }
     }
 
-    /// The same step with the heading held to its value (a standstill's heading hold
-    /// sets the solution's heading each sample, so its error stays what it was).
-    pub fn with_yaw_held(mut self) -> Self {
-        self.th_bg.row_mut(2).fill(0.0);
-        self.yaw_held = true;
-        self
+    /// The attitude/gyro-bias block; `yaw_held`: a standstill's heading hold sets the
+    /// solution's heading each sample, so its error stays what it was.
+    #[inline]
+    fn th_bg(&self, yaw_held: bool) -> Matrix3<f64> {
+        let mut m = self.neg_c_dt;
+        if yaw_held {
+            m.row_mut(2).fill(0.0);
+        }
+        m
     }
 
-    pub fn dense(&self) -> SMatrix<f64, 15, 15> {
+    pub fn dense(&self, yaw_held: bool) -> SMatrix<f64, 15, 15> {
         let mut f = SMatrix::<f64, 15, 15>::identity();
         f.fixed_view_mut::<3, 3>(3 * P, 3 * V)
             .copy_from(&(Matrix3::identity() * self.dt));
@@ -69,7 +65,7 @@ impl Transition {
         f.fixed_view_mut::<3, 3>(3 * V, 3 * BA)
             .copy_from(&self.neg_c_dt);
         f.fixed_view_mut::<3, 3>(3 * TH, 3 * BG)
-            .copy_from(&self.th_bg);
+            .copy_from(&self.th_bg(yaw_held));
         f
     }
 }
@@ -112,10 +108,22 @@ impl Cov15 {
 
     /// P <- F P F^T + Q, with Q block-diagonal (isotropic per block, variances per step).
     pub fn propagate(&mut self, t: &Transition, q: &[f64; 5]) {
+        self.propagate_as::<false>(t, q);
+    }
+
+    /// The same step with the heading held: its error neither grows from the gyro
+    /// bias nor takes in the gyro's noise.
+    pub fn propagate_yaw_held(&mut self, t: &Transition, q: &[f64; 5]) {
+        self.propagate_as::<true>(t, q);
+    }
+
+    #[inline(always)]
+    fn propagate_as<const YAW_HELD: bool>(&mut self, t: &Transition, q: &[f64; 5]) {
         // In place (no copy of the 1.8 KB covariance): the same sums, in the same
         // order, as G = F P then P' = G F^T, so the result is bit for bit the same.
         let b = &mut self.b;
         let dt = t.dt;
+        let th_bg = t.th_bg(YAW_HELD);
         // G = F P: only rows p, v, th change. Row p reads the old row v, row v the old
         // row th, row th the (unchanged) row bg: updated in that order.
         // Only the upper triangle (j >= i) of G is read below (the lower one is
@@ -127,14 +135,14 @@ impl Cov15 {
                 b[V][j] = b[V][j] + skew_mul(&t.v_th, &b[TH][j]) + t.neg_c_dt * b[BA][j];
             }
             if j >= TH {
-                b[TH][j] += t.th_bg * b[BG][j];
+                b[TH][j] += th_bg * b[BG][j];
             }
         }
         // P' = G F^T: only columns p, v, th change; the upper triangle, in the order
         // p (reads the old column v), v (the old column th), th; then mirrored.
         let v_th_t = t.v_th.transpose();
         let nc_t = t.neg_c_dt.transpose();
-        let th_bg_t = t.th_bg.transpose();
+        let th_bg_t = th_bg.transpose();
         for i in 0..5 {
             if i == P {
                 b[i][P] += b[i][V] * dt;
@@ -154,19 +162,20 @@ impl Cov15 {
         for (i, qi) in q.iter().enumerate() {
             b[i][i][(0, 0)] += qi;
             b[i][i][(1, 1)] += qi;
-            if !(i == TH && t.yaw_held) {
+            if !(YAW_HELD && i == TH) {
                 b[i][i][(2, 2)] += qi;
             }
         }
     }
 
-    /// Plain dense reference of [`Cov15::propagate`].
-    pub fn propagate_dense(&mut self, t: &Transition, q: &[f64; 5]) {
-        let f = t.dense();
+    /// Plain dense reference of [`Cov15::propagate`] (and, `yaw_held`, of
+    /// [`Cov15::propagate_yaw_held`]).
+    pub fn propagate_dense(&mut self, t: &Transition, q: &[f64; 5], yaw_held: bool) {
+        let f = t.dense(yaw_held);
         let mut p = f * self.to_dense() * f.transpose();
         for (i, qi) in q.iter().enumerate() {
             for k in 0..3 {
-                if !(i == TH && k == 2 && t.yaw_held) {
+                if !(yaw_held && i == TH && k == 2) {
                     p[(3 * i + k, 3 * i + k)] += qi;
                 }
             }
@@ -300,6 +309,14 @@ impl ErrorStateFilter {
         let q = self.q_rate.map(|v| v * dt);
         self.cov.propagate(t, &q);
     }
+
+    /// [`ErrorStateFilter::predict`] with the heading held.
+    #[inline]
+    pub fn predict_yaw_held(&mut self, t: &Transition) {
+        let dt = t.dt;
+        let q = self.q_rate.map(|v| v * dt);
+        self.cov.propagate_yaw_held(t, &q);
+    }
 }
 
 #[cfg(test)]
@@ -325,7 +342,7 @@ mod tests {
             let mut a = random_spd(seed);
             let mut b = a;
             a.propagate(&t, &q);
-            b.propagate_dense(&t, &q);
+            b.propagate_dense(&t, &q, false);
             let d = (a.to_dense() - b.to_dense()).abs().max();
             assert!(d < 1e-12, "max difference {d}");
         }
@@ -338,13 +355,13 @@ mod tests {
     fn a_held_heading_keeps_its_covariance() {
         let q_nb = UnitQuaternion::from_euler_angles(0.3, -1.1, 2.0);
         let c = q_nb.to_rotation_matrix().into_inner();
-        let t = Transition::new(&c, &Vector3::new(1.5, -3.0, 9.0), 0.004).with_yaw_held();
+        let t = Transition::new(&c, &Vector3::new(1.5, -3.0, 9.0), 0.004);
         let q = [1e-6, 2e-5, 3e-7, 1e-9, 1e-8];
         let mut a = random_spd(3);
         let before = a;
         let mut b = a;
-        a.propagate(&t, &q);
-        b.propagate_dense(&t, &q);
+        a.propagate_yaw_held(&t, &q);
+        b.propagate_dense(&t, &q, true);
         assert!((a.to_dense() - b.to_dense()).abs().max() < 1e-12);
         let yaw = 3 * TH + 2;
         let (p0, p1) = (before.to_dense(), a.to_dense());

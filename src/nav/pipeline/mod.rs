@@ -404,7 +404,11 @@ impl Pipeline {
             // out, and each re-estimate of the bias would then turn the held heading
             // by it (up to 0.36 deg over a 30 s standstill in the simulated long walks).
             let held = nav.standstill && self.cfg.filter.heading_hold;
-            nav.kf.predict(&if held { t.with_yaw_held() } else { t });
+            if held {
+                nav.kf.predict_yaw_held(&t);
+            } else {
+                nav.kf.predict(&t);
+            }
         } else {
             // A long gap: the motion inside it is unknown. Hold the state and let the
             // uncertainty grow as if it had been integrated.
