@@ -305,17 +305,21 @@ impl ErrorStateFilter {
 
     #[inline]
     pub fn predict(&mut self, t: &Transition) {
-        let dt = t.dt;
-        let q = self.q_rate.map(|v| v * dt);
+        let q = self.step_noise(t.dt);
         self.cov.propagate(t, &q);
     }
 
     /// [`ErrorStateFilter::predict`] with the heading held.
     #[inline]
     pub fn predict_yaw_held(&mut self, t: &Transition) {
-        let dt = t.dt;
-        let q = self.q_rate.map(|v| v * dt);
+        let q = self.step_noise(t.dt);
         self.cov.propagate_yaw_held(t, &q);
+    }
+
+    /// The process noise of a step of `dt`, per block.
+    #[inline]
+    fn step_noise(&self, dt: f64) -> [f64; 5] {
+        self.q_rate.map(|v| v * dt)
     }
 }
 
@@ -372,10 +376,7 @@ mod tests {
         }
         // Without the hold, it grows.
         let mut free = before;
-        free.propagate(
-            &Transition::new(&c, &Vector3::new(1.5, -3.0, 9.0), 0.004),
-            &q,
-        );
+        free.propagate(&t, &q);
         assert!(free.to_dense()[(yaw, yaw)] > p0[(yaw, yaw)]);
     }
 
