@@ -37,6 +37,13 @@ fn noisy(samples: &mut [ImuSample], gyro: f64, accel: f64, seed: u64) {
     }
 }
 
+/// A gyro bias that appears at `t_on` (a warm-up, a rate that settles).
+fn gyro_bias_after(samples: &mut [ImuSample], t_on: f64, bias: Vector3<f64>) {
+    for s in samples.iter_mut().filter(|s| s.t_s > t_on) {
+        s.gyro_rps += bias;
+    }
+}
+
 #[test]
 fn ideal_walk_is_reproduced_closely() {
     let gait = PlanarGait {
@@ -151,13 +158,8 @@ fn standstill_reestimates_gyro_bias() {
     let mut imu = gait.imu_samples();
     // A bias that appears after the start (warm-up, 0.1 deg/s): only the final
     // standstill sees it.
-    let t_on = gait.start_still_s + 1.0;
     let bias = Vector3::new(0.001, -0.001, 0.0012);
-    for s in &mut imu {
-        if s.t_s > t_on {
-            s.gyro_rps += bias;
-        }
-    }
+    gyro_bias_after(&mut imu, gait.start_still_s + 1.0, bias);
     let (p, ev) = run(&NavConfig::default(), &imu, gait.rate_hz);
     assert!(
         ev.iter()
@@ -187,11 +189,7 @@ fn the_start_standstill_goes_on_from_the_alignment() {
     let mut imu = gait.imu_samples();
     // A rate that settles after the alignment window (0.3 deg/s on z from 1.1 s).
     let bias = Vector3::new(0.0, 0.0, 0.3_f64.to_radians());
-    for s in &mut imu {
-        if s.t_s > 1.1 {
-            s.gyro_rps += bias;
-        }
-    }
+    gyro_bias_after(&mut imu, 1.1, bias);
     let (_, ev) = run(&NavConfig::default(), &imu, gait.rate_hz);
     let aligned = ev.iter().find_map(|e| match e {
         NavEvent::Aligned { t_s, moving, .. } => Some((*t_s, *moving)),

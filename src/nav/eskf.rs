@@ -336,12 +336,17 @@ mod tests {
         Cov15::from_dense(&(a * a.transpose() + SMatrix::<f64, 15, 15>::identity()))
     }
 
-    #[test]
-    fn structured_propagation_matches_dense() {
+    /// One step of a tilted, turning, accelerating foot, and its process noise.
+    fn a_step() -> (Transition, [f64; 5]) {
         let q_nb = UnitQuaternion::from_euler_angles(0.3, -1.1, 2.0);
         let c = q_nb.to_rotation_matrix().into_inner();
         let t = Transition::new(&c, &Vector3::new(1.5, -3.0, 9.0), 0.004);
-        let q = [1e-6, 2e-5, 3e-7, 1e-9, 1e-8];
+        (t, [1e-6, 2e-5, 3e-7, 1e-9, 1e-8])
+    }
+
+    #[test]
+    fn structured_propagation_matches_dense() {
+        let (t, q) = a_step();
         for seed in 1..5 {
             let mut a = random_spd(seed);
             let mut b = a;
@@ -357,10 +362,7 @@ mod tests {
     /// were: no growth from the gyro bias, no gyro noise.
     #[test]
     fn a_held_heading_keeps_its_covariance() {
-        let q_nb = UnitQuaternion::from_euler_angles(0.3, -1.1, 2.0);
-        let c = q_nb.to_rotation_matrix().into_inner();
-        let t = Transition::new(&c, &Vector3::new(1.5, -3.0, 9.0), 0.004);
-        let q = [1e-6, 2e-5, 3e-7, 1e-9, 1e-8];
+        let (t, q) = a_step();
         let mut a = random_spd(3);
         let before = a;
         let mut b = a;
