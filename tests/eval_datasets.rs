@@ -84,7 +84,7 @@ fn accuracy_bars_on_the_shared_datasets() {
 }
 
 /// Every gait (runs, crawls, shuffles, fast walks, setting off at once), one default
-/// configuration: no recording fails, median RMSE <= 1 % of the path, worst <= 5 %.
+/// configuration: no recording fails, median RMSE <= 0.4 % of the path, worst <= 2 %.
 #[test]
 fn accuracy_bars_on_every_gait() {
     let Some(m) = gaits_manifest() else { return };
@@ -124,7 +124,8 @@ fn accuracy_bars_on_every_gait() {
     let median = pcts[6];
     let worst = pcts[12];
     eprintln!("median {median:.3} %, worst {worst:.3} %");
-    assert!(median <= 1.0, "median RMSE {median} % > 1 %");
+    // At most 0.4 % (0.53 % while the runs' clipped gyro tops were integrated as read).
+    assert!(median <= 0.4, "median RMSE {median} % > 0.4 %");
     // No trial over 2 % of its path (the kneeling one was 4.8 % while its slow
     // motions passed as stances).
     assert!(worst <= 2.0, "worst RMSE {worst} % > 2 %");

@@ -17,6 +17,11 @@ const TAU: f64 = std::f64::consts::TAU;
 
 /// A closed rectangle at `speed_mps`, 200 Hz, a low-noise IMU that does not clip.
 fn rectangle(speed_mps: f64, start_still_s: f64, loop_still_s: f64) -> SimWalk {
+    rectangle_with(speed_mps, start_still_s, loop_still_s, "")
+}
+
+/// The same with `sensor` appended to the scenario's `[sensor]` table.
+fn rectangle_with(speed_mps: f64, start_still_s: f64, loop_still_s: f64, sensor: &str) -> SimWalk {
     let text = format!(
         r#"
 rate_hz = 200
@@ -30,6 +35,7 @@ width_m = 30
 height_m = 15
 [sensor]
 profile = "siimu01"
+{sensor}
 "#
     );
     Scenario::parse(&text, Path::new("gaits.toml"))
@@ -334,4 +340,33 @@ fn no_stance_while_moving_makes_the_track_unreliable_at_once() {
         cleared,
         "the flag never cleared after the stances came back"
     );
+}
+
+/// A runner's foot turns faster than many gyros measure (the real GX3 runs clip near
+/// 9.2 rad/s). The simulated run's swing peaks at 17.5 rad/s; with the range at 770 and
+/// 650 deg/s the tops are clipped at 0.77 and 0.65 of it. Integrated as read, the
+/// clipped swings ended 0.85 % and 2.05 % from the start (distance 0.7 % and 2.0 %
+/// long); with the tops rebuilt 0.12 % and 0.30 %, against 0.04 % without clipping.
+#[test]
+fn a_gyro_that_clips_in_the_swing_costs_little() {
+    for (range, bar) in [(770.0, 0.3), (650.0, 0.6)] {
+        let walk = rectangle_with(
+            3.2,
+            3.0,
+            0.0,
+            &format!("[sensor.gyro]\nrange_deg_s = {range}"),
+        );
+        let strides = walk.motion.strides().len() as u64;
+        let truth = walk.motion.path_length_m();
+        let (steps, pct, dist) = return_error_pct(&walk.samples);
+        eprintln!(
+            "range {range} deg/s: {steps} of {strides} strides, {dist:.1} of {truth:.1} m, return error {pct:.3} %"
+        );
+        assert_eq!(steps, strides);
+        assert!(pct < bar, "range {range}: return error {pct} %");
+        assert!(
+            (dist / truth - 1.0).abs() < 0.01,
+            "range {range}: {dist} of {truth} m"
+        );
+    }
 }

@@ -16,6 +16,7 @@ use super::types::{
 };
 
 mod align;
+mod clip;
 mod gnss;
 mod lift;
 mod snapshot;
@@ -33,14 +34,6 @@ const MAX_ACCEL_MPS2: f64 = 2000.0;
 const CLOCK_RESYNC_SAMPLES: u32 = 64;
 /// Centred window of the standing-still test, s (half of it is look-ahead).
 const STILL_WINDOW_S: f64 = 0.25;
-/// A reading that repeats the previous one within `CLIP_REL_200HZ` (at 200 Hz; it
-/// scales with the square of the sample period, as the change near a smooth peak
-/// does) on an axis above these is flat; three flat readings in a row are clipped
-/// (flat-topped). Near a smooth peak of a foot's motion a reading changes by about
-/// 1 % a sample at 200 Hz; a clipped or saturated one does not change.
-const CLIP_GYRO_RPS: f64 = 3.0;
-const CLIP_ACCEL_MPS2: f64 = 30.0;
-const CLIP_REL_200HZ: f64 = 1e-3;
 /// This many clipped samples in a row make a stride unreliable.
 const CLIP_RUN_UNRELIABLE: u32 = 10;
 /// No stance for longer than this many typical strides (and at least
@@ -135,12 +128,8 @@ pub struct Pipeline {
     noise_w: f64,
     /// |f| of the last standstill rejected for alignment because it was not gravity.
     misread_gravity_mps2: Option<f64>,
-    /// The previous raw reading, for the flat-top (clipping) test.
-    last_raw: Option<(Vector3<f64>, Vector3<f64>)>,
-    /// Consecutive samples equal to the one before (within `clip_rel`).
-    flat_run: u32,
-    /// `CLIP_REL_200HZ` at this rate.
-    clip_rel: f64,
+    /// Clipped readings, and the gyro's rebuilt.
+    clip: clip::FlatTops,
     gnss: gnss::GnssState,
     lift: lift::LiftState,
     floors: super::floors::FloorTracker,
@@ -225,9 +214,7 @@ impl Pipeline {
             r_zaru: Matrix3::identity() * zaru,
             noise_w,
             misread_gravity_mps2: None,
-            last_raw: None,
-            flat_run: 0,
-            clip_rel: CLIP_REL_200HZ * (200.0 * (1.0 / rate_hz)).powi(2),
+            clip: clip::FlatTops::new(rate_hz),
             gnss: gnss::GnssState::default(),
             lift: lift::LiftState::default(),
             floors: super::floors::FloorTracker::new(&cfg.floors),
@@ -289,23 +276,8 @@ impl Pipeline {
         if s.mag_ut.is_some() && mag_ut.is_none() {
             self.counters.mag_missing += 1;
         }
-        let rel = self.clip_rel;
-        let flat = |x: f64, x0: f64, big: f64| x.abs() > big && (x - x0).abs() <= rel * x.abs();
-        let flat_now = self.last_raw.is_some_and(|(w0, f0)| {
-            (0..3).any(|i| {
-                flat(s.gyro_rps[i], w0[i], CLIP_GYRO_RPS)
-                    || flat(s.accel_mps2[i], f0[i], CLIP_ACCEL_MPS2)
-            })
-        });
-        self.last_raw = Some((s.gyro_rps, s.accel_mps2));
-        // The top of a smooth peak has two nearly equal samples; a flat top has more.
-        self.flat_run = if flat_now { self.flat_run + 1 } else { 0 };
-        let clipped = self.flat_run >= 2;
-        if clipped {
-            self.counters.clipped += 1;
-        }
         let (w, f) = self.comp.apply(&s.gyro_rps, &s.accel_mps2, s.temp_c);
-        self.delay.push_back(Prepared {
+        let mut p = Prepared {
             seq: self.seq,
             t_s: s.t_s,
             dt_s: dt,
@@ -313,21 +285,26 @@ impl Pipeline {
             accel_mps2: f,
             mag_ut,
             gap,
-            clipped,
+            clipped: false,
             zupt: false,
             decided: false,
             slow: false,
             still: false,
             still_decided: false,
-        });
+        };
         self.seq += 1;
+        let clipped = self
+            .clip
+            .on_sample(&s.gyro_rps, &s.accel_mps2, &mut p, &mut self.delay);
+        self.delay.push_back(p);
+        if clipped {
+            self.counters.clipped += 1;
+        }
         self.detector.on_push(&mut self.delay);
         self.still.on_push(&mut self.delay);
-        while self
-            .delay
-            .front()
-            .is_some_and(|p| p.decided && p.still_decided)
-        {
+        while self.delay.front().is_some_and(|p| {
+            p.decided && p.still_decided && self.clip.holds().is_none_or(|h| p.seq < h)
+        }) {
             if let Some(p) = self.delay.pop_front() {
                 self.process(&p, ev);
             }
@@ -339,6 +316,7 @@ impl Pipeline {
         let mut ev = Vec::new();
         self.detector.flush(&mut self.delay);
         self.still.flush(&mut self.delay);
+        self.clip.flush(&mut self.delay);
         while let Some(p) = self.delay.pop_front() {
             self.process(&p, &mut ev);
         }
