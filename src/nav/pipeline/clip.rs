@@ -64,16 +64,17 @@ struct End {
     max: f64,
     /// Where a flat top showed the range ends, |rad/s|; 0 while none has.
     clips: f64,
-    /// Below this a reading is at neither (`CEILING_BAND` under the lower).
-    watch: f64,
 }
 
 impl End {
-    fn set(&mut self, max: f64, clips: f64) {
-        self.max = max;
-        self.clips = clips;
-        let lower = if clips > 0.0 { clips.min(max) } else { max };
-        self.watch = (1.0 - CEILING_BAND) * lower;
+    /// Below this a reading is at neither the largest reading nor the known end.
+    fn watch(&self) -> f64 {
+        let lower = if self.clips > 0.0 {
+            self.clips.min(self.max)
+        } else {
+            self.max
+        };
+        (1.0 - CEILING_BAND) * lower
     }
 }
 
@@ -122,7 +123,7 @@ impl FlatTops {
         &mut self,
         gyro_raw: &Vector3<f64>,
         accel_raw: &Vector3<f64>,
-        back: &mut Prepared,
+        p: &mut Prepared,
         d: &mut VecDeque<Prepared>,
     ) -> bool {
         let rel = self.rel;
@@ -139,16 +140,16 @@ impl FlatTops {
         // The top of a smooth peak has two nearly equal samples; a flat top has more.
         self.flat_run = if any_flat { self.flat_run + 1 } else { 0 };
         let clipped = self.flat_run >= 2;
-        back.clipped = clipped;
-        if back.gap {
+        p.clipped = clipped;
+        if p.gap {
             // The motion across a gap is unknown: no top spans one.
             self.tops = [None; 3];
             self.hist_len = 0;
         }
-        let (t, w, seq) = (back.t_s, back.gyro_rps, back.seq);
+        let (t, w, seq) = (p.t_s, p.gyro_rps, p.seq);
         for i in 0..3 {
             // Most readings are nowhere near an end, with no top open: nothing to do.
-            let watch = self.ends[i][usize::from(gyro_raw[i] < 0.0)].watch;
+            let watch = self.ends[i][usize::from(gyro_raw[i] < 0.0)].watch();
             if self.tops[i].is_some() || gyro_raw[i].abs() >= watch {
                 self.track(i, gyro_raw[i], t, w[i], seq, d);
             }
@@ -163,9 +164,11 @@ impl FlatTops {
         let (sign, side) = if raw < 0.0 { (-1.0, 1) } else { (1.0, 0) };
         let level = raw.abs();
         let end = &mut self.ends[i][side];
-        // Past what looked like the range's end: it was not.
-        let past = end.clips > 0.0 && level > (1.0 + CEILING_BAND) * end.clips;
-        end.set(end.max.max(level), if past { 0.0 } else { end.clips });
+        if end.clips > 0.0 && level > (1.0 + CEILING_BAND) * end.clips {
+            // Past what looked like the range's end: it was not.
+            end.clips = 0.0;
+        }
+        end.max = end.max.max(level);
         // Nothing reads past the range's end, so a clipped top is at the largest
         // reading seen (within the band its compensation moves it by). A natural
         // plateau can be as flat, but below the foot's fastest turns.
@@ -226,7 +229,7 @@ impl FlatTops {
             CLIP_EVIDENCE
         };
         if rebuild(i, top, min_gain, d).is_some_and(|gain| gain > CLIP_EVIDENCE) && !known {
-            end.set(end.max, top.level);
+            end.clips = top.level;
         }
     }
 
@@ -252,6 +255,11 @@ impl FlatTops {
         }
         top.n_before = n;
         top
+    }
+
+    /// The most samples a top keeps in the delay line beyond its usual lag.
+    pub fn max_hold(&self) -> usize {
+        self.max_top + FIT_SAMPLES
     }
 
     /// The first sample that must stay in the delay line: a top not yet rebuilt.

@@ -189,6 +189,7 @@ impl Pipeline {
             noise_w,
             noise_f,
         );
+        let clip = clip::FlatTops::new(rate_hz);
         Self {
             comp: Compensation::new(&cfg.compensation),
             forward_b: cfg.forward_axis.unit(),
@@ -198,7 +199,8 @@ impl Pipeline {
             backwards_run: 0,
             resync: false,
             seq: 0,
-            delay: VecDeque::with_capacity(detector.lag().max(still.lag()) + 2),
+            // A top the flat-top stage rebuilds holds the line longer.
+            delay: VecDeque::with_capacity(detector.lag().max(still.lag()) + 2 + clip.max_hold()),
             detector,
             prev: None,
             prev2: None,
@@ -214,7 +216,7 @@ impl Pipeline {
             r_zaru: Matrix3::identity() * zaru,
             noise_w,
             misread_gravity_mps2: None,
-            clip: clip::FlatTops::new(rate_hz),
+            clip,
             gnss: gnss::GnssState::default(),
             lift: lift::LiftState::default(),
             floors: super::floors::FloorTracker::new(&cfg.floors),
@@ -302,9 +304,13 @@ impl Pipeline {
         }
         self.detector.on_push(&mut self.delay);
         self.still.on_push(&mut self.delay);
-        while self.delay.front().is_some_and(|p| {
-            p.decided && p.still_decided && self.clip.holds().is_none_or(|h| p.seq < h)
-        }) {
+        // Processing a sample does not touch the flat-top stage: what it holds stays.
+        let held = self.clip.holds().unwrap_or(u64::MAX);
+        while self
+            .delay
+            .front()
+            .is_some_and(|p| p.decided && p.still_decided && p.seq < held)
+        {
             if let Some(p) = self.delay.pop_front() {
                 self.process(&p, ev);
             }
