@@ -5,94 +5,10 @@
 
 mod common;
 
-use std::collections::{BTreeMap, BTreeSet};
-use std::path::Path;
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use common::broker::*;
-
-/// The recorded state messages per walker, in arrival order: (session, seq, kind,
-/// steps).
-fn recorded(dir: &Path) -> BTreeMap<String, Vec<(String, u64, String, u64)>> {
-    let text = std::fs::read_to_string(dir.join("rec/team-t.jsonl")).unwrap_or_default();
-    let mut m: BTreeMap<String, Vec<_>> = BTreeMap::new();
-    for line in text.lines() {
-        let v: serde_json::Value = serde_json::from_str(line).unwrap();
-        if !v["topic"].as_str().unwrap().ends_with("/state") {
-            continue;
-        }
-        let s = &v["message"];
-        m.entry(s["walker"].as_str().unwrap().to_string())
-            .or_default()
-            .push((
-                s["session"].as_str().unwrap().to_string(),
-                s["seq"].as_u64().unwrap(),
-                s["kind"].as_str().unwrap().to_string(),
-                s["steps"].as_u64().unwrap(),
-            ));
-    }
-    m
-}
-
-/// After de-duplication by (session, seq): every seq from 1 to the last, in order,
-/// exactly once, and one footfall message per step. Returns the sessions' lengths.
-fn check_complete(name: &str, msgs: &[(String, u64, String, u64)]) -> Vec<u64> {
-    let mut seen = BTreeSet::new();
-    let mut by_session: BTreeMap<&str, Vec<&(String, u64, String, u64)>> = BTreeMap::new();
-    for m in msgs {
-        if seen.insert((m.0.clone(), m.1)) {
-            by_session.entry(&m.0).or_default().push(m);
-        }
-    }
-    let mut lens = Vec::new();
-    for (s, ms) in by_session {
-        let seqs: Vec<u64> = ms.iter().map(|m| m.1).collect();
-        let want: Vec<u64> = (1..=seqs.len() as u64).collect();
-        assert_eq!(
-            seqs, want,
-            "{name} session {s}: seq out of order or with a gap"
-        );
-        let steps: Vec<u64> = ms
-            .iter()
-            .filter(|m| m.2 == "footfall")
-            .map(|m| m.3)
-            .collect();
-        let want: Vec<u64> = (1..=DEMO_STEPS).collect();
-        assert_eq!(
-            steps, want,
-            "{name} session {s}: a footfall missing or repeated"
-        );
-        lens.push(seqs.len() as u64);
-    }
-    lens
-}
-
-/// Waits (up to 20 s) until the post's record holds every footfall of `sessions`
-/// sessions of each of `walkers` walkers, then stops the post.
-fn stop_post_when_complete(dir: &Path, post: Child, walkers: usize, sessions: usize) {
-    let t = Instant::now();
-    while t.elapsed() < Duration::from_secs(20) {
-        let rec = recorded(dir);
-        let complete = rec.len() >= walkers
-            && rec.values().all(|msgs| {
-                let falls: BTreeSet<(&str, u64)> = msgs
-                    .iter()
-                    .filter(|m| m.2 == "footfall")
-                    .map(|m| (m.0.as_str(), m.3))
-                    .collect();
-                falls.len() as u64 >= sessions as u64 * DEMO_STEPS
-            });
-        if complete {
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(200));
-    }
-    // A little longer for the heartbeats that follow the last footfall.
-    std::thread::sleep(Duration::from_millis(500));
-    let _ = Command::new("kill").arg(post.id().to_string()).status();
-    let _ = wait_out(post);
-}
 
 /// The bar: one state message per footfall to `mosquitto_sub`, with the keys, seq
 /// without a gap; and `pdr team` lists the walker with its step count.
@@ -469,6 +385,64 @@ fn tls_passwords_and_the_acl() {
         1,
         "only w1's own session reached the post: {lens:?}"
     );
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+/// A radio link of 300 ms round trip between the broker and both the walker and the
+/// post, over TLS (TCP, TLS and MQTT's CONNECT take a round trip or more each): both
+/// connect, and every footfall arrives. Field links are this slow; the walker's
+/// 200 ms tick and the post's 200 ms wait must not cut a connection being made.
+#[test]
+fn a_slow_radio_link_connects_and_delivers_everything() {
+    let Some(bin) = mosquitto("a_slow_radio_link_connects_and_delivers_everything") else {
+        return;
+    };
+    let d = tmp("radio");
+    test_certificates(&d);
+    let extra = format!(
+        "allow_anonymous true\ncafile {ca}\ncertfile {cert}\nkeyfile {key}\n",
+        ca = d.join("ca.pem").display(),
+        cert = d.join("server.pem").display(),
+        key = d.join("server.key").display()
+    );
+    let b = Broker::start(bin, &d, &extra);
+    let relay = common::slow_link::start(b.port, Duration::from_millis(150));
+    let url = format!("mqtts://127.0.0.1:{relay}");
+    let cfg = d.join("radio.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "[uplink]\nca_file = \"{}\"\ndrain_s = 30\n",
+            d.join("ca.pem").display()
+        ),
+    )
+    .unwrap();
+    let cfg = cfg.to_string_lossy().into_owned();
+    let p = post(&d, &url, 60.0, &["--config", &cfg]);
+    // The post subscribed (over the slow link) before the walk starts.
+    let t = Instant::now();
+    let log = d.join("mosquitto.log");
+    while !std::fs::read_to_string(&log)
+        .unwrap_or_default()
+        .contains("as pdr-post-")
+    {
+        assert!(
+            t.elapsed() < Duration::from_secs(20),
+            "the post never connected over the slow link: {}",
+            std::fs::read_to_string(&log).unwrap_or_default()
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    std::thread::sleep(Duration::from_millis(1000));
+    let o = walker(&d, &url, "w1", "0", &["--config", &cfg])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", out(&o));
+    assert!(out(&o).contains("0 left queued"), "{}", out(&o));
+    stop_post_when_complete(&d, p, 1, 1);
+    let rec = recorded(&d);
+    let lens = check_complete("w1", rec.get("w1").map_or(&[][..], |v| v));
+    assert_eq!(lens.len(), 1, "one session of w1 reached the post");
     std::fs::remove_dir_all(&d).unwrap();
 }
 

@@ -15,6 +15,7 @@ use rumqttc::{
 };
 use tokio::sync::mpsc;
 
+use super::events::Events;
 use super::queue::{DiskQueue, QueueError};
 use super::{BrokerUrl, MAX_MESSAGE_BYTES, StateMessage, StatusMessage, UplinkConfig};
 
@@ -451,7 +452,7 @@ impl Link {
                 continue;
             }
             set(&queue, delivered, Some(UplinkState::Connecting));
-            let (client, mut events) = AsyncClient::new(self.opts.clone(), 2 * WINDOW + 8);
+            let (client, events) = AsyncClient::new(self.opts.clone(), 2 * WINDOW + 8);
             let _ = client
                 .publish(
                     &self.status_topic,
@@ -460,6 +461,9 @@ impl Link {
                     self.online.clone(),
                 )
                 .await;
+            // Polled by a task of its own: the select below would otherwise drop a
+            // connection still being made at every message and tick.
+            let mut events = Events::spawn(events);
             let mut tags: VecDeque<Tag> = VecDeque::from([Tag::Status]);
             let mut by_pkid: HashMap<u16, Tag> = HashMap::new();
             let mut acked: BTreeSet<u64> = BTreeSet::new();
@@ -487,7 +491,7 @@ impl Link {
                         // A full queue may have dropped what was next.
                         next = next.max(queue.front_index());
                     }
-                    ev = events.poll() => match ev {
+                    ev = events.next() => match ev.unwrap_or(Err(ConnectionError::RequestsDone)) {
                         Ok(Event::Incoming(Packet::ConnAck(_))) => {
                             connected = true;
                             backoff = 0.25;
@@ -535,9 +539,9 @@ impl Link {
                                 let _ = client.disconnect().await;
                                 let deadline = tokio::time::Instant::now() + Duration::from_secs(1);
                                 while tokio::time::Instant::now() < deadline {
-                                    match tokio::time::timeout_at(deadline, events.poll()).await {
-                                        Ok(Ok(Event::Outgoing(Outgoing::Disconnect))) | Ok(Err(_)) | Err(_) => break,
-                                        Ok(Ok(_)) => {}
+                                    match tokio::time::timeout_at(deadline, events.next()).await {
+                                        Ok(Some(Ok(Event::Outgoing(Outgoing::Disconnect)))) | Ok(Some(Err(_)) | None) | Err(_) => break,
+                                        Ok(Some(Ok(_))) => {}
                                     }
                                 }
                             }

@@ -16,6 +16,7 @@
 
 pub mod client;
 pub mod cot;
+mod events;
 pub mod message;
 pub mod queue;
 pub mod team;

@@ -1,6 +1,7 @@
 //! A Mosquitto of a test's own on a free loopback port, and pdr walkers and posts
 //! around it (the uplink's tests).
 
+use std::collections::{BTreeMap, BTreeSet};
 use std::io::Read;
 use std::net::TcpStream;
 use std::path::{Path, PathBuf};
@@ -259,4 +260,86 @@ pub fn test_certificates(dir: &Path) {
     std::fs::write(dir.join("ca.pem"), ca.pem()).unwrap();
     std::fs::write(dir.join("server.pem"), srv_cert.pem()).unwrap();
     std::fs::write(dir.join("server.key"), srv_key.serialize_pem()).unwrap();
+}
+
+/// The recorded state messages per walker, in arrival order: (session, seq, kind,
+/// steps).
+pub fn recorded(dir: &Path) -> BTreeMap<String, Vec<(String, u64, String, u64)>> {
+    let text = std::fs::read_to_string(dir.join("rec/team-t.jsonl")).unwrap_or_default();
+    let mut m: BTreeMap<String, Vec<_>> = BTreeMap::new();
+    for line in text.lines() {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap();
+        if !v["topic"].as_str().unwrap().ends_with("/state") {
+            continue;
+        }
+        let s = &v["message"];
+        m.entry(s["walker"].as_str().unwrap().to_string())
+            .or_default()
+            .push((
+                s["session"].as_str().unwrap().to_string(),
+                s["seq"].as_u64().unwrap(),
+                s["kind"].as_str().unwrap().to_string(),
+                s["steps"].as_u64().unwrap(),
+            ));
+    }
+    m
+}
+
+/// After de-duplication by (session, seq): every seq from 1 to the last, in order,
+/// exactly once, and one footfall message per step. Returns the sessions' lengths.
+pub fn check_complete(name: &str, msgs: &[(String, u64, String, u64)]) -> Vec<u64> {
+    let mut seen = BTreeSet::new();
+    let mut by_session: BTreeMap<&str, Vec<&(String, u64, String, u64)>> = BTreeMap::new();
+    for m in msgs {
+        if seen.insert((m.0.clone(), m.1)) {
+            by_session.entry(&m.0).or_default().push(m);
+        }
+    }
+    let mut lens = Vec::new();
+    for (s, ms) in by_session {
+        let seqs: Vec<u64> = ms.iter().map(|m| m.1).collect();
+        let want: Vec<u64> = (1..=seqs.len() as u64).collect();
+        assert_eq!(
+            seqs, want,
+            "{name} session {s}: seq out of order or with a gap"
+        );
+        let steps: Vec<u64> = ms
+            .iter()
+            .filter(|m| m.2 == "footfall")
+            .map(|m| m.3)
+            .collect();
+        let want: Vec<u64> = (1..=DEMO_STEPS).collect();
+        assert_eq!(
+            steps, want,
+            "{name} session {s}: a footfall missing or repeated"
+        );
+        lens.push(seqs.len() as u64);
+    }
+    lens
+}
+
+/// Waits (up to 20 s) until the post's record holds every footfall of `sessions`
+/// sessions of each of `walkers` walkers, then stops the post.
+pub fn stop_post_when_complete(dir: &Path, post: Child, walkers: usize, sessions: usize) {
+    let t = Instant::now();
+    while t.elapsed() < Duration::from_secs(20) {
+        let rec = recorded(dir);
+        let complete = rec.len() >= walkers
+            && rec.values().all(|msgs| {
+                let falls: BTreeSet<(&str, u64)> = msgs
+                    .iter()
+                    .filter(|m| m.2 == "footfall")
+                    .map(|m| (m.0.as_str(), m.3))
+                    .collect();
+                falls.len() as u64 >= sessions as u64 * DEMO_STEPS
+            });
+        if complete {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    // A little longer for the heartbeats that follow the last footfall.
+    std::thread::sleep(Duration::from_millis(500));
+    let _ = Command::new("kill").arg(post.id().to_string()).status();
+    let _ = wait_out(post);
 }

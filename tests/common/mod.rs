@@ -4,6 +4,7 @@
 pub mod broker;
 pub mod gait;
 pub mod peak;
+pub mod slow_link;
 
 use std::io::Write;
 use std::path::PathBuf;

@@ -217,7 +217,7 @@ impl CommandPost {
                 rt.block_on(async move {
                     let mut backoff = 0.25f64;
                     while !sp.load(std::sync::atomic::Ordering::Relaxed) {
-                        let (client, mut events) = AsyncClient::new(o.clone(), 16);
+                        let (client, events) = AsyncClient::new(o.clone(), 16);
                         let topics = [
                             format!("{TOPIC_ROOT}/{team}/+/state"),
                             format!("{TOPIC_ROOT}/{team}/+/status"),
@@ -225,16 +225,19 @@ impl CommandPost {
                         for t in &topics {
                             let _ = client.subscribe(t.clone(), QoS::AtLeastOnce).await;
                         }
+                        // Polled by a task of its own: the timeout below would otherwise
+                        // drop a connection that takes longer than it to make.
+                        let mut events = crate::uplink::events::Events::spawn(events);
                         loop {
                             if sp.load(std::sync::atomic::Ordering::Relaxed) {
                                 let _ = client.disconnect().await;
                                 return;
                             }
                             let ev =
-                                tokio::time::timeout(Duration::from_millis(200), events.poll())
+                                tokio::time::timeout(Duration::from_millis(200), events.next())
                                     .await;
                             let Ok(ev) = ev else { continue };
-                            match ev {
+                            match ev.unwrap_or(Err(rumqttc::ConnectionError::RequestsDone)) {
                                 Ok(Event::Incoming(Packet::SubAck(_))) => {
                                     backoff = 0.25;
                                     lock(&st).link = PostLink::Subscribed;
