@@ -298,7 +298,7 @@ fn tls_passwords_and_the_acl() {
     };
     let d = tmp("tls");
     // A CA and the broker's certificate for 127.0.0.1.
-    test_certificates(&d);
+    let tls = tls_listener(&d);
     // Logins and the ACL of docs/mosquitto/acl.
     let pw = d.join("passwd");
     let passwd = tool("mosquitto_passwd").expect("mosquitto_passwd");
@@ -315,12 +315,9 @@ fn tls_passwords_and_the_acl() {
     }
     std::fs::copy(repo().join("docs/mosquitto/acl"), d.join("acl")).unwrap();
     let extra = format!(
-        "allow_anonymous false\npassword_file {pw}\nacl_file {acl}\ncafile {ca}\ncertfile {cert}\nkeyfile {key}\n",
+        "allow_anonymous false\npassword_file {pw}\nacl_file {acl}\n{tls}",
         pw = pw.display(),
         acl = d.join("acl").display(),
-        ca = d.join("ca.pem").display(),
-        cert = d.join("server.pem").display(),
-        key = d.join("server.key").display()
     );
     let b = Broker::start(bin, &d, &extra);
     let url = b.url(true);
@@ -398,13 +395,7 @@ fn a_slow_radio_link_connects_and_delivers_everything() {
         return;
     };
     let d = tmp("radio");
-    test_certificates(&d);
-    let extra = format!(
-        "allow_anonymous true\ncafile {ca}\ncertfile {cert}\nkeyfile {key}\n",
-        ca = d.join("ca.pem").display(),
-        cert = d.join("server.pem").display(),
-        key = d.join("server.key").display()
-    );
+    let extra = format!("allow_anonymous true\n{}", tls_listener(&d));
     let b = Broker::start(bin, &d, &extra);
     let relay = common::slow_link::start(b.port, Duration::from_millis(150));
     let url = format!("mqtts://127.0.0.1:{relay}");

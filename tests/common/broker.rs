@@ -237,6 +237,18 @@ pub fn wait_out(c: Child) -> String {
     out(&c.wait_with_output().unwrap())
 }
 
+/// A broker's TLS listener: the certificates made in `dir` (as
+/// [`test_certificates`]) and Mosquitto's lines for them.
+pub fn tls_listener(dir: &Path) -> String {
+    test_certificates(dir);
+    format!(
+        "cafile {ca}\ncertfile {cert}\nkeyfile {key}\n",
+        ca = dir.join("ca.pem").display(),
+        cert = dir.join("server.pem").display(),
+        key = dir.join("server.key").display()
+    )
+}
+
 /// A test CA and a server certificate for 127.0.0.1 signed by it, written to
 /// `dir/ca.pem`, `dir/server.pem` and `dir/server.key`.
 pub fn test_certificates(dir: &Path) {
