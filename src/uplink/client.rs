@@ -491,7 +491,7 @@ impl Link {
                         // A full queue may have dropped what was next.
                         next = next.max(queue.front_index());
                     }
-                    ev = events.next() => match ev.unwrap_or(Err(ConnectionError::RequestsDone)) {
+                    ev = events.next() => match ev {
                         Ok(Event::Incoming(Packet::ConnAck(_))) => {
                             connected = true;
                             backoff = 0.25;
@@ -540,8 +540,8 @@ impl Link {
                                 let deadline = tokio::time::Instant::now() + Duration::from_secs(1);
                                 while tokio::time::Instant::now() < deadline {
                                     match tokio::time::timeout_at(deadline, events.next()).await {
-                                        Ok(Some(Ok(Event::Outgoing(Outgoing::Disconnect)))) | Ok(Some(Err(_)) | None) | Err(_) => break,
-                                        Ok(Some(Ok(_))) => {}
+                                        Ok(Ok(Event::Outgoing(Outgoing::Disconnect))) | Ok(Err(_)) | Err(_) => break,
+                                        Ok(Ok(_)) => {}
                                     }
                                 }
                             }

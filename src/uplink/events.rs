@@ -39,9 +39,16 @@ impl Events {
         Self { rx, task }
     }
 
-    /// The next event; cancel safe. After an error, `None`.
-    pub async fn next(&mut self) -> Option<Result<Event, ConnectionError>> {
-        self.rx.recv().await
+    /// The next event; cancel safe. After the connection's error, the task has ended,
+    /// and every further call says so as an error too.
+    pub async fn next(&mut self) -> Result<Event, ConnectionError> {
+        match self.rx.recv().await {
+            Some(ev) => ev,
+            None => Err(ConnectionError::Io(std::io::Error::new(
+                std::io::ErrorKind::ConnectionAborted,
+                "the connection has ended",
+            ))),
+        }
     }
 }
 
@@ -100,7 +107,7 @@ mod tests {
             loop {
                 match tokio::time::timeout(Duration::from_millis(100), ev.next()).await {
                     Err(_) => wakeups += 1,
-                    Ok(Some(Ok(Event::Incoming(rumqttc::Packet::ConnAck(_))))) => break,
+                    Ok(Ok(Event::Incoming(rumqttc::Packet::ConnAck(_)))) => break,
                     Ok(other) => panic!("not a CONNACK: {other:?}"),
                 }
                 assert!(t.elapsed() < Duration::from_secs(5), "never connected");

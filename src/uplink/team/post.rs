@@ -237,7 +237,7 @@ impl CommandPost {
                                 tokio::time::timeout(Duration::from_millis(200), events.next())
                                     .await;
                             let Ok(ev) = ev else { continue };
-                            match ev.unwrap_or(Err(rumqttc::ConnectionError::RequestsDone)) {
+                            match ev {
                                 Ok(Event::Incoming(Packet::SubAck(_))) => {
                                     backoff = 0.25;
                                     lock(&st).link = PostLink::Subscribed;
