@@ -106,6 +106,58 @@ pub fn refuse_input_as_output(output: &Path, inputs: &[&Path]) -> std::io::Resul
     }
 }
 
+/// The files this process has read as inputs (device, inode, path): no output may
+/// replace one of them. Readers register what they open ([`open_regular`]); a command
+/// that knows its inputs before reading them (an import's vendor files, a recording's
+/// companions) declares them with [`declare_input`].
+static INPUTS: Mutex<Vec<(u64, u64, PathBuf)>> = Mutex::new(Vec::new());
+/// The most inputs remembered (a process reads a few dozen; a manifest of thousands
+/// still fits).
+const INPUTS_KEPT: usize = 100_000;
+
+fn inputs() -> std::sync::MutexGuard<'static, Vec<(u64, u64, PathBuf)>> {
+    match INPUTS.lock() {
+        Ok(g) => g,
+        Err(p) => p.into_inner(),
+    }
+}
+
+/// `path` is an input of this process (if it exists): no output may replace it.
+pub fn declare_input(path: &Path) {
+    use std::os::unix::fs::MetadataExt;
+    if let Ok(m) = std::fs::metadata(path) {
+        let mut g = inputs();
+        if g.len() < INPUTS_KEPT && !g.iter().any(|(d, i, _)| *d == m.dev() && *i == m.ino()) {
+            g.push((m.dev(), m.ino(), path.to_path_buf()));
+        }
+    }
+}
+
+/// Refuses an output that would replace a file this process read (or declared) as an
+/// input, by device and inode: a link or another spelling of the path is caught too.
+pub fn refuse_known_inputs(output: &Path) -> std::io::Result<()> {
+    use std::os::unix::fs::MetadataExt;
+    let Ok(m) = std::fs::metadata(output) else {
+        return Ok(());
+    };
+    let g = inputs();
+    match g.iter().find(|(d, i, _)| *d == m.dev() && *i == m.ino()) {
+        Some((_, _, p)) => Err(err(
+            std::io::ErrorKind::InvalidInput,
+            if p == output {
+                "is an input of this command: writing it would destroy it (choose another output)"
+                    .to_string()
+            } else {
+                format!(
+                    "is the input {}: writing it would destroy it (choose another output)",
+                    p.display()
+                )
+            },
+        )),
+        None => Ok(()),
+    }
+}
+
 /// Whether an output path means standard output (`-o -`).
 pub fn is_stdout(path: &Path) -> bool {
     path.as_os_str() == "-"
@@ -122,6 +174,7 @@ pub fn write_output(
         write(&mut w)?;
         return w.flush();
     }
+    refuse_known_inputs(path)?;
     write_atomic(path, write)
 }
 
@@ -220,7 +273,9 @@ pub fn open_regular(path: &Path) -> std::io::Result<std::fs::File> {
             format!("is {}, not a regular file", kind_name(m.file_type())),
         ));
     }
-    std::fs::File::open(path)
+    let f = std::fs::File::open(path)?;
+    declare_input(path);
+    Ok(f)
 }
 
 /// The largest settings file (config, scenario, manifest, marks, waypoints) read.

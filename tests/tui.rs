@@ -35,6 +35,7 @@ fn link(source: &str, state: LinkState) -> LinkStatus {
         saturated: 0,
         garbled_lines: 0,
         reconnects: 0,
+        clock: Default::default(),
         last_sample_age_s: 0.01,
         last_error: None,
         recording: None,

@@ -285,10 +285,16 @@ pub(crate) fn run_live(
             integrity_note(sn),
             l.state.label(),
             l.rate_hz,
-            if l.bad_checksums + l.dropped_packets + l.garbled_lines > 0 {
+            if l.bad_checksums + l.dropped_packets + l.garbled_lines + l.clock.bad_times > 0
+                || l.clock.restarts > 0
+            {
                 format!(
-                    "  errors: {} checksum, {} dropped, {} garbled",
-                    l.bad_checksums, l.dropped_packets, l.garbled_lines
+                    "  errors: {} checksum, {} dropped, {} garbled, {} bad times, {} device restarts",
+                    l.bad_checksums,
+                    l.dropped_packets,
+                    l.garbled_lines,
+                    l.clock.bad_times,
+                    l.clock.restarts
                 )
             } else {
                 String::new()
@@ -315,7 +321,7 @@ pub(crate) fn run_live(
     let sn = &st.snapshot;
     writeln!(
         out,
-        "stopped: {} steps, {:.1} m, position ({:.2}, {:.2}, {:.2}) m, floor {}, {} samples, {} reconnects{}",
+        "stopped: {} steps, {:.1} m, position ({:.2}, {:.2}, {:.2}) m, floor {}, {} samples, {} reconnects{}{}",
         sn.steps,
         sn.distance_m,
         sn.position_n.x,
@@ -324,6 +330,7 @@ pub(crate) fn run_live(
         sn.floor,
         st.link.samples,
         st.link.reconnects,
+        clock_and_gnss_note(&st.link),
         st.link
             .recording
             .as_ref()
@@ -489,4 +496,28 @@ pub(crate) fn run_replay(
             )))
         },
     )
+}
+
+/// The summary's word on the device's clock and the GNSS receiver's lines, when there
+/// is one to say.
+fn clock_and_gnss_note(l: &pdr::live::LinkStatus) -> String {
+    let mut s = String::new();
+    if l.clock.restarts + l.clock.bad_times > 0 {
+        s.push_str(&format!(
+            ", {} device restarts, {} samples with a bad time dropped",
+            l.clock.restarts, l.clock.bad_times
+        ));
+    }
+    if let Some(g) = &l.gnss {
+        s.push_str(&format!(
+            "; GNSS {} lines ({}), {} fixes recorded",
+            g.counters.lines,
+            g.counters.describe_bad(),
+            g.recorded
+        ));
+        if g.burst_dropped > 0 {
+            s.push_str(&format!(", {} past 20 a second dropped", g.burst_dropped));
+        }
+    }
+    s
 }

@@ -88,7 +88,7 @@ fn truth_line(
             let to = out_dir.join(&to_name);
             let mut input = open_file(&from, 1 << 30)?;
             crate::files::write_output(&to, |w| std::io::copy(&mut input, w).map(|_| ())).map_err(
-                |source| ImportError::Io {
+                |source| ImportError::Write {
                     path: to.clone(),
                     source,
                 },
@@ -127,7 +127,36 @@ pub fn import_manifest(
         }
         None => m.recordings.iter().collect(),
     };
-    std::fs::create_dir_all(out_dir).map_err(|source| ImportError::Io {
+    // Before anything is written: every input is known (so no output replaces one,
+    // even one not read yet), and no two outputs share a name.
+    crate::files::declare_input(manifest);
+    let mut names: std::collections::BTreeMap<String, &str> = std::collections::BTreeMap::new();
+    names.insert("manifest.toml".into(), "the manifest");
+    for spec in &specs {
+        crate::files::declare_input(&m.resolve(&spec.file)?);
+        if let Some(Truth::Waypoints { file, .. }) = &spec.truth {
+            crate::files::declare_input(&m.resolve(file)?);
+        }
+        let stem = file_stem(&spec.name);
+        let mut outs = vec![format!("{stem}.csv")];
+        if matches!(spec.truth, Some(Truth::Waypoints { .. })) {
+            outs.push(format!("{stem}_waypoints.csv"));
+        }
+        for o in outs {
+            if let Some(other) = names.insert(o.clone(), &spec.name) {
+                return Err(ImportError::File {
+                    path: manifest.to_path_buf(),
+                    message: format!(
+                        "recordings {} and {} would both be written to {}: rename one",
+                        crate::files::quote(other),
+                        crate::files::quote(&spec.name),
+                        out_dir.join(&o).display()
+                    ),
+                });
+            }
+        }
+    }
+    std::fs::create_dir_all(out_dir).map_err(|source| ImportError::Write {
         path: out_dir.to_path_buf(),
         source,
     })?;
@@ -164,7 +193,7 @@ pub fn import_manifest(
         })
         .map_err(|source| match read_err.take() {
             Some(e) => e,
-            None => ImportError::Io {
+            None => ImportError::Write {
                 path: to.clone(),
                 source,
             },
@@ -180,7 +209,7 @@ pub fn import_manifest(
     }
     let mpath = out_dir.join("manifest.toml");
     crate::files::write_output(&mpath, |w| w.write_all(entries.as_bytes())).map_err(|source| {
-        ImportError::Io {
+        ImportError::Write {
             path: mpath.clone(),
             source,
         }

@@ -44,7 +44,8 @@ pub fn gnss_path_for(recording: &Path) -> PathBuf {
     recording.with_file_name(format!("{stem}-gnss.csv"))
 }
 
-/// The fixes beside `recording`, if it has a fixes file (`None` when it has none).
+/// The fixes beside `recording`, if it has a fixes file (`None` when it has none). Bad
+/// rows are skipped, each said as a warning naming its file and line.
 pub fn read_fixes_beside(recording: &Path) -> Result<Option<Vec<GnssFix>>, GnssLogError> {
     let p = gnss_path_for(recording);
     if !p.is_file() {
@@ -53,17 +54,47 @@ pub fn read_fixes_beside(recording: &Path) -> Result<Option<Vec<GnssFix>>, GnssL
     read_fixes(&p).map(Some)
 }
 
-/// Reads a fixes file. A last line cut short (a crash while it was written) is left
-/// out; any other bad line is an error naming it.
+/// The most skipped rows said one by one; the rest are counted.
+const SKIPPED_SAID: usize = 5;
+
+/// Reads a fixes file; bad rows are skipped and said (see [`read_fixes_counted`]).
 pub fn read_fixes(path: &Path) -> Result<Vec<GnssFix>, GnssLogError> {
-    let text = std::fs::read_to_string(path).map_err(|source| GnssLogError::Io {
+    let f = read_fixes_counted(path)?;
+    for m in &f.skipped {
+        tracing::warn!("{m}: skipped");
+    }
+    if f.skipped_rows > f.skipped.len() {
+        tracing::warn!(
+            "{}: {} bad rows skipped in all",
+            path.display(),
+            f.skipped_rows
+        );
+    }
+    Ok(f.fixes)
+}
+
+/// A fixes file as read: its fixes, and the rows that were not.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FixesFile {
+    pub fixes: Vec<GnssFix>,
+    /// Rows skipped (bad values, cut short, wrong field count).
+    pub skipped_rows: usize,
+    /// The first few of them, each as `FILE:LINE: what is wrong`.
+    pub skipped: Vec<String>,
+}
+
+/// Reads a fixes file. One bad row never makes the walk unreadable: it is skipped and
+/// counted, named by file and line; a file that is not a fixes file at all (its first
+/// line or its columns) is an error.
+pub fn read_fixes_counted(path: &Path) -> Result<FixesFile, GnssLogError> {
+    let text = crate::files::read_regular(path, 1 << 30).map_err(|source| GnssLogError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    parse_fixes(&text, path)
+    parse_fixes(&String::from_utf8_lossy(&text), path)
 }
 
-pub fn parse_fixes(text: &str, path: &Path) -> Result<Vec<GnssFix>, GnssLogError> {
+pub fn parse_fixes(text: &str, path: &Path) -> Result<FixesFile, GnssLogError> {
     let bad = |line: usize, message: String| GnssLogError::Bad {
         path: path.to_path_buf(),
         line,
@@ -71,7 +102,7 @@ pub fn parse_fixes(text: &str, path: &Path) -> Result<Vec<GnssFix>, GnssLogError
     };
     let complete = text.ends_with('\n');
     let lines: Vec<&str> = text.lines().collect();
-    let mut out = Vec::new();
+    let mut out = FixesFile::default();
     let mut header_seen = false;
     for (i, raw) in lines.iter().enumerate() {
         let n = i + 1;
@@ -93,13 +124,30 @@ pub fn parse_fixes(text: &str, path: &Path) -> Result<Vec<GnssFix>, GnssLogError
             continue;
         }
         match parse_row(line) {
-            Ok(f) => out.push(f),
+            Ok(f) => out.fixes.push(f),
             // Cut short by a crash: the last line, with no newline after it.
             Err(_) if !complete && i + 1 == lines.len() => {}
-            Err(m) => return Err(bad(n, m)),
+            Err(m) => {
+                out.skipped_rows += 1;
+                if out.skipped.len() < SKIPPED_SAID {
+                    out.skipped.push(bad(n, m).to_string());
+                }
+            }
         }
     }
     Ok(out)
+}
+
+/// A field as a message quotes it: at most 24 characters.
+fn clip(field: &str) -> String {
+    match field.char_indices().nth(24) {
+        Some((i, _)) => format!(
+            "{:?}... ({} characters)",
+            &field[..i],
+            field.chars().count()
+        ),
+        None => format!("{field:?}"),
+    }
 }
 
 fn parse_row(line: &str) -> Result<GnssFix, String> {
@@ -116,22 +164,17 @@ fn parse_row(line: &str) -> Result<GnssFix, String> {
         }
         let v: f64 = f[k]
             .parse()
-            .map_err(|_| format!("{name} {:?} is not a number", f[k]))?;
+            .map_err(|_| format!("{name} {} is not a number", clip(f[k])))?;
         if v.is_finite() {
             Ok(Some(v))
         } else {
-            Err(format!("{name} {:?} is not a finite number", f[k]))
+            Err(format!("{name} {} is not a finite number", clip(f[k])))
         }
     };
     let need = |k: usize, name: &str| num(k, name)?.ok_or_else(|| format!("{name} is empty"));
     let t_s = need(0, "t_s")?;
     let lat_deg = need(2, "lat_deg")?;
     let lon_deg = need(3, "lon_deg")?;
-    if lat_deg.abs() > 90.0 || lon_deg.abs() > 180.0 {
-        return Err(format!(
-            "{lat_deg},{lon_deg} is not a latitude and longitude"
-        ));
-    }
     let mode = match num(8, "mode")? {
         None => FixMode::Unknown,
         Some(m) if (0.0..=3.0).contains(&m) && m.fract() == 0.0 => FixMode::from_number(m as i64),
@@ -139,10 +182,14 @@ fn parse_row(line: &str) -> Result<GnssFix, String> {
     };
     let sats = match num(9, "sats")? {
         None => None,
-        Some(s) if (0.0..=1000.0).contains(&s) && s.fract() == 0.0 => Some(s as u32),
+        Some(s)
+            if (0.0..=f64::from(crate::nav::gnss::MAX_SATS)).contains(&s) && s.fract() == 0.0 =>
+        {
+            Some(s as u32)
+        }
         Some(s) => return Err(format!("sats {s} is not a count")),
     };
-    Ok(GnssFix {
+    let fix = GnssFix {
         t_s,
         utc_s: num(1, "utc_s")?,
         lat_deg,
@@ -153,7 +200,9 @@ fn parse_row(line: &str) -> Result<GnssFix, String> {
         hdop: num(7, "hdop")?,
         mode,
         sats,
-    })
+    };
+    fix.check()?;
+    Ok(fix)
 }
 
 /// One fix as a line of the file (with its newline).
@@ -238,13 +287,42 @@ mod tests {
         let fixes = vec![fix(1.0), fix(2.0)];
         let text = fixes_text(&fixes);
         let p = Path::new("walk-gnss.csv");
-        assert_eq!(parse_fixes(&text, p).unwrap(), fixes);
+        assert_eq!(parse_fixes(&text, p).unwrap().fixes, fixes);
         let cut = format!("{text}3.0,17000");
-        assert_eq!(parse_fixes(&cut, p).unwrap(), fixes);
-        let bad = text.replace("48.137", "4x.137");
-        let e = parse_fixes(&bad, p).unwrap_err().to_string();
-        assert!(e.starts_with("walk-gnss.csv:3: lat_deg"), "{e}");
+        let read = parse_fixes(&cut, p).unwrap();
+        assert_eq!((read.fixes, read.skipped_rows), (fixes.clone(), 0));
         assert!(parse_fixes("t_s\n", p).is_err());
+        assert!(parse_fixes(&format!("{GNSS_MAGIC}\nt_s\n"), p).is_err());
+    }
+
+    #[test]
+    fn a_bad_row_is_skipped_and_named_never_fatal() {
+        let fixes = vec![fix(1.0), fix(2.0), fix(3.0)];
+        let p = Path::new("walk-gnss.csv");
+        let text = fixes_text(&fixes);
+        // Row 2 (line 4) made bad in each way a receiver or a hand edit could.
+        for (from, to, says) in [
+            ("48.137123450", "4x.137", "lat_deg"),
+            ("48.137123450", "95.5", "not a latitude"),
+            ("-11.575432100", &"9".repeat(309), "309 characters"),
+            (",3,9\n", ",3,5001\n", "not a count"),
+            (",3,9\n", ",7,9\n", "mode"),
+            ("1.800", "-1", "eph"),
+        ] {
+            let mut lines: Vec<String> = text.lines().map(String::from).collect();
+            let row = format!("{}\n", lines[3]).replacen(from, to, 1);
+            lines[3] = row.trim_end().to_string();
+            let bad = lines.join("\n") + "\n";
+            let read = parse_fixes(&bad, p).unwrap();
+            assert_eq!(read.fixes, vec![fix(1.0), fix(3.0)], "{to}");
+            assert_eq!(read.skipped_rows, 1);
+            assert!(
+                read.skipped[0].starts_with("walk-gnss.csv:4: ") && read.skipped[0].contains(says),
+                "{:?}",
+                read.skipped
+            );
+            assert!(read.skipped[0].len() < 200, "{:?}", read.skipped);
+        }
         assert_eq!(
             gnss_path_for(Path::new("/d/walk.csv")),
             Path::new("/d/walk-gnss.csv")

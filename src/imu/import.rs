@@ -8,8 +8,13 @@ use crate::nav::ImuSample;
 
 #[derive(Debug, Error)]
 pub enum ImportError {
-    #[error("{path}: cannot read: {source}")]
+    #[error("{}: cannot read: {source}", path.display())]
     Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{}: cannot write: {source}", path.display())]
+    Write {
         path: PathBuf,
         source: std::io::Error,
     },

@@ -300,6 +300,7 @@ pub fn write_recording(
     header: &RecordingHeader,
     samples: &[ImuSample],
 ) -> std::io::Result<()> {
+    crate::files::refuse_known_inputs(path)?;
     write_atomic(path, |out| {
         let mut w = RecordingWriter::new(out, header.clone())?;
         for s in samples {

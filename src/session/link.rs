@@ -50,6 +50,8 @@ pub struct LinkStatus {
     pub saturated: u64,
     pub garbled_lines: u64,
     pub reconnects: u64,
+    /// Device restarts and corrupt sample times the session's clock mended.
+    pub clock: super::clock::ClockCounters,
     /// Seconds since the last sample arrived (wall clock).
     pub last_sample_age_s: f64,
     pub last_error: Option<String>,
@@ -105,6 +107,7 @@ impl LinkStatus {
             saturated: 0,
             garbled_lines: 0,
             reconnects: 0,
+            clock: Default::default(),
             last_sample_age_s: f64::INFINITY,
             last_error: None,
             recording: None,

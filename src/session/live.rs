@@ -133,6 +133,7 @@ fn recording_failed(link: &mut LinkStatus, e: &std::io::Error) {
 /// and handed to the navigation (held until it starts).
 fn take_fixes(
     rx: &super::gnss::GnssReceiver,
+    limiter: &mut (super::gnss::FixLimiter, u64),
     log: &mut Option<GnssLogWriter>,
     waiting: &mut Vec<GnssFix>,
     out: &mut super::Outbox,
@@ -142,6 +143,10 @@ fn take_fixes(
     for mut f in rx.fixes() {
         let Some(t) = now_t else { continue };
         f.t_s = t;
+        if !limiter.0.take(t) {
+            limiter.1 += 1;
+            continue;
+        }
         if let Some(w) = log.as_mut()
             && link.recording_error.is_none()
             && let Err(e) = w.write(&f)
@@ -157,6 +162,7 @@ fn take_fixes(
     }
     let mut view = rx.view();
     view.recorded = log.as_ref().map_or(0, |w| w.fixes);
+    view.burst_dropped = limiter.1;
     link.gnss = Some(view);
 }
 
@@ -259,11 +265,12 @@ impl LiveSession {
                 let started = Instant::now();
                 let mut last_sample_host: Option<Instant> = None;
                 let mut last_t_out: Option<f64> = None;
-                // After a reconnection: the first sample's time continues from here.
-                let mut rebase_to: Option<f64> = None;
-                let mut offset = 0.0;
+                // The device's time onto one forward timeline (reconnections, restarts).
+                let mut clock = super::clock::DeviceClock::default();
+                let mut timed: Vec<super::clock::Timed> = Vec::new();
                 let mut connected_before = false;
                 let mut gnss_waiting: Vec<GnssFix> = Vec::new();
+                let mut gnss_limiter = (super::gnss::FixLimiter::default(), 0);
                 let stale = Duration::from_secs_f64(live.stale_after_s);
                 'session: while !st.load(Ordering::Relaxed) {
                     let mut src = match opener() {
@@ -300,10 +307,8 @@ impl LiveSession {
                         link.reconnects += 1;
                         tracing::info!("{}: reconnected ({} so far)", live.port, link.reconnects);
                         decoder.restart();
-                        // Continue the clock from the last sample plus the time away.
-                        rebase_to = last_t_out.map(|t| {
-                            t + last_sample_host.map_or(0.0, |h| h.elapsed().as_secs_f64())
-                        });
+                        // The clock continues from the last sample plus the time away.
+                        clock.reconnected();
                     }
                     connected_before = true;
                     let connected_at = Instant::now();
@@ -326,13 +331,18 @@ impl LiveSession {
                                 link.bytes += n as u64;
                                 decoded.clear();
                                 decoder.push(&buf[..n], &mut decoded);
+                                let host_s = started.elapsed().as_secs_f64();
                                 for d in decoded.drain(..) {
-                                    let (raw, saturated) = (d.sample, d.saturated);
-                                    if let Some(target) = rebase_to.take() {
-                                        offset = target - raw.t_s;
-                                    }
-                                    let mut s = raw;
-                                    s.t_s += offset;
+                                    let d = super::clock::Timed {
+                                        sample: d.sample,
+                                        saturated: d.saturated,
+                                        host_s,
+                                    };
+                                    clock.push(d, &mut timed);
+                                }
+                                link.clock = clock.counters;
+                                for d in timed.drain(..) {
+                                    let (mut s, saturated) = (d.sample, d.saturated);
                                     s.gyro_rps = axes * s.gyro_rps;
                                     s.accel_mps2 = axes * s.accel_mps2;
                                     s.mag_ut = s.mag_ut.map(|m| axes * m);
@@ -387,6 +397,7 @@ impl LiveSession {
                         if let Some(rx) = &receiver {
                             take_fixes(
                                 rx,
+                                &mut gnss_limiter,
                                 &mut gnss_log,
                                 &mut gnss_waiting,
                                 &mut out,

@@ -2,6 +2,7 @@
 //! own, through the one navigation loop, publishing the latest state for the screen or
 //! the status lines. Live and replay sessions differ only in their source.
 
+pub mod clock;
 mod config;
 pub mod gnss;
 mod link;

@@ -39,6 +39,7 @@ pub fn header_for(walk: &SimWalk) -> RecordingHeader {
 }
 
 fn write_text(path: &Path, text: &str) -> std::io::Result<()> {
+    crate::files::refuse_known_inputs(path)?;
     write_atomic(path, |w| w.write_all(text.as_bytes()))
 }
 

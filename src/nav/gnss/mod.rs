@@ -77,7 +77,59 @@ pub struct GnssFix {
     pub sats: Option<u32>,
 }
 
+/// The most satellites a fix can be computed from (every constellation together).
+pub const MAX_SATS: u32 = 1000;
+/// Heights a walker's fix can have (the Dead Sea shore to a high aircraft), m.
+const HEIGHT_RANGE_M: std::ops::RangeInclusive<f64> = -1000.0..=100_000.0;
+/// An error estimate, a DOP larger than this is no estimate.
+const MAX_ERROR_M: f64 = 1.0e6;
+
 impl GnssFix {
+    /// What is wrong with the fix's values, if anything: a latitude past a pole, a
+    /// longitude past the date line, a height off the earth, a negative or absurd error
+    /// estimate, a satellite count no receiver has. A fix with such a value is no fix:
+    /// it is counted where it was read and neither used nor recorded.
+    pub fn check(&self) -> Result<(), String> {
+        let on_earth = self.lat_deg.is_finite()
+            && self.lat_deg.abs() <= 90.0
+            && self.lon_deg.is_finite()
+            && self.lon_deg.abs() <= 180.0;
+        if !on_earth {
+            return Err(format!(
+                "{},{} is not a latitude and longitude",
+                short(self.lat_deg),
+                short(self.lon_deg)
+            ));
+        }
+        if let Some(h) = self.height_m
+            && !HEIGHT_RANGE_M.contains(&h)
+        {
+            return Err(format!("height {} m is not on the earth", short(h)));
+        }
+        for (name, v) in [
+            ("eph", self.eph_m),
+            ("epv", self.epv_m),
+            ("hdop", self.hdop),
+        ] {
+            if let Some(v) = v
+                && !(0.0..=MAX_ERROR_M).contains(&v)
+            {
+                return Err(format!("{name} {} is not an error estimate", short(v)));
+            }
+        }
+        if let Some(u) = self.utc_s
+            && !(0.0..=crate::nav::gnss::MAX_UTC_S).contains(&u)
+        {
+            return Err(format!("UTC {} s is not a time", short(u)));
+        }
+        if let Some(n) = self.sats
+            && n > MAX_SATS
+        {
+            return Err(format!("{n} satellites is not a count (0..{MAX_SATS})"));
+        }
+        Ok(())
+    }
+
     /// The horizontal accuracy (1 sigma, radial): the receiver's estimate, else HDOP
     /// times the range error (UERE).
     pub fn horizontal_sigma_m(&self, uere_m: f64) -> Option<f64> {
@@ -88,6 +140,18 @@ impl GnssFix {
                     .filter(|h| h.is_finite() && *h > 0.0)
                     .map(|h| h * uere_m)
             })
+    }
+}
+
+/// The latest UTC a fix can carry: 9999-12-31T23:59:59Z, s since 1970.
+pub const MAX_UTC_S: f64 = 253_402_300_799.0;
+
+/// A number for a message: short whatever its size (a 309-digit value is `1.0e308`).
+fn short(v: f64) -> String {
+    if v.is_finite() && v.abs() < 1e7 {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
     }
 }
 

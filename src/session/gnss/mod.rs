@@ -116,6 +116,35 @@ pub struct GnssView {
     pub last_error: Option<String>,
     /// Fixes written beside the recording.
     pub recorded: u64,
+    /// Fixes past [`MAX_FIXES_PER_S`] a second: neither used nor recorded.
+    pub burst_dropped: u64,
+}
+
+/// The most fixes a second a receiver can mean (20 Hz receivers exist; none faster).
+pub const MAX_FIXES_PER_S: f64 = 20.0;
+
+/// Lets through at most [`MAX_FIXES_PER_S`] fixes a second of the samples' clock, with
+/// a burst of as many (a token bucket): a receiver writing 100 000 reports a second
+/// fills neither the recording nor the navigation.
+#[derive(Debug, Clone, Default)]
+pub struct FixLimiter {
+    tokens: f64,
+    last_t: Option<f64>,
+}
+
+impl FixLimiter {
+    /// Whether a fix stamped `t_s` is taken.
+    pub fn take(&mut self, t_s: f64) -> bool {
+        let dt = self.last_t.map_or(1.0, |t0| (t_s - t0).clamp(0.0, 1.0));
+        self.last_t = Some(self.last_t.map_or(t_s, |t0| t0.max(t_s)));
+        self.tokens = (self.tokens + dt * MAX_FIXES_PER_S).min(MAX_FIXES_PER_S);
+        if self.tokens >= 1.0 {
+            self.tokens -= 1.0;
+            true
+        } else {
+            false
+        }
+    }
 }
 
 impl GnssView {
@@ -132,10 +161,20 @@ impl GnssView {
                     .map_or(String::new(), |e| format!(" ({e})"))
             )
         };
+        let burst = if self.burst_dropped > 0 {
+            format!(
+                ", {} over {MAX_FIXES_PER_S:.0}/s dropped",
+                self.burst_dropped
+            )
+        } else {
+            String::new()
+        };
         format!(
-            "GNSS {}: {link}; {}; GEO {}",
+            "GNSS {}: {link}; {}; lines {} ({}{burst}); GEO {}",
             self.source,
             fixes_word(g),
+            self.counters.lines,
+            self.counters.describe_bad(),
             g.geo_word()
         )
     }
@@ -356,5 +395,22 @@ mod tests {
             }
         );
         assert!(GnssUrl::parse("http://x", 9600).is_err() && GnssUrl::parse("nmea:", 1).is_err());
+    }
+
+    #[test]
+    fn a_burst_of_fixes_is_cut_to_what_a_receiver_can_mean() {
+        let mut l = FixLimiter::default();
+        // 100 000 fixes in one second: 20 (and the burst's 20) are taken.
+        let taken = (0..100_000)
+            .filter(|k| l.take(10.0 + f64::from(*k) * 1e-5))
+            .count();
+        assert!((20..=41).contains(&taken), "{taken}");
+        // A 10 Hz receiver afterwards loses nothing.
+        let taken = (0..100)
+            .filter(|k| l.take(12.0 + f64::from(*k) * 0.1))
+            .count();
+        assert_eq!(taken, 100);
+        // Two fixes handed over in one poll (same stamp) both count.
+        assert!(l.take(30.0) && l.take(30.0));
     }
 }

@@ -14,7 +14,45 @@ pub struct LineCounters {
     pub garbled: u64,
     /// NMEA sentences whose checksum was wrong.
     pub bad_checksums: u64,
+    /// Fixes whose values no receiver can mean (a latitude of 1000, 5000
+    /// satellites): counted here, never used or recorded.
+    pub invalid: u64,
     pub fixes: u64,
+}
+
+impl LineCounters {
+    /// A fix as read: kept when its values can be meant, else counted as invalid.
+    fn take(&mut self, f: GnssFix) -> Option<GnssFix> {
+        match f.check() {
+            Ok(()) => {
+                self.fixes += 1;
+                Some(f)
+            }
+            Err(e) => {
+                self.invalid += 1;
+                tracing::debug!("GNSS fix refused as read: {e}");
+                None
+            }
+        }
+    }
+
+    /// "garbled 2, bad checksum 1, invalid 3" (what went wrong, or "no bad lines").
+    pub fn describe_bad(&self) -> String {
+        let parts: Vec<String> = [
+            ("garbled", self.garbled),
+            ("bad checksum", self.bad_checksums),
+            ("invalid", self.invalid),
+        ]
+        .iter()
+        .filter(|(_, n)| *n > 0)
+        .map(|(k, n)| format!("{k} {n}"))
+        .collect();
+        if parts.is_empty() {
+            "no bad lines".into()
+        } else {
+            parts.join(", ")
+        }
+    }
 }
 
 /// A fix as the receiver gives it: its time on the IMU's clock is set on arrival.
@@ -66,14 +104,24 @@ impl GpsdParser {
                 None
             }
             Some("SKY") => {
-                let used = num("uSat").map(|u| u as u32).or_else(|| {
-                    v.get("satellites").and_then(|s| s.as_array()).map(|a| {
-                        a.iter()
-                            .filter(|s| s.get("used").and_then(|u| u.as_bool()) == Some(true))
-                            .count() as u32
-                    })
-                });
-                self.sky = (used.or(self.sky.0), num("hdop").or(self.sky.1));
+                let used = num("uSat")
+                    .map(|u| u.clamp(0.0, f64::from(u32::MAX)) as u32)
+                    .or_else(|| {
+                        v.get("satellites").and_then(|s| s.as_array()).map(|a| {
+                            a.iter()
+                                .filter(|s| s.get("used").and_then(|u| u.as_bool()) == Some(true))
+                                .count() as u32
+                        })
+                    });
+                let hdop = num("hdop");
+                if used.is_some_and(|n| n > crate::nav::gnss::MAX_SATS)
+                    || hdop.is_some_and(|h| !(0.0..=1.0e6).contains(&h))
+                {
+                    // A report no receiver can mean: its figures are not used.
+                    self.counters.invalid += 1;
+                    return None;
+                }
+                self.sky = (used.or(self.sky.0), hdop.or(self.sky.1));
                 None
             }
             Some("TPV") => {
@@ -90,8 +138,7 @@ impl GpsdParser {
                     .map(|e| e * GPSD_EPH_TO_SIGMA);
                 f.epv_m = num("epv").map(|e| e * GPSD_EPV_TO_SIGMA);
                 (f.sats, f.hdop) = self.sky;
-                self.counters.fixes += 1;
-                Some(f)
+                self.counters.take(f)
             }
             _ => None,
         }
@@ -194,8 +241,7 @@ impl NmeaParser {
                         f.epv_m = alt;
                     }
                 }
-                self.counters.fixes += 1;
-                Some(f)
+                self.counters.take(f)
             }
             _ => None,
         }

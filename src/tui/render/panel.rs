@@ -299,11 +299,21 @@ pub(super) fn draw_panel(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
     }
     if l.source == "serial" {
         lines.push(Line::from(vec![Span::styled(
-            format!(
-                "last {}  reconn {}",
-                age_text(l.last_sample_age_s),
-                l.reconnects
-            ),
+            if l.clock.restarts + l.clock.bad_times > 0 {
+                format!(
+                    "last {}  reconn {}  reset {}  badt {}",
+                    age_text(l.last_sample_age_s),
+                    l.reconnects,
+                    l.clock.restarts,
+                    l.clock.bad_times
+                )
+            } else {
+                format!(
+                    "last {}  reconn {}",
+                    age_text(l.last_sample_age_s),
+                    l.reconnects
+                )
+            },
             level_style(app, ll),
         )]));
         if let Some(e) = l.last_error.as_ref().filter(|_| ll != Level::Ok) {

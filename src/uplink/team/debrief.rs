@@ -370,10 +370,40 @@ mod tests {
     }
 
     #[test]
+    fn what_the_post_refused_is_recorded_as_refused_and_small() {
+        let d = dir("verdict");
+        let mut r = RecordFile::open(&d, "t").unwrap();
+        // Two walker keys: the post refused it; the record says so, and the debrief
+        // decides as the post did (serde would keep the last key).
+        let two = br#"{"walker":"w1","walker":"w2","team":"t"}"#;
+        r.append(
+            "pdr/v1/t/w2/state",
+            two,
+            0.0,
+            Some("invalid: duplicate field"),
+        )
+        .unwrap();
+        // 16 KB of control bytes: kept as a size, not as 96 KB of escapes.
+        let ctl: Vec<u8> = (0..16_384).map(|k| (k % 31) as u8 + 1).collect();
+        r.append("pdr/v1/t/w1/state", &ctl, 0.0, Some("invalid: not JSON"))
+            .unwrap();
+        r.append("pdr/v1/t/w1/state", &state("w1", "t", 1, 1.0), 0.0, None)
+            .unwrap();
+        let path = r.path().to_path_buf();
+        drop(r);
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(text.len() < 2000, "{} bytes", text.len());
+        let db = read_records(&d).unwrap();
+        assert_eq!(db.walks.len(), 1);
+        assert_eq!(db.walks[0].walker, "w1");
+        assert_eq!(db.skipped.get("refused"), Some(&2));
+    }
+
+    #[test]
     fn broken_long_and_forged_lines_are_passed_over_and_said() {
         let d = dir("skip");
         let mut r = RecordFile::open(&d, "t").unwrap();
-        r.append("pdr/v1/t/w1/state", &state("w1", "t", 1, 1.0), 0.0)
+        r.append("pdr/v1/t/w1/state", &state("w1", "t", 1, 1.0), 0.0, None)
             .unwrap();
         // A full disk cut the next line.
         let path = r.path().to_path_buf();
@@ -386,15 +416,20 @@ mod tests {
         drop(f);
         // Reopened, the record closes the cut line first; the next lines read.
         let mut r = RecordFile::open(&d, "t").unwrap();
-        r.append("pdr/v1/t/w1/state", &state("w1", "t", 2, 2.0), 0.0)
+        r.append("pdr/v1/t/w1/state", &state("w1", "t", 2, 2.0), 0.0, None)
             .unwrap();
-        r.append("pdr/v1/t/evil/state", &state("w1", "t", 3, 5000.0), 0.0)
+        r.append(
+            "pdr/v1/t/evil/state",
+            &state("w1", "t", 3, 5000.0),
+            0.0,
+            None,
+        )
+        .unwrap();
+        r.append("pdr/v1/t/w1/state", &state("w1", "t", 4, 1e308), 0.0, None)
             .unwrap();
-        r.append("pdr/v1/t/w1/state", &state("w1", "t", 4, 1e308), 0.0)
+        r.append("pdr/v1/u/w1/state", &state("w1", "u", 1, 9.0), 0.0, None)
             .unwrap();
-        r.append("pdr/v1/u/w1/state", &state("w1", "u", 1, 9.0), 0.0)
-            .unwrap();
-        r.append("pdr/v1/t/w1/state", &vec![b' '; 3 << 20], 0.0)
+        r.append("pdr/v1/t/w1/state", &vec![b' '; 3 << 20], 0.0, None)
             .unwrap();
         drop(r);
         let mut f = std::fs::OpenOptions::new()
@@ -456,7 +491,7 @@ mod tests {
                 .unwrap(),
         );
         assert!(
-            r.append("pdr/v1/t/w1/state", &state("w1", "t", 1, 1.0), 0.0)
+            r.append("pdr/v1/t/w1/state", &state("w1", "t", 1, 1.0), 0.0, None)
                 .is_err()
         );
         assert!(r.is_cut());

@@ -99,16 +99,25 @@ impl RecordFile {
         self.file = f;
     }
 
-    /// Appends one message: as it came when it is small enough to believe, else
-    /// only its size (a 2 MB message is not kept).
+    /// Appends one message: as it came when the post believed it, else only why it
+    /// was refused and its size (a 2 MB message, or 16 KB of control bytes, is not
+    /// kept; a debrief decides as the post did).
     pub fn append(
         &mut self,
         topic: &str,
         payload: &[u8],
         received_epoch_s: f64,
+        refused: Option<&str>,
     ) -> Result<(), String> {
         let received = crate::walk::time::iso_ms(received_epoch_s);
-        let v = if payload.len() > MAX_MESSAGE_BYTES {
+        let v = if let Some(why) = refused {
+            serde_json::json!({
+                "received_utc": received,
+                "topic": crate::files::printable(topic),
+                "refused": why,
+                "bytes": payload.len(),
+            })
+        } else if payload.len() > MAX_MESSAGE_BYTES {
             serde_json::json!({
                 "received_utc": received,
                 "topic": topic,
@@ -261,10 +270,15 @@ impl CommandPost {
                                         g.cot = Some(snd.view());
                                     }
                                     if let Some(r) = record.as_mut() {
+                                        let refused = match &got {
+                                            super::Received::Refused(why) => Some(why.to_string()),
+                                            _ => None,
+                                        };
                                         match r.append(
                                             &p.topic,
                                             &p.payload,
                                             crate::uplink::now_epoch_s(),
+                                            refused.as_deref(),
                                         ) {
                                             Ok(()) => g.recorded += 1,
                                             Err(e) => {
