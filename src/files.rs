@@ -250,12 +250,27 @@ pub fn quote(line: &str) -> String {
     }
 }
 
-/// Text safe to print on a terminal: control characters (escape sequences, BEL,
-/// carriage returns) become `?`, so what someone else sent cannot drive the screen.
+/// A character no text from outside may bring to a terminal or a file: a control
+/// character (escape sequences, BEL, carriage returns), a noncharacter (U+FFFE,
+/// U+FFFF and the rest, which XML 1.0 cannot carry), or a bidirectional control
+/// (U+202A-U+202E, U+2066-U+2069, the marks U+200E, U+200F, U+061C), which reorders
+/// the rest of a line on a terminal that honours it.
+pub fn is_unsafe_char(c: char) -> bool {
+    let u = u32::from(c);
+    c.is_control()
+        || (0xFDD0..=0xFDEF).contains(&u)
+        || (u & 0xFFFE) == 0xFFFE
+        || (0x202A..=0x202E).contains(&u)
+        || (0x2066..=0x2069).contains(&u)
+        || matches!(u, 0x200E | 0x200F | 0x061C)
+}
+
+/// Text safe to print on a terminal: unsafe characters ([`is_unsafe_char`]) become
+/// `?`, so what someone else sent cannot drive or reorder the screen.
 pub fn printable(s: &str) -> std::borrow::Cow<'_, str> {
-    if s.chars().any(char::is_control) {
+    if s.chars().any(is_unsafe_char) {
         s.chars()
-            .map(|c| if c.is_control() { '?' } else { c })
+            .map(|c| if is_unsafe_char(c) { '?' } else { c })
             .collect::<String>()
             .into()
     } else {
@@ -477,5 +492,33 @@ mod tests {
             200 + 2 + " ... (1000 bytes)".len() - 1
         );
         std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn nothing_unsafe_reaches_a_terminal_or_a_file() {
+        for c in [
+            '\u{1b}',
+            '\u{7}',
+            '\r',
+            '\u{85}',
+            '\u{FFFE}',
+            '\u{FFFF}',
+            '\u{1FFFF}',
+            '\u{FDD0}',
+            '\u{202E}',
+            '\u{2066}',
+            '\u{2069}',
+            '\u{200F}',
+        ] {
+            assert!(is_unsafe_char(c), "{:?}", c);
+            assert_eq!(printable(&format!("w{c}x")), "w?x");
+        }
+        for c in ['a', 'é', '漢', '\u{FFFD}', '\u{2010}', '\u{1F600}'] {
+            assert!(!is_unsafe_char(c), "{:?}", c);
+        }
+        assert_eq!(
+            crate::walk::xml::xml_escape("w\u{FFFF}\u{202E}x<"),
+            "wx&lt;"
+        );
     }
 }

@@ -433,3 +433,45 @@ fn broker_addresses_are_parsed_or_refused_at_once() {
     assert!(out(&o).contains("delivered"), "{}", out(&o));
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// The bar: with the main post running, a second `pdr team --no-tui --duration 3` of the
+/// same team on the same host (the default client id) leaves the main post connected:
+/// it never says `broker unreachable` and counts nothing missing.
+#[test]
+fn a_second_post_on_the_host_never_kicks_the_first_off_the_broker() {
+    let Some(bin) = mosquitto("a_second_post_on_the_host_never_kicks_the_first_off_the_broker")
+    else {
+        return;
+    };
+    let d = tmp("second-post");
+    let b = Broker::start(bin, &d, "");
+    let main = post(&d, &b.url(false), 11.0, &[]);
+    std::thread::sleep(Duration::from_millis(1000));
+    let w = walker(&d, &b.url(false), "w1", "20", &[])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1000));
+    let check = pdr(&d)
+        .args(["team", "--broker", &b.url(false), "--team", "t", "--no-tui"])
+        .args(["--duration", "3"])
+        .output()
+        .unwrap();
+    let check_text = out(&check);
+    assert!(check.status.success(), "{check_text}");
+    assert!(
+        check_text.contains("another post holds the client id"),
+        "{check_text}"
+    );
+    assert!(!check_text.contains("unreachable"), "{check_text}");
+    let w = w.wait_with_output().unwrap();
+    assert!(w.status.success());
+    let text = wait_out(main);
+    assert!(!text.contains("unreachable"), "{text}");
+    assert!(!text.contains("missing"), "{text}");
+    let rows = last_rows(&text);
+    let r = row(&rows, "w1").unwrap_or_else(|| panic!("no w1: {text}"));
+    assert!(r.contains(&format!("steps {:>5}", DEMO_STEPS)), "{r}");
+    let _ = std::fs::remove_dir_all(&d);
+}

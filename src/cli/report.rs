@@ -189,17 +189,21 @@ pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
     writeln!(out, "{}", floors_line(&sn))?;
     writeln!(
         out,
-        "done: {} steps, {:.1} m walked, ended at ({:.2}, {:.2}, {:.2}) m, {:.2} m from the start ({:.2} % of the distance)",
+        "done: {} steps, {:.1} m walked, ended at ({:.2}, {:.2}, {:.2}) m, {}",
         sn.steps,
         sn.distance_m,
         sn.position_n.x,
         sn.position_n.y,
         sn.position_n.z,
-        back,
-        if sn.distance_m > 0.0 {
-            100.0 * back / sn.distance_m
+        if !back.is_finite() {
+            "the start was never known".to_string()
+        } else if sn.distance_m > 0.0 {
+            format!(
+                "{back:.2} m from the start ({:.2} % of the distance)",
+                100.0 * back / sn.distance_m
+            )
         } else {
-            f64::NAN
+            format!("{back:.2} m from the start (no distance walked)")
         }
     )?;
     if let Some(a) = aid_summary(&sn.drift.heading_aids) {

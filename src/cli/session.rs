@@ -84,6 +84,10 @@ pub(crate) fn live(a: LiveArgs) -> Result<()> {
     if let Some(p) = protocol {
         cfg.live.protocol = p;
     }
+    // What the command line set is checked as the config file's values are.
+    cfg.live
+        .validate()
+        .map_err(|e| anyhow::anyhow!("--baud/--port/--protocol: {e}"))?;
     let record_dir = if no_record || (!cfg.live.record && record.is_none()) {
         None
     } else {
@@ -425,6 +429,9 @@ pub(crate) fn run_feed(
 ) -> Result<()> {
     super::signals::stops_by_itself();
     use std::io::Write as _;
+    if !(50..=16_000_000).contains(&baud) {
+        anyhow::bail!("--baud {baud} is not a baud rate (50..16000000)");
+    }
     let (_h, reader) = pdr::imu::open_any(file)?;
     let mut p = serialport::new(port, baud)
         .timeout(std::time::Duration::from_secs(2))

@@ -168,6 +168,37 @@ struct ManifestFile {
     recording: Vec<RecordingSpec>,
 }
 
+/// Entries past this many are read a `[[recording]]` at a time: a TOML document is
+/// held in memory at tens of times its size while it is parsed, and a manifest of
+/// 60 000 entries (12 MB) would take half a gigabyte to read for one of them.
+const WHOLE_PARSE_ENTRIES: usize = 64;
+
+/// The manifest's entries. A long one is parsed a `[[recording]]` table at a time (a
+/// manifest holds nothing else, so each such part is a document of its own); any error
+/// is that of the whole text, so its line numbers are the file's.
+fn parse_entries(text: &str) -> Result<ManifestFile, toml::de::Error> {
+    let mut starts = Vec::new();
+    let mut at = 0;
+    for line in text.split_inclusive('\n') {
+        if line.trim() == "[[recording]]" {
+            starts.push(at);
+        }
+        at += line.len();
+    }
+    if starts.len() <= WHOLE_PARSE_ENTRIES {
+        return toml::from_str(text);
+    }
+    starts.push(text.len());
+    let mut file: ManifestFile = toml::from_str(&text[..starts[0]])?;
+    for w in starts.windows(2) {
+        match toml::from_str::<ManifestFile>(&text[w[0]..w[1]]) {
+            Ok(part) => file.recording.extend(part.recording),
+            Err(_) => return toml::from_str(text),
+        }
+    }
+    Ok(file)
+}
+
 /// A parsed manifest; recording paths are resolved against its folder.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Manifest {
@@ -189,7 +220,7 @@ impl Manifest {
     }
 
     pub fn parse(text: &str, path: &Path) -> Result<Self, ManifestError> {
-        let file: ManifestFile = toml::from_str(text).map_err(|e| ManifestError::Parse {
+        let file = parse_entries(text).map_err(|e| ManifestError::Parse {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
@@ -268,5 +299,33 @@ impl Manifest {
             return Err(outside("a symbolic link that"));
         }
         Ok(full)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn entry(k: usize) -> String {
+        format!(
+            "[[recording]]\nname = \"w{k}\"\nfile = \"walk.csv\"\nrate_hz = 200.0\n\
+             gyro = {{ columns = [1, 2, 3], unit = \"rad/s\" }}\n\
+             accel = {{ columns = [4, 5, 6], unit = \"m/s^2\" }}\n\
+             [recording.truth]\nkind = \"closed-loop\"\n"
+        )
+    }
+
+    #[test]
+    fn a_long_manifest_reads_a_table_at_a_time_as_the_whole_would() {
+        let text: String = (0..200).map(entry).collect();
+        let parts = parse_entries(&text).unwrap();
+        let whole: ManifestFile = toml::from_str(&text).unwrap();
+        assert_eq!(parts, whole);
+        assert_eq!(parts.recording.len(), 200);
+        // An error in entry 150 is the whole text's, with the file's line number.
+        let bad = text.replacen("name = \"w150\"", "name = ", 1);
+        let e = parse_entries(&bad).unwrap_err().to_string();
+        let line = bad.lines().position(|l| l == "name = ").unwrap() + 1;
+        assert!(e.contains(&format!("line {line}")), "{e}");
     }
 }

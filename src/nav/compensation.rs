@@ -98,6 +98,26 @@ impl SensorCompensation {
         finite("accel.scale_temp", a.scale_temp.as_flattened())?;
         finite("accel.temp_ref_c", &[a.temp_ref_c])?;
         finite("accel.misalignment", a.misalignment.as_flattened())?;
+        // Finite is not enough: a coefficient past these is no sensor's (1e308 turns
+        // every reading into infinity). A scale error of 100 % per unit of rate or
+        // temperature, a bias of 10 rad/s or 100 m/s^2, a g-sensitivity of 1 rad/s
+        // per m/s^2 are far beyond any MEMS part.
+        let bounded = |key: &str, vals: &[f64], max: f64| {
+            if vals.iter().all(|v| v.abs() <= max) {
+                Ok(())
+            } else {
+                Err(Invalid::new(key, format!("must be within +-{max}")))
+            }
+        };
+        bounded("gyro.bias_rps", &g.bias_rps, 10.0)?;
+        bounded("gyro.scale_rate", g.scale_rate.as_flattened(), 1.0)?;
+        bounded("gyro.scale_temp", g.scale_temp.as_flattened(), 1.0)?;
+        bounded("gyro.temp_ref_c", &[g.temp_ref_c], 200.0)?;
+        bounded("gyro.g_sensitivity", g.g_sensitivity.as_flattened(), 1.0)?;
+        bounded("accel.bias_mps2", &a.bias_mps2, 100.0)?;
+        bounded("accel.scale", &a.scale, 10.0)?;
+        bounded("accel.scale_temp", a.scale_temp.as_flattened(), 1.0)?;
+        bounded("accel.temp_ref_c", &[a.temp_ref_c], 200.0)?;
         if a.scale.iter().any(|s| *s <= -1.0) {
             return Err(Invalid::new(
                 "accel.scale",

@@ -27,8 +27,15 @@ pub struct Origin {
     pub heading_deg: f64,
 }
 
+/// The heights an origin can have, m above the ellipsoid.
+pub const ORIGIN_ALT_RANGE_M: std::ops::RangeInclusive<f64> = -1000.0..=10_000.0;
+
 impl Origin {
     /// Parses `LAT,LON,ALT_M,HEADING_DEG`.
+    /// `LAT,LON,ALT_M,HEADING_DEG`: latitude within +-90, longitude +-180, the
+    /// height above the ellipsoid within [`ORIGIN_ALT_RANGE_M`] (the Dead Sea shore to
+    /// higher than any building or mountain a walker stands on), the heading within
+    /// +-360 degrees.
     pub fn parse(s: &str) -> Result<Self, String> {
         let v: Vec<f64> = s
             .split(',')
@@ -47,6 +54,16 @@ impl Origin {
         }
         if !(alt_m.is_finite() && heading_deg.is_finite()) {
             return Err(format!("{s:?}: altitude and heading must be numbers"));
+        }
+        if !ORIGIN_ALT_RANGE_M.contains(&alt_m) {
+            return Err(format!(
+                "{s:?}: the altitude must be within {}..{} m (height above the ellipsoid)",
+                ORIGIN_ALT_RANGE_M.start(),
+                ORIGIN_ALT_RANGE_M.end()
+            ));
+        }
+        if !(-360.0..=360.0).contains(&heading_deg) {
+            return Err(format!("{s:?}: the heading must be within +-360 degrees"));
         }
         Ok(Self {
             lat_deg,

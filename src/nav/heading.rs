@@ -116,6 +116,9 @@ impl HeadingConfig {
             ));
         }
         check_count("straight_strides", self.straight_strides, 2..=1000)?;
+        if let Some(r) = self.reference_deg {
+            check_range("reference_deg", r, -360.0..=360.0)?;
+        }
         if self.match_tol_deg >= self.dominant_step_deg / 2.0 {
             return Err(Invalid::new(
                 "match_tol_deg",

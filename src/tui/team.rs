@@ -278,11 +278,13 @@ type WalkerTrack = (Vec<(f64, f64)>, Color, (f64, f64), String);
 
 /// The span of the fitted map, m (what a pan step is a part of).
 fn fitted(st: &PostState) -> (f64, f64, f64, f64) {
+    let kept = st.board.fit_walkers();
     let pts: Vec<(f64, f64)> = st
         .board
         .walkers
         .values()
-        .flat_map(|w| w.track.iter().copied())
+        .filter(|w| kept.contains(&w.name))
+        .flat_map(|w| st.board.shared_track(w))
         .collect();
     fit_bounds(&pts)
 }
@@ -309,14 +311,15 @@ fn draw_tracks(f: &mut Frame, st: &PostState, r: Rect, view: &PostView) {
         .values()
         .enumerate()
         .map(|(i, w)| {
-            let last = w.track.last().copied().unwrap_or((0.0, 0.0));
+            let track = b.shared_track(w);
+            let last = track.last().copied().unwrap_or((0.0, 0.0));
             if !inside(&last) {
                 off_map += 1;
             }
             // A walker off the map is drawn at its edge, toward where it is.
             let at = (last.0.clamp(bx.0, bx.1), last.1.clamp(by.0, by.1));
             (
-                w.track.iter().copied().filter(inside).collect(),
+                track.into_iter().filter(inside).collect(),
                 COLOURS[i % COLOURS.len()],
                 at,
                 mark(i),

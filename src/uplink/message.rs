@@ -114,15 +114,18 @@ pub fn parse_topic(topic: &str) -> Result<(&str, &str, TopicKind), Refusal> {
 }
 
 /// A string a receiver may store and show: at most `max` characters, none of them
-/// a control character (no escape sequence reaches a terminal, no XML is broken).
+/// unsafe ([`crate::files::is_unsafe_char`]: no escape sequence reaches a terminal, no
+/// row is reordered, no XML is broken).
 fn check_text(what: &str, v: &str, max: usize) -> Result<(), Refusal> {
     if v.chars().count() > max {
         return Err(Refusal::Invalid(format!(
             "{what} is longer than {max} characters"
         )));
     }
-    if v.chars().any(char::is_control) {
-        return Err(Refusal::Invalid(format!("{what} holds control characters")));
+    if v.chars().any(crate::files::is_unsafe_char) {
+        return Err(Refusal::Invalid(format!(
+            "{what} holds control, bidirectional or non-characters"
+        )));
     }
     Ok(())
 }

@@ -16,10 +16,19 @@ pub fn parse_iso(s: &str) -> Option<f64> {
     }
     let (y, mo, d) = (num(0..4)?, num(5..7)?, num(8..10)?);
     let (h, mi, sec) = (num(11..13)?, num(14..16)?, num(17..19)?);
-    if !(1970..=9999).contains(&y) || !(1..=12).contains(&mo) || !(1..=31).contains(&d) {
+    let leap = (y % 4 == 0 && y % 100 != 0) || y % 400 == 0;
+    let month_days = match mo {
+        2 if leap => 29,
+        2 => 28,
+        4 | 6 | 9 | 11 => 30,
+        _ => 31,
+    };
+    if !(1970..=9999).contains(&y) || !(1..=12).contains(&mo) || !(1..=month_days).contains(&d) {
         return None;
     }
-    if h > 23 || mi > 59 || sec > 60 {
+    // No second 60: xs:dateTime (CoT, GPX) has none, so a time that names one is not
+    // passed on.
+    if h > 23 || mi > 59 || sec > 59 {
         return None;
     }
     let frac = match &s[19..s.len() - 1] {
@@ -61,6 +70,9 @@ mod tests {
         let t = parse_iso("2026-12-14T12:00:00Z").unwrap();
         assert_eq!(parse_iso("2026-12-14T12:00:00.250Z"), Some(t + 0.25));
         assert_eq!(iso_ms(t + 0.25), "2026-12-14T12:00:00.250Z");
+        assert!(parse_iso("2028-02-29T12:00:00Z").is_some());
+        assert!(parse_iso("2000-02-29T23:59:59Z").is_some());
+        assert!(parse_iso("2100-02-29T12:00:00Z").is_none());
         for bad in [
             "yesterday <b>",
             "2026-13-14T12:00:00Z",
@@ -69,6 +81,10 @@ mod tests {
             "2026-12-14T12:00:00.5xZ",
             "2026-12-14 12:00:00Z",
             "+026-12-14T12:00:00Z",
+            "2026-02-31T12:00:00Z",
+            "2026-02-29T12:00:00Z",
+            "2026-04-31T12:00:00Z",
+            "2026-12-14T12:00:60Z",
         ] {
             assert!(parse_iso(bad).is_none(), "{bad}");
         }

@@ -5,17 +5,13 @@ pub fn xml_escape(s: &str) -> String {
     esc(s)
 }
 
-/// Escaped for XML text and attributes; control characters (which XML 1.0 cannot
-/// carry even escaped) are dropped.
+/// Escaped for XML text and attributes; control characters and noncharacters (which
+/// XML 1.0 cannot carry even escaped) and bidirectional controls are dropped
+/// ([`crate::files::is_unsafe_char`]).
 pub(crate) fn esc(s: &str) -> String {
-    let s: std::borrow::Cow<str> = if s
-        .chars()
-        .any(|c| c.is_control() && !matches!(c, '\t' | '\n'))
-    {
-        s.chars()
-            .filter(|c| !c.is_control() || matches!(c, '\t' | '\n'))
-            .collect::<String>()
-            .into()
+    let keep = |c: &char| !crate::files::is_unsafe_char(*c) || matches!(c, '\t' | '\n');
+    let s: std::borrow::Cow<str> = if !s.chars().all(|c| keep(&c)) {
+        s.chars().filter(keep).collect::<String>().into()
     } else {
         s.into()
     };

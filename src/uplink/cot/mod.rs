@@ -73,10 +73,12 @@ impl Default for CotConfig {
 
 /// Text that is an XML attribute value of ours: printable, bounded.
 fn check_text(key: &str, v: &str, max: usize) -> Result<(), Invalid> {
-    if v.chars().count() > max || v.chars().any(char::is_control) {
+    if v.chars().count() > max || v.chars().any(crate::files::is_unsafe_char) {
         return Err(Invalid::new(
             key,
-            format!("must be at most {max} characters, none of them control characters"),
+            format!(
+                "must be at most {max} characters, none of them control, bidirectional or non-characters"
+            ),
         ));
     }
     Ok(())

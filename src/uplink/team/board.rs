@@ -20,8 +20,15 @@ const SEQ_WINDOW: usize = 4096;
 const MAX_SEQ_JUMP: u64 = 1_000_000;
 /// Track points kept per walker on the post's map (thinned by half beyond it).
 const TRACK_KEPT: usize = 20_000;
-/// Walkers a board takes.
+/// Walkers a board takes (past it, the stalest walker makes room for a fresh one).
 pub const MAX_WALKERS: usize = 1000;
+/// The least radius around the team a fitted map shows whole, m.
+const FIT_MIN_RADIUS_M: f64 = 100.0;
+/// Walkers heard within this of the latest set the fitted map's centre, s.
+const FIT_FRESH_S: f64 = 30.0;
+/// A seq further than this past the walker's newest (or another session) is a jump:
+/// shown only once a second message goes on from it.
+const SEQ_JUMP: u64 = 1000;
 
 /// The seqs of one session a post has seen.
 #[derive(Debug, Clone, Default)]
@@ -78,8 +85,12 @@ pub struct WalkerBoard {
     pub name: String,
     /// The newest message (by its session and seq, not by arrival).
     pub last: StateMessage,
-    /// Positions (east/x, north/y in the shared frame, m), in the order sent.
+    /// Positions in the order sent, m: east/north of the walker's own `anchor` for
+    /// geodetic messages (so no other walker's latitude bends this one's shape), else
+    /// the message's local x/y. [`TeamBoard::shared_track`] puts them on the map.
     pub track: Vec<(f64, f64)>,
+    /// The walker's first geodetic position (lat, lon), when its messages have one.
+    pub anchor: Option<(f64, f64)>,
     /// When the last message came (seconds on the post's clock).
     pub last_rx_s: f64,
     /// The retained status: online (true), offline (false: the last will), signed
@@ -92,9 +103,18 @@ pub struct WalkerBoard {
     /// Messages that came after a newer one (kept out of the state and the map).
     pub late: u64,
     sessions: BTreeMap<String, SessionSeqs>,
-    /// The session a final status (signed off, offline) ended: its states, even
-    /// retained ones arriving after it, do not make the walker online again.
+    /// The session a final status (signed off, offline) ended: its retained states
+    /// arriving after it do not make the walker online again (live ones do, flagged).
     ended_session: Option<String>,
+    /// A message that jumped (another session, or a seq far past the newest), waiting
+    /// for a second one to go on from it; with the post's time it came.
+    pending: Option<(StateMessage, f64)>,
+    /// Jumps seen: taken once confirmed, or left out when the walker's messages went
+    /// on where they were.
+    pub jumps: u64,
+    /// What the post must be told about this walker's messages (a jump, taken or left
+    /// out; states after a sign-off): the latest, flagged on its row of the table.
+    pub flag: Option<String>,
 }
 
 impl WalkerBoard {
@@ -137,11 +157,13 @@ pub struct TeamBoard {
     pub refused: BTreeMap<&'static str, u64>,
     /// The last refusal, for the screen and the log.
     pub last_refusal: Option<String>,
-    /// The geodetic reference of the shared frame: the first origin seen.
-    pub reference: Option<Origin>,
+    /// Walkers taken off the board to make room for fresher ones.
+    pub evicted: u64,
     /// Statuses of walkers not on the board yet (a retained status may come before
-    /// the retained state), applied when their first state comes.
-    unseen_status: BTreeMap<String, StatusMessage>,
+    /// the retained state), applied when their first state comes; with the order they
+    /// came in (the oldest goes first when it is full).
+    unseen_status: BTreeMap<String, (u64, StatusMessage)>,
+    status_order: u64,
 }
 
 /// What a message on the team's topics was.
@@ -170,19 +192,103 @@ impl TeamBoard {
         self.refused.values().sum()
     }
 
-    /// Where a message puts its walker in the shared frame: through the reference
-    /// origin when the message is geodetic, else its own local x/y (walkers that start
-    /// from the same marked point, facing the same way, share that frame).
-    fn position(&mut self, m: &StateMessage) -> (f64, f64) {
+    /// The geodetic reference of the shared map: the median of the walkers' anchors,
+    /// latitude and longitude apart, so no single walker (a ghost at the pole) sets it.
+    pub fn reference(&self) -> Option<Origin> {
+        let mut lats: Vec<f64> = Vec::new();
+        let mut lons: Vec<f64> = Vec::new();
+        for (la, lo) in self.walkers.values().filter_map(|w| w.anchor) {
+            lats.push(la);
+            lons.push(lo);
+        }
+        let median = |v: &mut Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v.get((v.len().max(1) - 1) / 2).copied()
+        };
+        Some(Origin {
+            lat_deg: median(&mut lats)?,
+            lon_deg: median(&mut lons)?,
+            alt_m: 0.0,
+            heading_deg: 90.0,
+        })
+    }
+
+    /// Where a walker's track point lies on the shared map (m east/north of
+    /// [`TeamBoard::reference`]; local tracks as they are: walkers that start from the
+    /// same marked point, facing the same way, share that frame).
+    fn shared_offset(w: &WalkerBoard, reference: Option<&Origin>) -> (f64, f64) {
+        match (w.anchor, reference) {
+            (Some(a), Some(r)) => crate::walk::geo::east_north_m((r.lat_deg, r.lon_deg), a),
+            _ => (0.0, 0.0),
+        }
+    }
+
+    /// A walker's track on the shared map.
+    pub fn shared_track(&self, w: &WalkerBoard) -> Vec<(f64, f64)> {
+        let r = self.reference();
+        let (dx, dy) = Self::shared_offset(w, r.as_ref());
+        w.track.iter().map(|(x, y)| (x + dx, y + dy)).collect()
+    }
+
+    /// A walker's last position on the shared map.
+    pub fn shared_position(
+        &self,
+        w: &WalkerBoard,
+        reference: Option<&Origin>,
+    ) -> Option<(f64, f64)> {
+        let (dx, dy) = Self::shared_offset(w, reference);
+        w.track.last().map(|(x, y)| (x + dx, y + dy))
+    }
+
+    /// The walkers a fitted map shows whole: those near the team, within ten times the
+    /// median distance of the walkers from their median position (and at least
+    /// [`FIT_MIN_RADIUS_M`]). One far outlier (a ghost at the pole, an origin typed
+    /// wrong) does not shrink everyone else to a dot; it is drawn at the map's edge.
+    /// The centre is set by the walkers heard from lately (within
+    /// [`FIT_FRESH_S`] of the latest), when there are any.
+    pub fn fit_walkers(&self) -> BTreeSet<String> {
+        let r = self.reference();
+        let at: Vec<(&str, f64, (f64, f64))> = self
+            .walkers
+            .values()
+            .filter_map(|w| {
+                Some((
+                    w.name.as_str(),
+                    w.last_rx_s,
+                    self.shared_position(w, r.as_ref())?,
+                ))
+            })
+            .collect();
+        let latest = at.iter().map(|a| a.1).fold(f64::NEG_INFINITY, f64::max);
+        let fresh: Vec<(f64, f64)> = at
+            .iter()
+            .filter(|a| a.1 >= latest - FIT_FRESH_S)
+            .map(|a| a.2)
+            .collect();
+        let median = |mut v: Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v.get((v.len().max(1) - 1) / 2).copied().unwrap_or(0.0)
+        };
+        let c = (
+            median(fresh.iter().map(|p| p.0).collect()),
+            median(fresh.iter().map(|p| p.1).collect()),
+        );
+        let d = |p: (f64, f64)| (p.0 - c.0).hypot(p.1 - c.1);
+        let scale = median(fresh.iter().map(|p| d(*p)).collect());
+        let radius = (10.0 * scale).max(FIT_MIN_RADIUS_M);
+        at.iter()
+            .filter(|a| d(a.2) <= radius)
+            .map(|a| a.0.to_string())
+            .collect()
+    }
+
+    /// Where a message puts its walker in its own track's frame (see
+    /// [`WalkerBoard::track`]).
+    fn position(anchor: &mut Option<(f64, f64)>, m: &StateMessage) -> (f64, f64) {
         if let (Some(lat), Some(lon)) = (m.lat, m.lon) {
-            let r = *self.reference.get_or_insert(Origin {
-                lat_deg: lat,
-                lon_deg: lon,
-                alt_m: m.alt_m.unwrap_or(0.0),
-                heading_deg: 90.0,
-            });
-            // East and north of the reference (flat earth: a building, a block).
-            return crate::walk::geo::east_north_m((r.lat_deg, r.lon_deg), (lat, lon));
+            let a = *anchor.get_or_insert((lat, lon));
+            // East and north of the anchor (flat earth: a building, a block).
+            return crate::walk::geo::east_north_m(a, (lat, lon));
         }
         (m.x_m, m.y_m)
     }
@@ -222,7 +328,7 @@ impl TeamBoard {
                         Some(now_epoch) => now_s - (now_epoch - m.epoch_s()).max(0.0),
                         None => now_s,
                     };
-                    self.on_state(walker, m, rx)
+                    self.on_state(walker, m, rx, retained_now_epoch_s.is_some())
                 }
                 Err(r) => self.refuse(r),
             },
@@ -233,7 +339,32 @@ impl TeamBoard {
         }
     }
 
-    fn on_state(&mut self, walker: &str, m: StateMessage, now_s: f64) -> Received {
+    /// Room for a walker not on the board: when it is full, the walker heard from
+    /// longest ago goes, if it is staler than this message (ghosts never crowd out a
+    /// walker whose messages are fresh).
+    fn make_room(&mut self, now_s: f64) -> Result<(), Refusal> {
+        if self.walkers.len() < MAX_WALKERS {
+            return Ok(());
+        }
+        let stalest = self
+            .walkers
+            .values()
+            .min_by(|a, b| a.last_rx_s.total_cmp(&b.last_rx_s))
+            .filter(|w| w.last_rx_s < now_s)
+            .map(|w| w.name.clone());
+        match stalest {
+            Some(k) => {
+                self.walkers.remove(&k);
+                self.evicted += 1;
+                Ok(())
+            }
+            None => Err(Refusal::Invalid(format!(
+                "the board holds {MAX_WALKERS} walkers, all heard more recently"
+            ))),
+        }
+    }
+
+    fn on_state(&mut self, walker: &str, m: StateMessage, now_s: f64, retained: bool) -> Received {
         if let Some(w) = self.walkers.get(walker) {
             if let Some(s) = w.sessions.get(&m.session) {
                 if s.is_seen(m.seq) {
@@ -247,29 +378,102 @@ impl TeamBoard {
                     )));
                 }
             }
-        } else if self.walkers.len() >= MAX_WALKERS {
-            return self.refuse(Refusal::Invalid(format!(
-                "walker {walker}: the board holds {MAX_WALKERS} walkers already"
-            )));
+        } else if let Err(r) = self.make_room(now_s) {
+            return self.refuse(r);
         }
-        let pos = self.position(&m);
-        let w = self
-            .walkers
-            .entry(walker.to_string())
-            .or_insert_with(|| WalkerBoard {
+        let early_status = self.unseen_status.remove(walker).map(|(_, s)| s);
+        let Some(w) = self.walkers.get_mut(walker) else {
+            // The first message of a walker: its state.
+            let mut w = WalkerBoard {
                 name: walker.into(),
                 last: m.clone(),
                 track: Vec::new(),
+                anchor: None,
                 last_rx_s: now_s,
-                online: None,
+                online: Some(true),
                 signed_off: false,
                 origin: None,
                 messages: 0,
                 late: 0,
                 sessions: BTreeMap::new(),
                 ended_session: None,
-            });
-        let early_status = self.unseen_status.remove(walker);
+                pending: None,
+                jumps: 0,
+                flag: None,
+            };
+            Self::take(&mut w, m, now_s, true);
+            if let Some(st) = early_status {
+                Self::apply_status(&mut w, &st);
+            }
+            self.walkers.insert(walker.into(), w);
+            return Received::State(walker.into());
+        };
+        w.last_rx_s = w.last_rx_s.max(now_s);
+        let continues = |a: &StateMessage, b: &StateMessage| {
+            a.session == b.session && b.seq <= a.seq.saturating_add(SEQ_JUMP)
+        };
+        if !continues(&w.last, &m) {
+            // A jump: believed once a second message goes on from it.
+            match w.pending.take() {
+                Some((p, p_rx)) if continues(&p, &m) && m.seq > p.seq => {
+                    w.jumps += 1;
+                    w.flag = Some(format!(
+                        "jumped to session {} seq {} (from {} seq {})",
+                        crate::files::printable(&p.session),
+                        p.seq,
+                        crate::files::printable(&w.last.session),
+                        w.last.seq
+                    ));
+                    if p.session == w.last.session {
+                        // The same session, far on: its seqs count from the jump.
+                        w.sessions.remove(&p.session);
+                    }
+                    Self::status_after(w, &p, retained);
+                    Self::take(w, p, p_rx, false);
+                    Self::take(w, m, now_s, false);
+                    if let Some(st) = early_status {
+                        Self::apply_status(w, &st);
+                    }
+                    return Received::State(walker.into());
+                }
+                _ => {
+                    w.pending = Some((m, now_s));
+                    return Received::Late(walker.into());
+                }
+            }
+        }
+        if let Some((p, _)) = w.pending.as_ref()
+            && m.seq > w.last.seq
+        {
+            // The walker's messages went on where they were: the jump is left out.
+            w.jumps += 1;
+            w.flag = Some(format!(
+                "left out a jump to session {} seq {}",
+                crate::files::printable(&p.session),
+                p.seq
+            ));
+            w.pending = None;
+        }
+        let newer = m.seq > w.last.seq;
+        if newer {
+            Self::status_after(w, &m, retained);
+        }
+        Self::take(w, m, now_s, !newer);
+        if let Some(st) = early_status {
+            Self::apply_status(w, &st);
+        }
+        if newer {
+            Received::State(walker.into())
+        } else {
+            w.late += 1;
+            Received::Late(walker.into())
+        }
+    }
+
+    /// A message the walker's board takes: its seq counted in its session, and, unless
+    /// it came `late` (after a newer one), its state shown and its position on the
+    /// track.
+    fn take(w: &mut WalkerBoard, m: StateMessage, now_s: f64, late: bool) {
         if !w.sessions.contains_key(&m.session) && w.sessions.len() >= SESSIONS_KEPT {
             // The session heard of longest ago goes (its late resends would count again).
             let oldest = w
@@ -288,36 +492,43 @@ impl TeamBoard {
             .insert(m.seq);
         w.messages += 1;
         w.last_rx_s = w.last_rx_s.max(now_s);
-        // The newest wins: a later seq of the session, or a session that began later.
-        let newer = w.messages == 1
-            || if m.session == w.last.session {
-                m.seq > w.last.seq
-            } else {
-                m.epoch_s() >= w.last.epoch_s()
-            };
-        if newer {
-            w.track.push(pos);
-            if w.track.len() > TRACK_KEPT {
-                let mut k = 0;
-                w.track.retain(|_| {
-                    k += 1;
-                    k % 2 == 1
-                });
-            }
-            if w.ended_session.as_deref() != Some(m.session.as_str()) {
-                w.online = Some(true);
-                w.signed_off = false;
-                w.ended_session = None;
-            }
-            w.last = m;
-            if let Some(st) = early_status {
-                Self::apply_status(w, &st);
-            }
-            Received::State(walker.into())
-        } else {
-            w.late += 1;
-            Received::Late(walker.into())
+        if late && w.messages > 1 {
+            return;
         }
+        let pos = Self::position(&mut w.anchor, &m);
+        w.track.push(pos);
+        if w.track.len() > TRACK_KEPT {
+            let mut k = 0;
+            w.track.retain(|_| {
+                k += 1;
+                k % 2 == 1
+            });
+        }
+        w.last = m;
+    }
+
+    /// A state newer than the walker's last, against the status that ended a session:
+    /// a state of another session (a new one) makes the walker online; a live state of
+    /// the ended session does too, flagged (a retained one, older than the status, does
+    /// not).
+    fn status_after(w: &mut WalkerBoard, m: &StateMessage, retained: bool) {
+        let Some(ended) = w.ended_session.as_deref() else {
+            return;
+        };
+        if ended == m.session {
+            if retained {
+                return;
+            }
+            let was = if w.signed_off {
+                "signed-off"
+            } else {
+                "offline"
+            };
+            w.flag = Some(format!("states after its {was}: shown live"));
+        }
+        w.ended_session = None;
+        w.signed_off = false;
+        w.online = Some(true);
     }
 
     fn apply_status(w: &mut WalkerBoard, s: &StatusMessage) {
@@ -332,15 +543,26 @@ impl TeamBoard {
     }
 
     fn on_status(&mut self, walker: &str, s: StatusMessage) -> Received {
-        if let Some(o) = s.origin() {
-            self.reference.get_or_insert(o);
-        }
         match self.walkers.get_mut(walker) {
             Some(w) => Self::apply_status(w, &s),
-            None if self.unseen_status.len() < MAX_WALKERS => {
-                self.unseen_status.insert(walker.to_string(), s);
+            None => {
+                if self.unseen_status.len() >= MAX_WALKERS
+                    && !self.unseen_status.contains_key(walker)
+                {
+                    // The status waiting longest goes.
+                    let oldest = self
+                        .unseen_status
+                        .iter()
+                        .min_by_key(|(_, (k, _))| *k)
+                        .map(|(n, _)| n.clone());
+                    if let Some(n) = oldest {
+                        self.unseen_status.remove(&n);
+                    }
+                }
+                self.status_order += 1;
+                self.unseen_status
+                    .insert(walker.to_string(), (self.status_order, s));
             }
-            None => {}
         }
         Received::Status(walker.into())
     }
@@ -385,8 +607,12 @@ impl TeamBoard {
                     } else {
                         m.queued.to_string()
                     },
-                    self.alarm(w, now_s, cfg)
-                        .map_or(String::new(), |a| format!("ALARM {a}")),
+                    match (self.alarm(w, now_s, cfg), &w.flag) {
+                        (Some(a), Some(f)) => format!("ALARM {a}; FLAG {f}"),
+                        (Some(a), None) => format!("ALARM {a}"),
+                        (None, Some(f)) => format!("FLAG {f}"),
+                        (None, None) => String::new(),
+                    },
                 ]
             })
             .collect()
@@ -583,5 +809,171 @@ mod tests {
         assert!(w.sessions["s1"].seen.len() <= SEQ_WINDOW);
         assert!(w.track.len() <= TRACK_KEPT);
         assert_eq!((w.missing(), w.last.seq), (0, 50_000));
+    }
+    fn state_of(b: &TeamBoard) -> (String, u64) {
+        let w = &b.walkers["w1"];
+        (w.last.session.clone(), w.last.seq)
+    }
+
+    #[test]
+    fn a_forged_seq_jump_never_pins_the_walker() {
+        let mut b = TeamBoard::new("t");
+        let topic = "pdr/v1/t/w1/state";
+        for seq in 1..=10 {
+            b.on_message(topic, &j(&msg("w1", seq, seq)), seq as f64);
+        }
+        let mut forged = msg("w1", 1_000_009, 999_999);
+        forged.x_m = 5000.0;
+        assert!(matches!(
+            b.on_message(topic, &j(&forged), 10.5),
+            Received::Late(_)
+        ));
+        assert_eq!(state_of(&b), ("s1".into(), 10));
+        for seq in 11..=13 {
+            assert_eq!(
+                b.on_message(topic, &j(&msg("w1", seq, seq)), seq as f64),
+                Received::State("w1".into())
+            );
+        }
+        let w = &b.walkers["w1"];
+        assert_eq!((w.last.seq, w.last.steps, w.missing()), (13, 13, 0));
+        assert_eq!(w.jumps, 1);
+        assert!(
+            w.flag.as_ref().unwrap().contains("left out"),
+            "{:?}",
+            w.flag
+        );
+        assert!(w.track.iter().all(|p| p.0 < 100.0));
+        let row = &b.table(13.0, &TeamConfig::default())[0];
+        assert!(row[8].contains("FLAG"), "{row:?}");
+        // A real jump (messages lost on the way) is taken at its second message.
+        b.on_message(topic, &j(&msg("w1", 5013, 20)), 14.0);
+        assert_eq!(state_of(&b).1, 13);
+        b.on_message(topic, &j(&msg("w1", 5014, 21)), 15.0);
+        assert_eq!(state_of(&b).1, 5014);
+        assert_eq!(b.walkers["w1"].missing(), 0);
+    }
+
+    #[test]
+    fn a_forged_session_dated_9999_never_replaces_the_walk_nor_hides_later_ones() {
+        let mut b = TeamBoard::new("t");
+        let topic = "pdr/v1/t/w1/state";
+        for seq in 1..=5 {
+            b.on_message(topic, &j(&msg("w1", seq, seq)), seq as f64);
+        }
+        let mut evil = msg("w1", 1, 77);
+        evil.session = "evil".into();
+        evil.t_utc = "9999-12-31T23:59:59.000Z".into();
+        b.on_message(topic, &j(&evil), 5.5);
+        for seq in 6..=8 {
+            b.on_message(topic, &j(&msg("w1", seq, seq)), seq as f64);
+        }
+        assert_eq!(state_of(&b), ("s1".into(), 8));
+        // A tablet whose clock was once ahead: its old session is dated 2030, the new
+        // one today. The new one shows from its second message.
+        let mut b = TeamBoard::new("t");
+        let mut ahead = msg("w1", 1, 1);
+        ahead.t_utc = "2030-01-01T00:00:00.000Z".into();
+        b.on_message(topic, &j(&ahead), 0.0);
+        for seq in 1..=2 {
+            let mut m = msg("w1", seq, seq);
+            m.session = "s2".into();
+            b.on_message(topic, &j(&m), seq as f64);
+        }
+        assert_eq!(state_of(&b), ("s2".into(), 2));
+        assert_eq!(b.walkers["w1"].jumps, 1);
+    }
+
+    fn status(state: &str) -> Vec<u8> {
+        serde_json::to_vec(&serde_json::json!({
+            "walker": "w1", "team": "t", "session": "s1", "state": state,
+            "started_utc": "2026-12-16T12:00:00.000Z"
+        }))
+        .unwrap()
+    }
+
+    #[test]
+    fn a_forged_sign_off_does_not_hide_a_walker_whose_states_keep_coming() {
+        let cfg = TeamConfig::default();
+        for state in ["signed-off", "offline"] {
+            let mut b = TeamBoard::new("t");
+            let topic = "pdr/v1/t/w1/state";
+            b.on_message(topic, &j(&msg("w1", 1, 1)), 0.0);
+            let r = b.on_message("pdr/v1/t/w1/status", &status(state), 0.5);
+            assert!(matches!(r, Received::Status(_)), "{r:?}");
+            assert!(b.alarm(&b.walkers["w1"], 100.0, &cfg) != Some(Alarm::Silent(100.0)));
+            // A retained state of the session (older than the status) does not revive.
+            b.on_message_at(topic, &j(&msg("w1", 2, 2)), 1.0, Some(1.7e9));
+            assert!(b.walkers["w1"].online != Some(true), "{state}");
+            // Live states keep coming: the walker is live, its alarms shown, flagged.
+            let mut m = msg("w1", 3, 3);
+            m.drift = "DRIFT UNRELIABLE".into();
+            b.on_message(topic, &j(&m), 2.0);
+            let w = &b.walkers["w1"];
+            assert_eq!((w.online, w.signed_off), (Some(true), false));
+            assert!(w.flag.as_ref().unwrap().contains(state), "{:?}", w.flag);
+            assert!(matches!(b.alarm(w, 2.5, &cfg), Some(Alarm::Unreliable(_))));
+            assert_eq!(b.alarm(w, 20.0, &cfg), Some(Alarm::Silent(18.0)));
+        }
+    }
+
+    #[test]
+    fn retained_ghosts_never_crowd_out_a_walker_whose_messages_are_fresh() {
+        let mut b = TeamBoard::new("t");
+        // 3000 retained ghosts, an hour old.
+        for k in 0..3000 {
+            let name = format!("ghost{k:04}");
+            let topic = format!("pdr/v1/t/{name}/state");
+            let m = msg(&name, 1, 1);
+            b.on_message_at(&topic, &j(&m), 0.0, Some(m.epoch_s() + 3600.0));
+        }
+        assert_eq!(b.walkers.len(), MAX_WALKERS);
+        // A real walker starts later: it has a place, and keeps it.
+        for seq in 1..=3 {
+            let r = b.on_message("pdr/v1/t/w1/state", &j(&msg("w1", seq, seq)), 1.0);
+            assert!(matches!(r, Received::State(_)), "{r:?}");
+        }
+        assert!(b.walkers.contains_key("w1"));
+        assert_eq!(b.walkers.len(), MAX_WALKERS);
+        // Ghosts as stale as those on the board take no one's place; the walker took
+        // the stalest one's.
+        assert_eq!(b.evicted, 1);
+        assert_eq!(b.refused["invalid"], 2000);
+    }
+
+    #[test]
+    fn one_ghost_at_the_pole_sets_neither_the_shape_nor_the_fit_of_the_map() {
+        let mut b = TeamBoard::new("t");
+        // A retained ghost at lat 89.999, stale.
+        let mut g = msg("ghost", 1, 1);
+        g.lat = Some(89.999);
+        g.lon = Some(0.0);
+        b.on_message_at(
+            "pdr/v1/t/ghost/state",
+            &j(&g),
+            0.0,
+            Some(g.epoch_s() + 600.0),
+        );
+        // A 21 m figure-eight at Ann Arbor.
+        let (lat0, lon0) = (42.29f64, -83.71f64);
+        let m_per_deg_lat = 111_132.0;
+        let m_per_deg_lon = 111_320.0 * lat0.to_radians().cos();
+        for k in 0..=100u64 {
+            let a = k as f64 / 100.0 * std::f64::consts::TAU;
+            let (x, y) = (10.5 * a.sin(), 5.0 * (2.0 * a).sin());
+            let mut m = msg("w1", k + 1, k + 1);
+            m.lat = Some(lat0 + y / m_per_deg_lat);
+            m.lon = Some(lon0 + x / m_per_deg_lon);
+            b.on_message("pdr/v1/t/w1/state", &j(&m), 1.0 + k as f64 * 0.1);
+        }
+        let t = b.shared_track(&b.walkers["w1"]);
+        let span = |f: fn(&(f64, f64)) -> f64| {
+            let v: Vec<f64> = t.iter().map(f).collect();
+            v.iter().cloned().fold(f64::MIN, f64::max) - v.iter().cloned().fold(f64::MAX, f64::min)
+        };
+        assert!((span(|p| p.0) - 21.0).abs() < 0.2, "{}", span(|p| p.0));
+        assert!((span(|p| p.1) - 10.0).abs() < 0.2, "{}", span(|p| p.1));
+        let fit = b.fit_walkers();
+        assert!(fit.contains("w1") && !fit.contains("ghost"), "{fit:?}");
     }
 }

@@ -44,7 +44,58 @@ pub struct PostState {
     pub record_failed: u64,
     /// The TAK gateway's link, when the post is one.
     pub cot: Option<crate::uplink::cot::CotView>,
+    /// The MQTT client id the post uses, and why, when it is not its own (another post
+    /// of the team holds that id on this host).
+    pub client_id: String,
+    pub id_note: Option<String>,
 }
+
+/// The lock that says a post on this host holds a client id at a broker:
+/// `pdr-post-ID@HOST-PORT.lock` in the temporary folder, held with `flock` for the post's life. A second post of the team
+/// on the host (a status check beside the main post) then joins under an id of its own,
+/// so the broker never hands it the first one's session, which would disconnect that.
+fn take_client_id(
+    id: &str,
+    broker: (&str, u16),
+) -> (String, bool, Option<std::fs::File>, Option<String>) {
+    // One id per broker: posts of the team at two brokers do not meet.
+    let safe: String = format!("{id}@{}-{}", broker.0, broker.1)
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    let path = std::env::temp_dir().join(format!("pdr-post-{safe}.lock"));
+    let f = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(&path);
+    match f {
+        Ok(f) => match f.try_lock() {
+            Ok(()) => (id.to_string(), true, Some(f), None),
+            Err(_) => {
+                let own = format!("{id}-{}", std::process::id());
+                let note = format!(
+                    "another post holds the client id {id} on this host: this one is {own}, with a session of its own (the broker queues nothing for it while it is away)"
+                );
+                (own, false, None, Some(note))
+            }
+        },
+        // No lock to be had (a read-only temporary folder): the id as it is.
+        Err(_) => (id.to_string(), true, None, None),
+    }
+}
+
+/// A connection the broker closed soon after it was made, this many times in a row, is
+/// a session taken over (MQTT 3.1.1 says no more): another client uses the same id.
+const TAKEN_OVER_DROPS: u32 = 2;
+const TAKEN_OVER_WITHIN_S: f64 = 10.0;
 
 /// The largest packet MQTT can carry: the post takes any message the broker sends
 /// (so no message can wedge its persistent session by being re-sent for ever), and
@@ -179,10 +230,15 @@ impl CommandPost {
         } else {
             setup.team.client_id.clone()
         };
-        let mut o = MqttOptions::new(id, url.host.clone(), url.port);
+        let (id, persistent, id_lock, id_note) = take_client_id(&id, (&url.host, url.port));
+        if let Some(n) = &id_note {
+            tracing::warn!("{n}");
+        }
+        let mut o = MqttOptions::new(id.clone(), url.host.clone(), url.port);
         o.set_keep_alive(Duration::from_secs_f64(cfg.keepalive_s.max(1.0)));
-        // A persistent session: the broker queues what comes while the post is away.
-        o.set_clean_session(false);
+        // A persistent session: the broker queues what comes while the post is away
+        // (not for a second post beside the one that holds the id).
+        o.set_clean_session(!persistent);
         o.set_max_packet_size(MQTT_MAX_PACKET, 1 << 16);
         if let Some((u, p)) = url.credentials(cfg) {
             o.set_credentials(u, p);
@@ -207,12 +263,15 @@ impl CommandPost {
         let state = Arc::new(Mutex::new(PostState {
             board: TeamBoard::new(&cfg.team),
             cot: gateway.as_ref().map(|(_, s)| s.view()),
+            client_id: id.clone(),
+            id_note,
             ..PostState::default()
         }));
         let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
         let (st, sp) = (Arc::clone(&state), Arc::clone(&stop));
         let started = std::time::Instant::now();
         let team = cfg.team.clone();
+        let client_id = id;
         let thread = std::thread::Builder::new()
             .name("pdr-post".into())
             .spawn(move || {
@@ -224,8 +283,12 @@ impl CommandPost {
                     return;
                 };
                 rt.block_on(async move {
+                    let _id_lock = id_lock;
                     let mut backoff = 0.25f64;
+                    // Connections the broker closed soon after they were made.
+                    let mut quick_drops = 0u32;
                     while !sp.load(std::sync::atomic::Ordering::Relaxed) {
+                        let mut connected_at: Option<std::time::Instant> = None;
                         let (client, events) = AsyncClient::new(o.clone(), 16);
                         let topics = [
                             format!("{TOPIC_ROOT}/{team}/+/state"),
@@ -247,6 +310,9 @@ impl CommandPost {
                                     .await;
                             let Ok(ev) = ev else { continue };
                             match ev {
+                                Ok(Event::Incoming(Packet::ConnAck(_))) => {
+                                    connected_at = Some(std::time::Instant::now());
+                                }
                                 Ok(Event::Incoming(Packet::SubAck(_))) => {
                                     backoff = 0.25;
                                     lock(&st).link = PostLink::Subscribed;
@@ -295,6 +361,17 @@ impl CommandPost {
                                         lock(&st).link = PostLink::Refused(why);
                                         return;
                                     }
+                                    let quick = connected_at.is_some_and(|t| {
+                                        t.elapsed().as_secs_f64() < TAKEN_OVER_WITHIN_S
+                                    });
+                                    quick_drops = if quick { quick_drops + 1 } else { 0 };
+                                    let why = if quick_drops >= TAKEN_OVER_DROPS {
+                                        format!(
+                                            "{why}: the broker keeps closing the connection just after it is made; another client is using the id {client_id} (the session is taken over: give each post its own team.client_id)"
+                                        )
+                                    } else {
+                                        why
+                                    };
                                     lock(&st).link = PostLink::Down(why);
                                     break;
                                 }
