@@ -159,7 +159,9 @@ fn bad_fixes_are_refused_and_counted_and_harmless() {
 fn a_fix_regained_far_off_is_a_visible_correction() {
     // The same walk, its fixes after the fit shifted 30 m east from a point on: the
     // dead-reckoned track is 30 m off what the receiver says (as after a long indoor
-    // stretch); after a few fixes that agree, the position jumps to them, said.
+    // stretch); once the fixes have agreed for long enough that dead reckoning could
+    // have drifted that far (a share of the distance since a fix was last used), the
+    // position jumps to them, said.
     let sc = Scenario::load(&repo().join("config/scenarios/paper-long-walk-cw.toml")).unwrap();
     let walk = sc.simulate(Some(2));
     let nav = pdr::sim::paper::nav_config_for(&sc.sensor, &pdr::nav::NavConfig::default());
@@ -179,6 +181,49 @@ fn a_fix_regained_far_off_is_a_visible_correction() {
     let g = w.final_state.gnss;
     assert!(g.corrections >= 1, "{g:?}");
     assert!(g.last_correction_m.unwrap() > 10.0, "{g:?}");
+    // The correction moved the track, not the distance walked.
+    let plain = pdr::walk::navigate_with_fixes(&walk.samples, &walk.fixes, &nav, sc.rate_hz);
+    let (d, d0) = (w.final_state.distance_m, plain.final_state.distance_m);
+    assert!((d - d0).abs() < 2.0, "distance {d} against {d0}");
+}
+
+#[test]
+fn a_gnss_excursion_moves_nothing_and_adds_no_distance() {
+    // The long walk; 12 fixes in a row after the fit jump 44 m north (eph 2 m) and come
+    // back. Dead reckoning cannot have drifted 44 m while fixes were used a few metres
+    // back: they are outliers, and the distance walked is the strides' whatever fixes do.
+    let sc = Scenario::load(&repo().join("config/scenarios/paper-long-walk-ccw.toml")).unwrap();
+    let walk = sc.simulate(Some(1));
+    let nav = pdr::sim::paper::nav_config_for(&sc.sensor, &pdr::nav::NavConfig::default());
+    let o: Origin = sc.gnss.as_ref().unwrap().origin;
+    let good = pdr::walk::navigate_with_fixes(&walk.samples, &walk.fixes, &nav, sc.rate_hz);
+    let mut fixes = walk.fixes.clone();
+    let n = fixes.len();
+    for f in &mut fixes[n - 100..n - 88] {
+        let p = o.local_of(f.lat_deg, f.lon_deg, f.height_m.unwrap());
+        let moved = o.enu(&p) + nalgebra::Vector3::new(0.0, 44.0, 0.0);
+        let back = Origin {
+            heading_deg: 90.0,
+            ..o
+        };
+        (f.lat_deg, f.lon_deg, _) = back.geodetic(&moved);
+        f.eph_m = Some(2.0);
+    }
+    let w = pdr::walk::navigate_with_fixes(&walk.samples, &fixes, &nav, sc.rate_hz);
+    let (g, b) = (good.final_state, w.final_state);
+    assert_eq!(b.gnss.corrections, 0, "{:?}", b.gnss);
+    assert!(
+        b.gnss.refused.gate >= g.gnss.refused.gate + 12,
+        "{:?}",
+        b.gnss
+    );
+    assert!(
+        (b.distance_m - g.distance_m).abs() < 0.5,
+        "distance {} against {}",
+        b.distance_m,
+        g.distance_m
+    );
+    assert!((b.position_n - g.position_n).xy().norm() < 0.5);
 }
 
 /// The demo walk's samples as the text lines `--protocol csv` reads.

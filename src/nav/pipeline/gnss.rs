@@ -10,9 +10,13 @@ use crate::nav::gnss::{Georeferencer, GnssFix, GnssStatus, Offered};
 /// and the oldest are stale.
 const MAX_PENDING: usize = 64;
 /// A regained fix more than this far from the dead-reckoned position (beyond this share
-/// of the distance walked) is not a correction a walk could need, m.
-const REGAIN_BASE_M: f64 = 50.0;
-const REGAIN_SHARE: f64 = 0.1;
+/// of the distance walked since a fix was last used) is not a correction a walk could
+/// need, m: dead reckoning drifts with the distance it is left alone, so a receiver
+/// that jumps 44 m while its fixes were being used a few metres back is an outlier.
+/// The share is generous (pdr's loops return within 1 % of their length): a walk whose
+/// heading went badly wrong indoors is still corrected when it comes out.
+const REGAIN_BASE_M: f64 = 10.0;
+const REGAIN_SHARE: f64 = 0.2;
 /// Height variance of a fix without a height: none, in effect, m^2.
 const NO_HEIGHT_VAR_M2: f64 = 1e8;
 
@@ -24,6 +28,8 @@ pub(super) struct GnssState {
     last_good_utc: Option<f64>,
     /// Innovations of the gate refusals in a row, m.
     regain: Vec<Vector3<f64>>,
+    /// The distance walked when a fix was last used (or placed the walk), m.
+    distance_at_used_m: f64,
 }
 
 impl Pipeline {
@@ -109,6 +115,7 @@ impl Pipeline {
                 st.georef = Some(g);
                 // The position on the earth is the fixes' from now on.
                 st.last_used_t_s = Some(fix.t_s);
+                self.gnss.distance_at_used_m = nav.distance_m;
                 // The filter's heading and position are now relative to the fitted
                 // frame, known as well as the fit: let the fixes correct them.
                 let b = &mut nav.kf.cov.b;
@@ -154,7 +161,8 @@ impl Pipeline {
                 .regain
                 .iter()
                 .all(|yi| (yi - mean).xy().norm() <= 3.0 * sigma + 2.0);
-            let plausible = mean.xy().norm() <= REGAIN_BASE_M + REGAIN_SHARE * nav.distance_m;
+            let alone_m = (nav.distance_m - self.gnss.distance_at_used_m).max(0.0);
+            let plausible = mean.xy().norm() <= REGAIN_BASE_M + REGAIN_SHARE * alone_m;
             if n < cfg.regain_fixes as usize || !agree || !plausible {
                 if !agree {
                     // The oldest disagrees with the newest: start the run again.
@@ -172,6 +180,7 @@ impl Pipeline {
             if let Some(dx) = nav.kf.cov.update_block(P, &y, &r) {
                 inject(nav, &dx);
             }
+            moved_by_fix(nav, &before);
             let shift_m = (nav.sd.p_n - before).xy().norm();
             st.corrections += 1;
             st.last_correction_m = Some(shift_m);
@@ -180,10 +189,20 @@ impl Pipeline {
                 shift_m,
             });
         } else if let Some(dx) = nav.kf.cov.update_block(P, &y, &r) {
+            let before = nav.sd.p_n;
             inject(nav, &dx);
+            moved_by_fix(nav, &before);
         }
         self.gnss.regain.clear();
+        self.gnss.distance_at_used_m = nav.distance_m;
         st.used += 1;
         st.last_used_t_s = Some(fix.t_s);
     }
+}
+
+/// A fix moved the position from `before`: the track moves with it, the distance walked
+/// does not (the odometer is the sum of strides, and the next stride is measured from
+/// the last footfall moved by the same amount).
+fn moved_by_fix(nav: &mut Nav, before: &Vector3<f64>) {
+    nav.last_fall_p += nav.sd.p_n - before;
 }

@@ -95,6 +95,8 @@ pub struct CotView {
     pub sent: u64,
     /// Events dropped unsent because newer ones had piled up behind them.
     pub superseded: u64,
+    /// Events still waiting when the link stopped (never sent).
+    pub unsent: u64,
     /// Why nothing is sent although the link is up (no origin), said once.
     pub note: Option<String>,
 }
@@ -107,6 +109,10 @@ impl CotView {
             CotState::Connecting => format!("CoT connecting to {}", self.url),
             CotState::Down(w) => format!("CoT down ({} sent): {w}", self.sent),
             CotState::Refused(w) => format!("CoT REFUSED: {w}"),
+            CotState::Stopped if self.unsent > 0 => format!(
+                "CoT stopped ({} events sent to {}, {} never sent)",
+                self.sent, self.url, self.unsent
+            ),
             CotState::Stopped => format!("CoT stopped ({} events sent to {})", self.sent, self.url),
         };
         let base = if self.superseded > 0 {
@@ -154,6 +160,19 @@ enum Conn {
 }
 
 impl Conn {
+    /// Whether what was written so far went into a connection still open (TCP: the
+    /// server has not closed or reset it). Other transports cannot tell.
+    fn confirms(&self) -> bool {
+        matches!(self, Conn::Tcp(_))
+    }
+
+    fn check(&mut self) -> std::io::Result<()> {
+        match self {
+            Conn::Tcp(s) => check_open(s),
+            _ => Ok(()),
+        }
+    }
+
     fn send(&mut self, xml: &str) -> std::io::Result<()> {
         match self {
             Conn::Tcp(s) => {
@@ -170,12 +189,21 @@ impl Conn {
     }
 }
 
+/// What a server sends is read (and dropped) at most this much before each event:
+/// a server that talks back without end cannot starve the sender.
+const READ_BUDGET_BYTES: usize = 64 * 1024;
+
 /// A stream whose peer has closed it reads 0 at once: found before the write that
 /// would vanish into it (a server that restarted took none of it).
 fn check_open(s: &TcpStream) -> std::io::Result<()> {
     s.set_nonblocking(true)?;
-    let mut buf = [0u8; 512];
+    let mut buf = [0u8; 8192];
+    let mut read = 0;
     let r = loop {
+        if read >= READ_BUDGET_BYTES {
+            // More is coming: the connection is open, and sending goes first.
+            break Ok(());
+        }
         match (&*s).read(&mut buf) {
             Ok(0) => {
                 break Err(std::io::Error::new(
@@ -184,7 +212,7 @@ fn check_open(s: &TcpStream) -> std::io::Result<()> {
                 ));
             }
             // A server may send (pings, other units): not ours to read here.
-            Ok(_) => continue,
+            Ok(n) => read += n,
             Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break Ok(()),
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
             Err(e) => break Err(e),
@@ -192,6 +220,54 @@ fn check_open(s: &TcpStream) -> std::io::Result<()> {
     };
     s.set_nonblocking(false)?;
     r
+}
+
+/// The longest a TLS handshake may take.
+const HANDSHAKE_DEADLINE: Duration = Duration::from_secs(10);
+
+/// A stream whose reads and writes fail as timed out once `until` has passed (each
+/// read waits at most until then): a deadline for a whole exchange, not a byte.
+struct Deadline<'a> {
+    s: &'a mut TcpStream,
+    until: Instant,
+}
+
+impl Deadline<'_> {
+    fn left(&self) -> std::io::Result<Duration> {
+        let left = self.until.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            Err(std::io::Error::new(
+                std::io::ErrorKind::TimedOut,
+                "past the deadline",
+            ))
+        } else {
+            Ok(left)
+        }
+    }
+}
+
+impl Read for Deadline<'_> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let left = self.left()?;
+        self.s.set_read_timeout(Some(left))?;
+        match self.s.read(buf) {
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => Err(std::io::Error::new(
+                std::io::ErrorKind::TimedOut,
+                "past the deadline",
+            )),
+            r => r,
+        }
+    }
+}
+
+impl Write for Deadline<'_> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.left()?;
+        self.s.write(buf)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.s.flush()
+    }
 }
 
 fn resolve(url: &CotUrl) -> std::io::Result<SocketAddr> {
@@ -229,27 +305,45 @@ fn connect(url: &CotUrl, tls: Option<&Arc<rustls::ClientConfig>>) -> Result<Conn
             };
             let name = rustls_pki_types::ServerName::try_from(url.host.clone())
                 .map_err(|e| (format!("{}: {e}", url.host), false))?;
-            let conn = rustls::ClientConnection::new(Arc::clone(cfg), name)
+            let mut conn = rustls::ClientConnection::new(Arc::clone(cfg), name)
                 .map_err(|e| (e.to_string(), false))?;
-            let mut st = rustls::StreamOwned::new(conn, s);
-            // The handshake now, so a certificate that is not trusted is said as that.
-            while st.conn.is_handshaking() {
-                st.conn.complete_io(&mut st.sock).map_err(|e| {
-                    let s = e.to_string();
-                    let trust = s.to_lowercase().contains("certificate");
-                    (
-                        if trust {
-                            format!(
-                                "the server's certificate is not trusted ({s}): check cot.ca_file"
-                            )
-                        } else {
-                            format!("TLS failed: {s}")
-                        },
-                        !trust,
-                    )
-                })?;
+            let mut s = s;
+            // The handshake now, so a certificate that is not trusted is said as that;
+            // within a deadline, so a server that trickles bytes cannot hold it open.
+            {
+                let mut d = Deadline {
+                    s: &mut s,
+                    until: Instant::now() + HANDSHAKE_DEADLINE,
+                };
+                while conn.is_handshaking() {
+                    conn.complete_io(&mut d).map_err(|e| {
+                        if e.kind() == std::io::ErrorKind::TimedOut {
+                            return (
+                                format!(
+                                    "the TLS handshake did not finish in {} s: reconnecting",
+                                    HANDSHAKE_DEADLINE.as_secs()
+                                ),
+                                true,
+                            );
+                        }
+                        let s = e.to_string();
+                        let trust = s.to_lowercase().contains("certificate");
+                        (
+                            if trust {
+                                format!(
+                                    "the server's certificate is not trusted ({s}): check cot.ca_file"
+                                )
+                            } else {
+                                format!("TLS failed: {s}")
+                            },
+                            !trust,
+                        )
+                    })?;
+                }
             }
-            Ok(Conn::Tls(Box::new(st)))
+            s.set_read_timeout(Some(Duration::from_secs(5)))
+                .map_err(io)?;
+            Ok(Conn::Tls(Box::new(rustls::StreamOwned::new(conn, s))))
         }
     }
 }
@@ -329,6 +423,7 @@ impl CotSender {
             }
         }
         let mut v = self.view();
+        v.unsent += lock(&self.shared.0).pending.len() as u64;
         if !matches!(v.state, CotState::Refused(_)) {
             v.state = CotState::Stopped;
         }
@@ -391,9 +486,23 @@ fn run(
                 .filter(|x| !waiting.contains(x))
                 .collect()
         };
+        // The last event written into a TCP connection: counted as sent once the
+        // connection is seen still open after it (before the next write, or on the
+        // next idle tick); if the server closed or reset it, the event goes back to
+        // the front of the queue for the next connection.
+        let mut in_flight: Option<CotEvent> = None;
+        let confirms = conn.confirms();
+        let requeue = |e: Option<CotEvent>| {
+            if let Some(ev) = e {
+                lock(m).pending.push_front(ev);
+            }
+        };
         'send: loop {
             let next = if let Some(x) = resend.pop() {
-                Some(x)
+                Some(CotEvent {
+                    uid: String::new(),
+                    xml: x,
+                })
             } else {
                 let mut g = lock(m);
                 while g.pending.is_empty() && !g.stop {
@@ -402,24 +511,51 @@ fn run(
                         Err(p) => p.into_inner(),
                     };
                     g = ng;
+                    if in_flight.is_some() && g.pending.is_empty() {
+                        drop(g);
+                        match conn.check() {
+                            Ok(()) => {
+                                in_flight = None;
+                                lock(view).sent += 1;
+                            }
+                            Err(e) => {
+                                requeue(in_flight.take());
+                                set(CotState::Down(format!("{url}: {e}")));
+                                break 'send;
+                            }
+                        }
+                        g = lock(m);
+                    }
                 }
                 if g.pending.is_empty() && g.stop {
+                    drop(g);
+                    if in_flight.is_some() {
+                        if conn.check().is_ok() {
+                            lock(view).sent += 1;
+                        } else {
+                            lock(view).unsent += 1;
+                        }
+                    }
                     set(CotState::Stopped);
                     return;
                 }
-                g.pending.front().map(|e| e.xml.clone())
+                g.pending.pop_front()
             };
-            let Some(xml) = next else { continue };
-            match conn.send(&xml) {
+            let Some(ev) = next else { continue };
+            match conn.send(&ev.xml) {
                 Ok(()) => {
-                    let mut g = lock(m);
-                    if g.pending.front().is_some_and(|e| e.xml == xml) {
-                        g.pending.pop_front();
+                    // The write's check found the connection open: what went before
+                    // it arrived.
+                    if in_flight.take().is_some() || !confirms {
+                        lock(view).sent += 1;
                     }
-                    drop(g);
-                    lock(view).sent += 1;
+                    if confirms {
+                        in_flight = Some(ev);
+                    }
                 }
                 Err(e) => {
+                    requeue(Some(ev));
+                    requeue(in_flight.take());
                     set(CotState::Down(format!("{url}: {e}")));
                     break 'send;
                 }
@@ -427,3 +563,6 @@ fn run(
         }
     }
 }
+
+#[cfg(test)]
+mod tests;
