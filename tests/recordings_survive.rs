@@ -165,7 +165,8 @@ fn an_imu_whose_clock_restarts_is_recorded_as_navigated_and_replays() {
 }
 
 /// A fake gpsd on loopback: a fix every 0.2 s near Munich, with absurd reports between
-/// them (a 309-digit longitude, latitudes of 95.5 and 1000, a SKY of 5000 satellites).
+/// them (a 309-digit latitude or longitude, latitudes of 95.5 and 1000, a SKY of 5000
+/// satellites).
 fn fake_gpsd() -> (u16, std::thread::JoinHandle<u64>) {
     let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
     let port = l.local_addr().unwrap().port();
@@ -183,9 +184,13 @@ fn fake_gpsd() -> (u16, std::thread::JoinHandle<u64>) {
             let now = chrono::DateTime::<chrono::Utc>::from(std::time::SystemTime::now())
                 .format("%Y-%m-%dT%H:%M:%S%.3fZ");
             let lat = 48.137 + k as f64 * 1e-7;
-            let bad = match k % 4 {
+            let bad = match k % 5 {
                 0 => format!(
                     r#"{{"class":"TPV","mode":3,"time":"{now}","lat":48.1,"lon":{},"eph":3.0}}"#,
+                    "9".repeat(309)
+                ),
+                4 => format!(
+                    r#"{{"class":"TPV","mode":3,"time":"{now}","lat":{},"lon":11.5,"eph":3.0}}"#,
                     "9".repeat(309)
                 ),
                 1 => format!(
@@ -359,5 +364,69 @@ fn no_command_writes_over_its_own_inputs() {
         std::fs::read_to_string(dir.join("walk-gnss.csv")).unwrap(),
         fixes
     );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A fake gpsd that writes as fast as it can for `secs`: TPV reports, each a fix.
+fn flooding_gpsd(secs: f64) -> (u16, std::thread::JoinHandle<u64>) {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = l.local_addr().unwrap().port();
+    let h = std::thread::spawn(move || {
+        let Ok((s, _)) = l.accept() else { return 0 };
+        let mut w = std::io::BufWriter::new(s);
+        let until = Instant::now() + Duration::from_secs_f64(secs);
+        let mut sent = 0u64;
+        while Instant::now() < until {
+            let now = chrono::DateTime::<chrono::Utc>::from(std::time::SystemTime::now())
+                .format("%Y-%m-%dT%H:%M:%S%.3fZ");
+            for _ in 0..1000 {
+                if writeln!(
+                    w,
+                    r#"{{"class":"TPV","mode":3,"time":"{now}","lat":48.137,"lon":11.575,"altHAE":520.0,"eph":4.9}}"#
+                )
+                .is_err()
+                {
+                    return sent;
+                }
+                sent += 1;
+            }
+        }
+        let _ = w.flush();
+        sent
+    });
+    (port, h)
+}
+
+#[test]
+fn a_receiver_flooding_reports_records_only_what_a_receiver_can_mean() {
+    let dir = tmp("gnss-flood");
+    let (port, gpsd) = flooding_gpsd(4.0);
+    let fmt = pdr::imu::csvline::CsvFormat::default();
+    let lines: Vec<String> = demo_samples()
+        .iter()
+        .take(1600)
+        .map(|s| pdr::imu::csvline::encode_line(s, &fmt))
+        .collect();
+    let live = live_on_pty(
+        &dir,
+        &lines,
+        usize::MAX,
+        0.0,
+        &["--gnss".into(), format!("gpsd://127.0.0.1:{port}")],
+    );
+    let sent = gpsd.join().unwrap();
+    assert!(sent > 20_000, "the fake gpsd wrote only {sent}");
+    assert!(live.contains("past 20 a second dropped"), "{live}");
+    let rec = recording_in(&dir);
+    let read =
+        pdr::imu::gnss_log::read_fixes_counted(&pdr::imu::gnss_log::gnss_path_for(&rec)).unwrap();
+    let span = read.fixes.last().unwrap().t_s - read.fixes[0].t_s;
+    assert!(
+        read.fixes.len() as f64 <= 20.0 * span + 21.0,
+        "{} fixes in {span:.1} s",
+        read.fixes.len()
+    );
+    let replayed = replay(&rec);
+    assert_same_place(&live, &replayed);
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -275,6 +275,41 @@ mod tests {
     }
 
     #[test]
+    fn fixes_no_receiver_can_mean_are_counted_never_given() {
+        // A GGA whose checksum is right, at 99 deg 59' N, 181 deg 59' W.
+        let mut p = NmeaParser::default();
+        let gga = "$GPGGA,030719.000,9959.0000,N,18159.0000,W,1,08,1.1,59.9,M,23.7,M,,0000*71";
+        assert!(p.line(gga).is_none());
+        assert_eq!(
+            (
+                p.counters.invalid,
+                p.counters.bad_checksums,
+                p.counters.fixes
+            ),
+            (1, 0, 0)
+        );
+        // gpsd: a 309-digit latitude, a latitude of 95.5, a SKY of 5000 satellites.
+        let mut g = GpsdParser::default();
+        let lat309 = format!(
+            r#"{{"class":"TPV","mode":3,"lat":{},"lon":11.5}}"#,
+            "9".repeat(309)
+        );
+        assert!(g.line(&lat309).is_none());
+        assert!(
+            g.line(r#"{"class":"TPV","mode":3,"lat":95.5,"lon":11.5}"#)
+                .is_none()
+        );
+        assert!(g.line(r#"{"class":"SKY","uSat":5000}"#).is_none());
+        let f = g
+            .line(r#"{"class":"TPV","mode":3,"lat":48.1,"lon":11.5,"eph":4.9}"#)
+            .unwrap();
+        assert_eq!(f.sats, None);
+        // The 309 digits are past what a JSON number can hold here: a garbled line.
+        assert_eq!((g.counters.invalid, g.counters.garbled), (2, 1));
+        assert_eq!(g.counters.describe_bad(), "garbled 1, invalid 2");
+    }
+
+    #[test]
     fn gpsd_tpv_and_sky() {
         let mut p = GpsdParser::default();
         assert!(p.line(r#"{"class":"VERSION","release":"3.22"}"#).is_none());
