@@ -92,6 +92,24 @@ fn live_on_pty(
     stdout
 }
 
+/// The demo walk's first `samples` through `pdr live` on a pty at 200 Hz, with a
+/// gpsd at `port`; its standard output.
+fn demo_live_with_gpsd(dir: &Path, samples: usize, port: u16) -> String {
+    let fmt = pdr::imu::csvline::CsvFormat::default();
+    let lines: Vec<String> = demo_samples()
+        .iter()
+        .take(samples)
+        .map(|s| pdr::imu::csvline::encode_line(s, &fmt))
+        .collect();
+    live_on_pty(
+        dir,
+        &lines,
+        usize::MAX,
+        0.0,
+        &["--gnss".into(), format!("gpsd://127.0.0.1:{port}")],
+    )
+}
+
 /// The recording a live session left in `dir`.
 fn recording_in(dir: &Path) -> PathBuf {
     let recs: Vec<PathBuf> = std::fs::read_dir(dir)
@@ -219,19 +237,7 @@ fn fake_gpsd() -> (u16, std::thread::JoinHandle<u64>) {
 fn absurd_fixes_from_gpsd_are_never_recorded_and_the_walk_replays() {
     let dir = tmp("absurd-fixes");
     let (port, gpsd) = fake_gpsd();
-    let fmt = pdr::imu::csvline::CsvFormat::default();
-    let lines: Vec<String> = demo_samples()
-        .iter()
-        .take(2400)
-        .map(|s| pdr::imu::csvline::encode_line(s, &fmt))
-        .collect();
-    let live = live_on_pty(
-        &dir,
-        &lines,
-        usize::MAX,
-        0.0,
-        &["--gnss".into(), format!("gpsd://127.0.0.1:{port}")],
-    );
+    let live = demo_live_with_gpsd(&dir, 2400, port);
     let sent = gpsd.join().unwrap();
     assert!(sent > 10, "{sent}");
     // The summary counts the absurd reports it would not take.
@@ -401,19 +407,7 @@ fn flooding_gpsd(secs: f64) -> (u16, std::thread::JoinHandle<u64>) {
 fn a_receiver_flooding_reports_records_only_what_a_receiver_can_mean() {
     let dir = tmp("gnss-flood");
     let (port, gpsd) = flooding_gpsd(4.0);
-    let fmt = pdr::imu::csvline::CsvFormat::default();
-    let lines: Vec<String> = demo_samples()
-        .iter()
-        .take(1600)
-        .map(|s| pdr::imu::csvline::encode_line(s, &fmt))
-        .collect();
-    let live = live_on_pty(
-        &dir,
-        &lines,
-        usize::MAX,
-        0.0,
-        &["--gnss".into(), format!("gpsd://127.0.0.1:{port}")],
-    );
+    let live = demo_live_with_gpsd(&dir, 1600, port);
     let sent = gpsd.join().unwrap();
     assert!(sent > 20_000, "the fake gpsd wrote only {sent}");
     assert!(live.contains("past 20 a second dropped"), "{live}");
