@@ -112,6 +112,7 @@ fn main() {
         record_dir: Some(dir.clone()),
         uplink: None,
         gnss: None,
+        alarm: Default::default(),
     })
     .expect("session");
     std::thread::sleep(Duration::from_millis(300));

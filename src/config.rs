@@ -25,6 +25,8 @@ pub struct AppConfig {
     pub team: crate::uplink::team::TeamConfig,
     pub cot: crate::uplink::cot::CotConfig,
     pub gnss: crate::session::gnss::GnssSourceConfig,
+    /// `[alarm]`: the no-motion alarm (not a certified PASS device).
+    pub alarm: crate::alarm::AlarmConfig,
     /// `[floors]`: the storeys, the same keys as `[nav.floors]` (either, not both).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub floors: Option<crate::nav::FloorConfig>,
@@ -95,6 +97,7 @@ impl AppConfig {
         self.uplink.validate().map_err(invalid)?;
         self.team.validate().map_err(invalid)?;
         self.cot.validate().map_err(invalid)?;
+        self.alarm.validate().map_err(invalid)?;
         self.gnss.validate().map_err(invalid)
     }
 }

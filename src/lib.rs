@@ -10,6 +10,7 @@
 //! - [`uplink`]: the team uplink over MQTT (off by default) and the command post.
 //! - [`config`]: the application config file.
 
+pub mod alarm;
 pub mod calib;
 pub mod config;
 pub mod error;

@@ -16,7 +16,7 @@ const MAX_LINES: usize = 600;
 /// from inside itself). `cli` is the binary's; `config` merges every section for it.
 const LAYERS: &[&[&str]] = &[
     &["files", "nav"],
-    &["error"],
+    &["error", "alarm"],
     &["imu"],
     &["walk"],
     &["calib", "sim", "eval"],

@@ -87,6 +87,7 @@ fn session_with(live: LiveConfig, record: Option<PathBuf>) -> LiveSession {
         record_dir: record,
         uplink: None,
         gnss: None,
+        alarm: Default::default(),
     })
     .unwrap();
     let st = wait_for(&s, |st| st.link.state != LinkState::Connecting, 5.0);

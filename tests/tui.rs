@@ -66,7 +66,7 @@ fn walked(t_s: f64) -> LiveState {
         snapshot: p.snapshot(),
         link: link("replay", LinkState::Connected),
         footfalls,
-        gaps: 0,
+        ..LiveState::default()
     }
 }
 
@@ -79,8 +79,7 @@ fn start() -> LiveState {
             last_sample_age_s: f64::INFINITY,
             ..link("serial", LinkState::Connecting)
         },
-        footfalls: Vec::new(),
-        gaps: 0,
+        ..LiveState::default()
     }
 }
 
@@ -289,8 +288,7 @@ fn scripted_session_keys_in_frames_out() {
         NavConfig::default(),
         0.0,
         "demo",
-        None,
-        Vec::new(),
+        pdr::live::ReplayWith::default(),
     )
     .unwrap();
     // Let the replay finish (as fast as possible) so the frames are deterministic.
@@ -536,4 +534,65 @@ fn the_uplink_is_shown_when_the_tablet_transmits() {
             .iter()
             .all(|c| *c == Color::Red)
     );
+}
+
+/// A state source that keeps the alarm keys it is given.
+struct KeySink(std::sync::Mutex<Vec<pdr::live::AlarmKey>>, LiveState);
+
+impl StateSource for KeySink {
+    fn refresh(&self, st: &mut LiveState) {
+        *st = self.1.clone();
+    }
+    fn alarm_key(&self, k: pdr::live::AlarmKey) {
+        self.0.lock().unwrap().push(k);
+    }
+}
+
+#[test]
+fn the_alarm_keys_are_deliberate_and_the_banner_cannot_be_missed() {
+    use pdr::alarm::{AlarmLevel, AlarmState};
+    use pdr::live::AlarmKey;
+    let press = |c: char| KeyEvent::new(KeyCode::Char(c), KeyModifiers::NONE);
+    let with = |level: AlarmLevel| {
+        let mut st = start();
+        st.alarm = AlarmState {
+            level,
+            still_s: 22.0,
+            since_t_s: Some(40.0),
+            t_s: 42.0,
+        };
+        KeySink(std::sync::Mutex::new(Vec::new()), st)
+    };
+    // A pre-alarm: any key says "fine", and does nothing else.
+    let src = with(AlarmLevel::PreAlarm);
+    let mut app = App::new(TuiConfig::default(), false);
+    app.on_key(press('m'), &src.1, &src);
+    assert_eq!(*src.0.lock().unwrap(), [AlarmKey::Fine]);
+    // A mayday takes `!` twice; one stray press and another key calls nothing.
+    let src = with(AlarmLevel::Quiet);
+    let mut app = App::new(TuiConfig::default(), false);
+    app.on_key(press('!'), &src.1, &src);
+    app.on_key(press('n'), &src.1, &src);
+    assert!(src.0.lock().unwrap().is_empty());
+    app.on_key(press('!'), &src.1, &src);
+    app.on_key(press('!'), &src.1, &src);
+    assert_eq!(*src.0.lock().unwrap(), [AlarmKey::Mayday]);
+    // An alarm is cancelled with `x`, confirmed.
+    let src = with(AlarmLevel::Alarm);
+    let mut app = App::new(TuiConfig::default(), false);
+    app.on_key(press('x'), &src.1, &src);
+    app.on_key(press('y'), &src.1, &src);
+    assert_eq!(*src.0.lock().unwrap(), [AlarmKey::Cancel]);
+    // The banner, on any screen size the dashboard draws.
+    let mut t = Terminal::new(TestBackend::new(100, 30)).unwrap();
+    t.draw(|f| pdr::tui::render::draw(f, &app, &src.1)).unwrap();
+    let screen: String = t
+        .backend()
+        .buffer()
+        .content()
+        .iter()
+        .map(|c| c.symbol())
+        .collect();
+    assert!(screen.contains("ALARM since 40 s"), "{screen}");
+    assert!(screen.contains("not a certified PASS device"));
 }

@@ -64,6 +64,8 @@ pub(crate) struct Playback<'a> {
     pub nav: &'a pdr::nav::NavConfig,
     /// GNSS fixes recorded beside the walk (time order, on its clock).
     pub fixes: &'a [pdr::nav::GnssFix],
+    /// The no-motion alarm, on the walk's clock.
+    pub alarm: &'a pdr::alarm::AlarmConfig,
 }
 
 pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
@@ -79,8 +81,11 @@ pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
         every_s,
         nav,
         fixes,
+        alarm,
     } = how;
     let mut fixes = fixes.iter().peekable();
+    let mut alarm = pdr::alarm::NoMotionAlarm::new(alarm.clone());
+    super::signals::read_alarm_keys_from_stdin();
     use pdr::nav::NavEvent;
     let mut navigator = pdr::nav::Navigator::new(nav.clone(), rate_hz);
     let mut next_status = 0.0;
@@ -99,6 +104,24 @@ pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
             navigator.push_fix(*f);
         }
         navigator.push(&s);
+        if i % 256 == 0 {
+            for k in super::signals::take_alarm_keys() {
+                match k {
+                    pdr::live::AlarmKey::Fine => alarm.fine(),
+                    pdr::live::AlarmKey::Mayday => alarm.mayday(),
+                    pdr::live::AlarmKey::Cancel => alarm.cancel(),
+                }
+            }
+        }
+        alarm.push(&s);
+        for e in alarm.take_events() {
+            let bell = if e.level.is_distress() || e.level == pdr::alarm::AlarmLevel::PreAlarm {
+                "\u{7}"
+            } else {
+                ""
+            };
+            writeln!(out, "{:6.1} s  {}{bell}", e.t_s, pdr::alarm::describe(&e))?;
+        }
         if let Some(u) = uplink.as_mut() {
             u.on_sample(navigator.last_events(), navigator.pipeline());
         }
@@ -164,6 +187,10 @@ pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
                 sn.floor,
                 integrity_note(&sn)
             )?;
+            let a = alarm.state();
+            if a.level != pdr::alarm::AlarmLevel::Quiet {
+                writeln!(out, "          {}", pdr::alarm::status_word(&a))?;
+            }
             if let Some(u) = uplink.as_mut() {
                 let (up, cot) = u.views();
                 if let Some(v) = up {

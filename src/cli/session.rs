@@ -40,14 +40,17 @@ pub(crate) fn replay(a: ReplayArgs) -> Result<()> {
             cfg.nav.clone(),
             speed.unwrap_or(1.0),
             &file.display().to_string(),
-            feed,
-            pdr::imu::gnss_log::read_fixes_beside(&file)?.unwrap_or_default(),
+            pdr::live::ReplayWith {
+                uplink: feed,
+                fixes: pdr::imu::gnss_log::read_fixes_beside(&file)?.unwrap_or_default(),
+                alarm: cfg.alarm.clone(),
+            },
         )?;
         let r = show(&cfg, &src, Some(file.clone()));
         drop(src);
         r
     } else {
-        run_replay(&file, speed.unwrap_or(0.0), &cfg.nav, feed)
+        run_replay(&file, speed.unwrap_or(0.0), &cfg, feed)
     };
     // What the uplink still holds is delivered (or left queued) after the session.
     let done = tx.map_or(Ok(()), |t| t.finish());
@@ -171,8 +174,10 @@ pub(crate) fn play_demo(speed: Option<f64>, on_screen: bool) -> Result<()> {
             cfg.nav.clone(),
             speed.unwrap_or(1.0),
             "assets/demo/walk.csv",
-            None,
-            Vec::new(),
+            pdr::live::ReplayWith {
+                alarm: cfg.alarm.clone(),
+                ..Default::default()
+            },
         )?;
         // The demo's marks, loops and exports are kept beside a copy of the walk in
         // the data directory (where a live session's would be); without one, the
@@ -203,6 +208,7 @@ pub(crate) fn play_demo(speed: Option<f64>, on_screen: bool) -> Result<()> {
             every_s: 5.0,
             nav: &pdr::nav::NavConfig::default(),
             fixes: &[],
+            alarm: &pdr::alarm::AlarmConfig::default(),
         },
         None,
         |_| Ok(None),
@@ -236,6 +242,7 @@ pub(crate) fn run_live(
         record_dir: record_dir.clone(),
         uplink,
         gnss: cfg.gnss.url(),
+        alarm: cfg.alarm.clone(),
     })
     .with_context(|| match &record_dir {
         Some(d) => format!("cannot start the session (recording into {})", d.display()),
@@ -269,11 +276,32 @@ pub(crate) fn run_live(
             .map_or(String::new(), |p| format!(", recording to {}", p.display()))
     )?;
     let start = std::time::Instant::now();
+    super::signals::read_alarm_keys_from_stdin();
+    let mut alarm_said = 0;
+    let mut next_line = 1.0;
     while !stop.load(std::sync::atomic::Ordering::Relaxed)
         && duration.is_none_or(|d| start.elapsed().as_secs_f64() < d)
     {
-        std::thread::sleep(std::time::Duration::from_millis(1000));
+        // The walker's keys (a line on standard input, SIGUSR1/SIGUSR2) are taken
+        // within 0.1 s; the alarm's events are said as they come.
+        std::thread::sleep(std::time::Duration::from_millis(100));
+        for k in super::signals::take_alarm_keys() {
+            session.alarm_key(k);
+        }
         session.refresh(&mut st);
+        for e in st.alarm_events.get(alarm_said..).unwrap_or_default() {
+            let bell = if e.level == pdr::alarm::AlarmLevel::Quiet {
+                ""
+            } else {
+                "\u{7}"
+            };
+            writeln!(out, "{:6.1} s  {}{bell}", e.t_s, pdr::alarm::describe(e))?;
+        }
+        alarm_said = st.alarm_events.len();
+        if start.elapsed().as_secs_f64() < next_line {
+            continue;
+        }
+        next_line += 1.0;
         let sn = &st.snapshot;
         let l = &st.link;
         writeln!(
@@ -310,6 +338,13 @@ pub(crate) fn run_live(
         )?;
         for a in l.alerts() {
             writeln!(out, "        {a}")?;
+        }
+        if st.alarm.level != pdr::alarm::AlarmLevel::Quiet {
+            writeln!(
+                out,
+                "        {} (`fine`, `cancel` or `mayday` on standard input; SIGUSR1 mayday, SIGUSR2 cancel)",
+                pdr::alarm::status_word(&st.alarm)
+            )?;
         }
         if let Some(u) = &l.uplink {
             writeln!(out, "        {}", u.line())?;
@@ -462,7 +497,7 @@ pub(crate) fn run_feed(
 pub(crate) fn run_replay(
     file: &std::path::Path,
     speed: f64,
-    nav: &pdr::nav::NavConfig,
+    cfg: &AppConfig,
     uplink: Option<pdr::live::UplinkFeed>,
 ) -> Result<()> {
     super::signals::stops_by_itself();
@@ -485,8 +520,9 @@ pub(crate) fn run_replay(
             rate_hz: header.rate_hz,
             speed,
             every_s: 10.0,
-            nav,
+            nav: &cfg.nav,
             fixes: &fixes,
+            alarm: &cfg.alarm,
         },
         uplink,
         |samples| {

@@ -10,7 +10,7 @@
 use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 use std::time::Duration;
 
-use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM, SIGUSR1, SIGUSR2};
 
 /// Set by a signal: stop what you are doing.
 pub(crate) static STOP: AtomicBool = AtomicBool::new(false);
@@ -35,19 +35,80 @@ pub(crate) fn stops_by_itself() {
     GRACEFUL.store(true, Ordering::Relaxed);
 }
 
+/// The walker's alarm keys without a screen, counted until the session takes them:
+/// "I am fine", mayday (SIGUSR1), cancel (SIGUSR2).
+static ALARM_KEYS: [AtomicI32; 3] = [AtomicI32::new(0), AtomicI32::new(0), AtomicI32::new(0)];
+
+fn alarm_key(k: pdr::live::AlarmKey) {
+    let i = match k {
+        pdr::live::AlarmKey::Fine => 0,
+        pdr::live::AlarmKey::Mayday => 1,
+        pdr::live::AlarmKey::Cancel => 2,
+    };
+    ALARM_KEYS[i].fetch_add(1, Ordering::SeqCst);
+}
+
+/// The alarm keys that came since the last call (in the order fine, mayday, cancel).
+pub(crate) fn take_alarm_keys() -> Vec<pdr::live::AlarmKey> {
+    use pdr::live::AlarmKey;
+    let mut v = Vec::new();
+    for (i, k) in [AlarmKey::Fine, AlarmKey::Mayday, AlarmKey::Cancel]
+        .into_iter()
+        .enumerate()
+    {
+        if ALARM_KEYS[i].swap(0, Ordering::SeqCst) > 0 {
+            v.push(k);
+        }
+    }
+    v
+}
+
+/// Without a screen, the walker's alarm keys are lines on standard input: `fine`,
+/// `mayday`, `cancel` (read on a thread of its own; an input that ends, such as
+/// /dev/null, ends the thread and nothing else).
+pub(crate) fn read_alarm_keys_from_stdin() {
+    let _ = std::thread::Builder::new()
+        .name("pdr-stdin".into())
+        .spawn(|| {
+            use std::io::BufRead;
+            for line in std::io::stdin().lock().lines() {
+                let Ok(line) = line else { return };
+                match line.trim().to_ascii_lowercase().as_str() {
+                    "fine" | "ok" => alarm_key(pdr::live::AlarmKey::Fine),
+                    "mayday" => alarm_key(pdr::live::AlarmKey::Mayday),
+                    "cancel" => alarm_key(pdr::live::AlarmKey::Cancel),
+                    "" => {}
+                    other => tracing::warn!(
+                        "standard input: {:?} is not fine, mayday or cancel",
+                        pdr::files::printable(other)
+                    ),
+                }
+            }
+        });
+}
+
 /// Installs the handler thread.
 pub(crate) fn install() {
-    let mut signals = match signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP]) {
-        Ok(s) => s,
-        Err(e) => {
-            eprintln!("pdr: cannot install the signal handler: {e}");
-            return;
-        }
-    };
+    let mut signals =
+        match signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP, SIGUSR1, SIGUSR2]) {
+            Ok(s) => s,
+            Err(e) => {
+                eprintln!("pdr: cannot install the signal handler: {e}");
+                return;
+            }
+        };
     let spawned = std::thread::Builder::new()
         .name("pdr-signals".into())
         .spawn(move || {
             for sig in signals.forever() {
+                if sig == SIGUSR1 || sig == SIGUSR2 {
+                    alarm_key(if sig == SIGUSR1 {
+                        pdr::live::AlarmKey::Mayday
+                    } else {
+                        pdr::live::AlarmKey::Cancel
+                    });
+                    continue;
+                }
                 if sig == SIGHUP && KEEP_ON_HUP.load(Ordering::Relaxed) {
                     tracing::warn!("hangup: the terminal is gone; recording on, headless");
                     continue;

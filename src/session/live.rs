@@ -81,6 +81,8 @@ pub struct SessionSetup {
     pub uplink: Option<super::UplinkFeed>,
     /// The GNSS receiver beside the IMU, when there is one.
     pub gnss: Option<super::gnss::GnssUrl>,
+    /// The no-motion alarm (`[alarm]`).
+    pub alarm: crate::alarm::AlarmConfig,
 }
 
 /// Samples whose timestamps tell the stream's rate before navigation starts.
@@ -180,6 +182,7 @@ impl LiveSession {
             record_dir,
             uplink,
             gnss,
+            alarm,
         } = setup;
         let axes = live
             .axes
@@ -227,7 +230,7 @@ impl LiveSession {
             .name("pdr-link".into())
             .spawn(move || {
                 let mut link = link;
-                let mut out = Outbox::new(sh);
+                let mut out = Outbox::new(sh, alarm);
                 out.set_uplink(uplink);
                 // The first samples, until their timestamps have told the rate.
                 let mut probe: Vec<ImuSample> = Vec::with_capacity(RATE_PROBE);
@@ -467,5 +470,8 @@ impl StateSource for LiveSession {
     }
     fn recording(&self) -> bool {
         is_recording(&self.shared)
+    }
+    fn alarm_key(&self, k: super::AlarmKey) {
+        super::push_alarm_key(&self.shared, k);
     }
 }

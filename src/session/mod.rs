@@ -17,7 +17,7 @@ use crate::nav::{Footfall, ImuSample, NavSnapshot, Navigator};
 pub use config::LiveConfig;
 pub use link::{DEGRADED_SHARE, LinkAlert, LinkState, LinkStatus};
 pub use live::{ByteSource, LiveSession, Opener, SessionSetup, serial_opener};
-pub use replay::ReplaySession;
+pub use replay::{ReplaySession, ReplayWith};
 
 /// The latest state of a session.
 #[derive(Debug, Clone, Default)]
@@ -28,6 +28,29 @@ pub struct LiveState {
     pub footfalls: Vec<Footfall>,
     /// Gaps marked by the pipeline (reconnections, dropped packets).
     pub gaps: u64,
+    /// The no-motion alarm and the mayday, from the raw samples.
+    pub alarm: crate::alarm::AlarmState,
+    /// What the alarm did, in order (the screen's log, the summary).
+    pub alarm_events: Vec<crate::alarm::AlarmEvent>,
+    /// The walker's alarm keys, waiting for the session's thread.
+    pub alarm_keys: Vec<AlarmKey>,
+}
+
+/// What the walker says to the alarm (a key on the screen, a signal or a line on
+/// standard input without it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AlarmKey {
+    /// "I am fine": a pre-alarm ends.
+    Fine,
+    /// The walker calls a mayday.
+    Mayday,
+    /// The walker cancels a full alarm or a mayday.
+    Cancel,
+}
+
+/// Hands a key to a session's thread (it takes it within 50 ms).
+pub(crate) fn push_alarm_key(shared: &Mutex<LiveState>, k: AlarmKey) {
+    lock(shared).alarm_keys.push(k);
 }
 
 impl LiveState {
@@ -38,6 +61,9 @@ impl LiveState {
             link,
             footfalls: Vec::new(),
             gaps: 0,
+            alarm: Default::default(),
+            alarm_events: Vec::new(),
+            alarm_keys: Vec::new(),
         }
     }
 }
@@ -63,6 +89,8 @@ pub trait StateSource {
     fn recording(&self) -> bool {
         false
     }
+    /// The walker's key for the alarm.
+    fn alarm_key(&self, _k: AlarmKey) {}
 }
 
 /// Brings `st` up to date from the published state: the small parts are copied, the
@@ -72,6 +100,11 @@ pub(crate) fn refresh_from(shared: &Mutex<LiveState>, st: &mut LiveState) {
     st.snapshot = g.snapshot;
     st.link.clone_from(&g.link);
     st.gaps = g.gaps;
+    st.alarm = g.alarm;
+    match g.alarm_events.get(st.alarm_events.len()..) {
+        Some(new) => st.alarm_events.extend_from_slice(new),
+        None => st.alarm_events.clone_from(&g.alarm_events),
+    }
     match g.footfalls.get(st.footfalls.len()..) {
         Some(new) => st.footfalls.extend_from_slice(new),
         None => st.footfalls.clone_from(&g.footfalls),
@@ -97,16 +130,18 @@ fn lock(shared: &Mutex<LiveState>) -> std::sync::MutexGuard<'_, LiveState> {
 pub(crate) struct Outbox {
     shared: Arc<Mutex<LiveState>>,
     nav: Option<Navigator>,
+    alarm: crate::alarm::NoMotionAlarm,
     uplink: Option<UplinkFeed>,
     last_publish: Instant,
     rate_window: (Instant, u64),
 }
 
 impl Outbox {
-    pub(crate) fn new(shared: Arc<Mutex<LiveState>>) -> Self {
+    pub(crate) fn new(shared: Arc<Mutex<LiveState>>, alarm: crate::alarm::AlarmConfig) -> Self {
         Self {
             shared,
             nav: None,
+            alarm: crate::alarm::NoMotionAlarm::new(alarm),
             uplink: None,
             last_publish: Instant::now(),
             rate_window: (Instant::now(), 0),
@@ -131,8 +166,9 @@ impl Outbox {
         self.uplink = feed;
     }
 
-    /// One sample through the navigation loop.
+    /// One sample through the navigation loop (and the alarm, which sees it raw).
     pub(crate) fn push(&mut self, s: &ImuSample) {
+        self.alarm.push(s);
         if let Some(n) = self.nav.as_mut() {
             n.push(s);
             for e in n.last_events() {
@@ -192,6 +228,23 @@ impl Outbox {
 
     pub(crate) fn publish(&mut self, link: &LinkStatus) {
         let mut g = lock(&self.shared);
+        for k in std::mem::take(&mut g.alarm_keys) {
+            match k {
+                AlarmKey::Fine => self.alarm.fine(),
+                AlarmKey::Mayday => self.alarm.mayday(),
+                AlarmKey::Cancel => self.alarm.cancel(),
+            }
+        }
+        for e in self.alarm.take_events() {
+            let says = crate::alarm::describe(&e);
+            if e.level == crate::alarm::AlarmLevel::Quiet {
+                tracing::info!("{:.1} s: {says}", e.t_s);
+            } else {
+                tracing::warn!("{:.1} s: {says}", e.t_s);
+            }
+            g.alarm_events.push(e);
+        }
+        g.alarm = self.alarm.state();
         if let Some(n) = self.nav.as_mut() {
             g.snapshot = n.pipeline().snapshot();
             g.footfalls.append(&mut n.take_footfalls());

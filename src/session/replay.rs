@@ -7,6 +7,15 @@ use std::time::{Duration, Instant};
 use super::{LinkState, LinkStatus, LiveState, Outbox, Protocol, StateSource, refresh_from};
 use crate::nav::{ImuSample, NavConfig, Navigator};
 
+/// What goes with a replay's samples: the uplink it transmits to, the GNSS fixes
+/// recorded beside it, the alarm's settings.
+#[derive(Default)]
+pub struct ReplayWith {
+    pub uplink: Option<super::UplinkFeed>,
+    pub fixes: Vec<crate::nav::GnssFix>,
+    pub alarm: crate::alarm::AlarmConfig,
+}
+
 /// A recording played back through the pipeline at its own pace (times `speed`; 0 is
 /// as fast as possible), in a thread, with pause.
 pub struct ReplaySession {
@@ -25,13 +34,17 @@ impl ReplaySession {
         nav: NavConfig,
         speed: f64,
         label: &str,
-        uplink: Option<super::UplinkFeed>,
-        fixes: Vec<crate::nav::GnssFix>,
+        with: ReplayWith,
     ) -> std::io::Result<Self>
     where
         S: IntoIterator<Item = ImuSample>,
         S::IntoIter: Send + 'static,
     {
+        let ReplayWith {
+            uplink,
+            fixes,
+            alarm,
+        } = with;
         let samples = samples.into_iter();
         let link = LinkStatus {
             last_sample_age_s: 0.0,
@@ -45,7 +58,7 @@ impl ReplaySession {
             .name("pdr-replay".into())
             .spawn(move || {
                 let mut link = link;
-                let mut out = Outbox::new(sh);
+                let mut out = Outbox::new(sh, alarm);
                 out.set_uplink(uplink);
                 out.start(Navigator::new(nav, rate_hz));
                 let mut t0 = None;
@@ -105,6 +118,9 @@ impl StateSource for ReplaySession {
     }
     fn can_pause(&self) -> bool {
         true
+    }
+    fn alarm_key(&self, k: super::AlarmKey) {
+        super::push_alarm_key(&self.shared, k);
     }
 }
 

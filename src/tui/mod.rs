@@ -102,6 +102,10 @@ impl TuiConfig {
 pub enum Confirm {
     Quit,
     ResetOrigin,
+    /// `!`: a mayday, confirmed with `!` again (or `y`).
+    Mayday,
+    /// `x` in an alarm or a mayday: cancel it.
+    CancelAlarm,
 }
 
 /// A point the user marked with `m`: marks in pairs are closed calibration loops.
@@ -190,18 +194,12 @@ impl App {
             return Vec::new();
         }
         if let Some(c) = self.confirm {
+            let again = c == Confirm::Mayday && key.code == KeyCode::Char('!');
             match key.code {
                 KeyCode::Char('y') | KeyCode::Char('Y') | KeyCode::Enter => {
-                    self.confirm = None;
-                    match c {
-                        Confirm::Quit => self.quit = true,
-                        Confirm::ResetOrigin => {
-                            self.origin = st.snapshot.position_n;
-                            self.center = None;
-                            self.message = Some("origin reset to the current position".into());
-                        }
-                    }
+                    self.confirmed(c, st, source);
                 }
+                _ if again => self.confirmed(c, st, source),
                 _ => {
                     self.confirm = None;
                     self.message = Some("cancelled".into());
@@ -216,7 +214,17 @@ impl App {
             }
         }
         self.message = None;
+        // A pre-alarm: any key says the walker is fine (as a PASS device's button).
+        if st.alarm.level == crate::alarm::AlarmLevel::PreAlarm {
+            source.alarm_key(crate::live::AlarmKey::Fine);
+            self.message = Some("pre-alarm ended: you are fine".into());
+            return Vec::new();
+        }
         match key.code {
+            KeyCode::Char('!') => self.confirm = Some(Confirm::Mayday),
+            KeyCode::Char('x') if st.alarm.level.is_distress() => {
+                self.confirm = Some(Confirm::CancelAlarm)
+            }
             KeyCode::Char('q') | KeyCode::Esc => self.ask_quit(source),
             KeyCode::Char('?') | KeyCode::Char('h') => self.help = true,
             KeyCode::Char(' ') => {
@@ -257,6 +265,27 @@ impl App {
             _ => {}
         }
         Vec::new()
+    }
+
+    /// What a confirmed question does.
+    fn confirmed(&mut self, c: Confirm, st: &LiveState, source: &dyn StateSource) {
+        self.confirm = None;
+        match c {
+            Confirm::Quit => self.quit = true,
+            Confirm::ResetOrigin => {
+                self.origin = st.snapshot.position_n;
+                self.center = None;
+                self.message = Some("origin reset to the current position".into());
+            }
+            Confirm::Mayday => {
+                source.alarm_key(crate::live::AlarmKey::Mayday);
+                self.message = Some("MAYDAY called".into());
+            }
+            Confirm::CancelAlarm => {
+                source.alarm_key(crate::live::AlarmKey::Cancel);
+                self.message = Some("alarm cancelled".into());
+            }
+        }
     }
 
     /// `m`: a mark; every second one closes a calibration loop started at the one

@@ -61,6 +61,7 @@ where
     let mut next = Instant::now();
     let mut frames = 0u64;
     let mut last_state: Option<LinkState> = None;
+    let mut last_alarm = crate::alarm::AlarmLevel::Quiet;
     let effects = Effects::start()?;
     // The screen's copy of the state: each frame brings in only what is new.
     let mut st = LiveState::default();
@@ -80,6 +81,15 @@ where
                     .map_or(String::new(), |e| format!(": {e}"))
             );
             last_state = Some(st.link.state);
+        }
+        // The terminal bell when the alarm rises (a pre-alarm, an alarm, a mayday).
+        if st.alarm.level != last_alarm {
+            if st.alarm.level != crate::alarm::AlarmLevel::Quiet {
+                use std::io::Write as _;
+                let _ = std::io::stdout().write_all(b"\x07");
+                let _ = std::io::stdout().flush();
+            }
+            last_alarm = st.alarm.level;
         }
         terminal
             .draw(|f| render::draw(f, app, &st))

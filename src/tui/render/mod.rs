@@ -70,6 +70,7 @@ pub fn draw(f: &mut Frame, app: &App, st: &LiveState) {
     if app.help {
         draw_help(f, area);
     }
+    overlays::draw_alarm(f, app, &st.alarm, area);
     if let Some(c) = app.confirm {
         draw_confirm(f, app, c, area);
     }

@@ -30,6 +30,9 @@ pub(super) fn draw_help(f: &mut Frame, area: Rect) {
         ("l", "the loop table (show / hide)"),
         ("e", "export the recording (local frame)"),
         ("r", "reset the origin here (asks)"),
+        ("!", "MAYDAY: call for help (! again to confirm)"),
+        ("x", "cancel an alarm or a mayday (asks)"),
+        ("any", "in a pre-alarm: you are fine"),
         ("?", "this help; any key closes it"),
     ];
     let lines: Vec<Line> = keys
@@ -98,6 +101,8 @@ pub(super) fn draw_confirm(f: &mut Frame, app: &App, c: Confirm, area: Rect) {
     let q = match c {
         Confirm::Quit => "Recording. Quit and close the recording?",
         Confirm::ResetOrigin => "Reset the origin to the current position?",
+        Confirm::Mayday => "MAYDAY: call for help? (! again or y)",
+        Confirm::CancelAlarm => "Cancel the alarm: you are fine?",
     };
     let r = centered(area, 46, 4);
     f.render_widget(Clear, r);
@@ -111,6 +116,58 @@ pub(super) fn draw_confirm(f: &mut Frame, app: &App, c: Confirm, area: Rect) {
                 .borders(Borders::ALL)
                 .title(" confirm ")
                 .style(level_style(app, Level::Warn)),
+        ),
+        r,
+    );
+}
+
+/// The alarm, across the top of the body where it cannot be missed: amber for the
+/// pre-alarm, red for the alarm and the mayday, with what ends it.
+pub(super) fn draw_alarm(f: &mut Frame, app: &App, a: &crate::alarm::AlarmState, area: Rect) {
+    use crate::alarm::AlarmLevel;
+    let (text, level) = match a.level {
+        AlarmLevel::Quiet => return,
+        AlarmLevel::PreAlarm => (
+            format!(
+                "PRE-ALARM: no motion for {:.0} s. Move, or press any key if you are fine.",
+                a.still_s
+            ),
+            Level::Warn,
+        ),
+        AlarmLevel::Alarm => (
+            format!(
+                "ALARM since {:.0} s into the walk{}. x cancels it when you are fine.",
+                a.since_t_s.unwrap_or(a.t_s),
+                if a.still_s >= 1.0 {
+                    format!(": no motion for {:.0} s", a.still_s)
+                } else {
+                    ", moving again".to_string()
+                }
+            ),
+            Level::Alarm,
+        ),
+        AlarmLevel::Mayday => (
+            "MAYDAY called. x cancels it when you are safe.".to_string(),
+            Level::Alarm,
+        ),
+    };
+    let r = Rect::new(
+        area.x,
+        area.y + 1,
+        area.width,
+        3.min(area.height.saturating_sub(1)),
+    );
+    f.render_widget(Clear, r);
+    f.render_widget(
+        Paragraph::new(Line::from(Span::styled(
+            text,
+            level_style(app, level).add_modifier(Modifier::BOLD | Modifier::REVERSED),
+        )))
+        .block(
+            Block::default()
+                .borders(Borders::ALL)
+                .title(" ALARM (not a certified PASS device) ")
+                .style(level_style(app, level)),
         ),
         r,
     );
