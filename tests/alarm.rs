@@ -161,3 +161,168 @@ fn a_replay_of_a_lie_down_says_the_pre_alarm_and_the_alarm_at_their_times() {
     assert!(text.contains("          ALARM since "), "{text}");
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// Lines of a child's standard output as they come, each with when it came.
+fn stamped_lines(
+    out: std::process::ChildStdout,
+) -> std::sync::mpsc::Receiver<(std::time::Instant, String)> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        use std::io::BufRead;
+        for l in std::io::BufReader::new(out).lines() {
+            let Ok(l) = l else { return };
+            if tx.send((std::time::Instant::now(), l)).is_err() {
+                return;
+            }
+        }
+    });
+    rx
+}
+
+/// The bar: a walk with a lie-down replayed at 1x with `--publish` and `--cot`: the
+/// walker alarms at 30 s of stillness; within 1 s the post's `--no-tui` output says
+/// MAYDAY for it (real Mosquitto on loopback) and a CoT listener has ATAK's
+/// `b-a-o-tbl` 911 alert for it.
+#[test]
+fn a_walker_down_is_a_mayday_at_the_post_and_on_tak_within_a_second() {
+    use std::io::Read;
+    use std::process::Stdio;
+    use std::time::{Duration, Instant};
+    let Some(bin) = common::broker::mosquitto(
+        "a_walker_down_is_a_mayday_at_the_post_and_on_tak_within_a_second",
+    ) else {
+        return;
+    };
+    let d = common::broker::tmp("alarm-mayday");
+    let b = common::broker::Broker::start(bin, &d, "");
+    let sc = d.join("down.toml");
+    std::fs::write(
+        &sc,
+        "seed = 4\nrate_hz = 200\nstart_still_s = 3\n[path]\nshape = \"legs\"\n\
+         legs = [{ straight_m = 6 }, { stand_s = 33 }, { straight_m = 3 }]\n\
+         [sensor]\nprofile = \"nimu\"\n",
+    )
+    .unwrap();
+    let sim = d.join("sim");
+    let o = pdr(&[
+        "simulate".as_ref(),
+        sc.as_os_str(),
+        "-o".as_ref(),
+        sim.as_os_str(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // A TAK server's streaming input: every byte it gets, stamped.
+    let tak = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let tak_port = tak.local_addr().unwrap().port();
+    let (tak_tx, tak_rx) = std::sync::mpsc::channel::<(Instant, String)>();
+    std::thread::spawn(move || {
+        let Ok((mut s, _)) = tak.accept() else { return };
+        let mut buf = [0u8; 65536];
+        while let Ok(n) = s.read(&mut buf) {
+            if n == 0
+                || tak_tx
+                    .send((
+                        Instant::now(),
+                        String::from_utf8_lossy(&buf[..n]).into_owned(),
+                    ))
+                    .is_err()
+            {
+                return;
+            }
+        }
+    });
+    let mut post = common::broker::pdr(&d)
+        .args([
+            "team",
+            "--broker",
+            &b.url(false),
+            "--team",
+            "t",
+            "--no-tui",
+            "--duration",
+            "60",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let post_lines = stamped_lines(post.stdout.take().unwrap());
+    std::thread::sleep(Duration::from_millis(800));
+    let mut walker = common::broker::pdr(&d)
+        .args([
+            "replay",
+            "--no-tui",
+            "--speed",
+            "1",
+            "--publish",
+            &b.url(false),
+        ])
+        .args([
+            "--team",
+            "t",
+            "--walker",
+            "w1",
+            "--cot",
+            &format!("tcp://127.0.0.1:{tak_port}"),
+        ])
+        .args(["--origin", "42.29,-83.71,250,30"])
+        .arg(sim.join("walk.csv"))
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let walker_lines = stamped_lines(walker.stdout.take().unwrap());
+    let deadline = Instant::now() + Duration::from_secs(70);
+    let mut alarm_at = None;
+    let mut walker_text = String::new();
+    while alarm_at.is_none() && Instant::now() < deadline {
+        if let Ok((t, l)) = walker_lines.recv_timeout(Duration::from_millis(200)) {
+            walker_text.push_str(&l);
+            walker_text.push('\n');
+            if l.contains(" s  ALARM: no motion") {
+                alarm_at = Some(t);
+            }
+        }
+    }
+    let alarm_at = alarm_at.unwrap_or_else(|| panic!("the walker never alarmed:\n{walker_text}"));
+    let mut mayday_at = None;
+    let mut post_text = String::new();
+    while mayday_at.is_none() && Instant::now() < alarm_at + Duration::from_secs(5) {
+        if let Ok((t, l)) = post_lines.recv_timeout(Duration::from_millis(100)) {
+            if l.contains("MAYDAY w1") && mayday_at.is_none() {
+                mayday_at = Some(t);
+            }
+            post_text.push_str(&l);
+            post_text.push('\n');
+        }
+    }
+    let mut tbl_at = None;
+    let mut tak_text = String::new();
+    while tbl_at.is_none() && Instant::now() < alarm_at + Duration::from_secs(5) {
+        if let Ok((t, chunk)) = tak_rx.recv_timeout(Duration::from_millis(100)) {
+            tak_text.push_str(&chunk);
+            if tak_text.contains("type=\"b-a-o-tbl\"") {
+                tbl_at = Some(t);
+            }
+        }
+    }
+    let _ = walker.kill();
+    let _ = post.kill();
+    let late =
+        |at: Option<Instant>| at.map(|t| t.saturating_duration_since(alarm_at).as_secs_f64());
+    let post_late =
+        late(mayday_at).unwrap_or_else(|| panic!("no MAYDAY at the post:\n{post_text}"));
+    assert!(
+        post_late <= 1.0,
+        "the post said MAYDAY {post_late:.2} s after the alarm"
+    );
+    let tak_late = late(tbl_at).unwrap_or_else(|| panic!("no b-a-o-tbl on TAK:\n{tak_text}"));
+    assert!(
+        tak_late <= 1.0,
+        "TAK had the 911 alert {tak_late:.2} s after the alarm"
+    );
+    assert!(tak_text.contains("uid=\"pdr-t-w1-9-1-1\""), "{tak_text}");
+    assert!(post_text.contains("(no motion)"), "{post_text}");
+    let _ = std::fs::remove_dir_all(&d);
+}

@@ -114,6 +114,9 @@ pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
             }
         }
         alarm.push(&s);
+        if let Some(u) = uplink.as_mut() {
+            u.composer.set_alarm(alarm.level());
+        }
         for e in alarm.take_events() {
             let bell = if e.level.is_distress() || e.level == pdr::alarm::AlarmLevel::PreAlarm {
                 "\u{7}"

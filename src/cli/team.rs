@@ -58,8 +58,29 @@ pub(crate) fn team(a: TeamArgs) -> Result<()> {
     }
     let mut out = std::io::stdout().lock();
     let mut next = 0.0;
+    // The distresses already said (walker, its alert as last said).
+    let mut said: std::collections::BTreeMap<String, String> = Default::default();
     loop {
         let t = start.elapsed().as_secs_f64();
+        {
+            // A distress that rose or changed is said at once, first, with the bell.
+            let g = post.lock();
+            let mut s = String::new();
+            for w in g.board.walkers.values() {
+                let line = pdr::uplink::team::TeamBoard::alert_line(w);
+                let key = line.clone().unwrap_or_default();
+                if said.get(&w.name).map_or(!key.is_empty(), |k| *k != key) {
+                    if let Some(l) = line {
+                        s.push_str(&format!("{t:6.1} s  {}\u{7}\n", pdr::files::printable(&l)));
+                    }
+                    said.insert(w.name.clone(), key);
+                }
+            }
+            if !s.is_empty() {
+                std::io::Write::write_all(&mut out, s.as_bytes())?;
+                std::io::Write::flush(&mut out)?;
+            }
+        }
         if t >= next {
             next = t + 1.0;
             let g = post.lock();
@@ -73,6 +94,11 @@ pub(crate) fn team(a: TeamArgs) -> Result<()> {
             let now = post.now_s();
             let rows = g.board.table(now, &cfg.team);
             let mut s = format!("{t:6.1} s  {}\n", headline(&g.board));
+            for w in g.board.alerts() {
+                if let Some(l) = pdr::uplink::team::TeamBoard::alert_line(w) {
+                    s.push_str(&format!("  {}\n", pdr::files::printable(&l)));
+                }
+            }
             for r in rows {
                 let r = r.map(|c| pdr::files::printable(&c).into_owned());
                 s.push_str(&format!(

@@ -189,6 +189,7 @@ impl Outbox {
                 }
             }
             if let Some(u) = self.uplink.as_mut() {
+                u.composer.set_alarm(self.alarm.level());
                 u.on_sample(n.last_events(), n.pipeline());
             }
         }
@@ -285,10 +286,14 @@ impl UplinkFeed {
             if let Some(u) = up {
                 u.send(&m);
             }
-            if let Some(c) = cot.as_mut()
-                && let Some(ev) = c.emitter.on_state(&m, true)
-            {
-                c.sender.send(ev);
+            if let Some(c) = cot.as_mut() {
+                if let Some(ev) = c.emitter.on_state(&m, true) {
+                    c.sender.send(ev);
+                }
+                // The distress as ATAK's own emergency (and its cancel).
+                if let Some(ev) = c.emitter.on_alarm(&m, true) {
+                    c.sender.send(ev);
+                }
             }
         });
     }

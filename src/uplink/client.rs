@@ -324,6 +324,7 @@ impl Uplink {
             opts,
             state_topic: cfg.state_topic(),
             status_topic: cfg.status_topic(),
+            alert_topic: cfg.alert_topic(),
             online,
             signed_off,
             drain: Duration::from_secs_f64(cfg.drain_s),
@@ -400,10 +401,19 @@ fn take(cmd: Option<Cmd>, queue: &mut DiskQueue, stopping: &mut Option<tokio::ti
     }
 }
 
+/// Whether a queued message is an alert (its `kind`).
+fn is_alert(json: &str) -> bool {
+    serde_json::from_str::<serde_json::Value>(json)
+        .ok()
+        .and_then(|v| v.get("kind")?.as_str().map(|k| k == "alert"))
+        .unwrap_or(false)
+}
+
 struct Link {
     opts: MqttOptions,
     state_topic: String,
     status_topic: String,
+    alert_topic: String,
     online: String,
     signed_off: String,
     drain: Duration,
@@ -475,8 +485,15 @@ impl Link {
                 // Keep the window full, in order.
                 while connected && inflight < WINDOW {
                     let Some(m) = queue.get(next) else { break };
+                    // An alert goes on the retained alert topic (a post started later
+                    // sees it whatever states followed); the rest on the state topic.
+                    let topic = if is_alert(m) {
+                        &self.alert_topic
+                    } else {
+                        &self.state_topic
+                    };
                     if client
-                        .try_publish(&self.state_topic, QoS::AtLeastOnce, true, m.to_string())
+                        .try_publish(topic, QoS::AtLeastOnce, true, m.to_string())
                         .is_err()
                     {
                         break;

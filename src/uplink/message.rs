@@ -82,14 +82,16 @@ pub fn check_name(key: &str, v: &str) -> Result<(), Invalid> {
     }
 }
 
-/// What a topic says: its team, its walker, and whether it carries state or status.
+/// What a topic says: its team, its walker, and whether it carries state, status or
+/// alerts (the retained `alert`: a walker's last distress, or its clearing).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TopicKind {
     State,
     Status,
+    Alert,
 }
 
-/// Splits `pdr/v1/TEAM/WALKER/state|status`; the names must be what a walker's config
+/// Splits `pdr/v1/TEAM/WALKER/state|status|alert`; the names must be what a walker's config
 /// may hold.
 pub fn parse_topic(topic: &str) -> Result<(&str, &str, TopicKind), Refusal> {
     let bad = || Refusal::Topic(format!("topic {}", crate::files::quote(topic)));
@@ -105,6 +107,7 @@ pub fn parse_topic(topic: &str) -> Result<(&str, &str, TopicKind), Refusal> {
     let kind = match kind {
         "state" => TopicKind::State,
         "status" => TopicKind::Status,
+        "alert" => TopicKind::Alert,
         _ => return Err(bad()),
     };
     if check_name("team", team).is_err() || check_name("walker", walker).is_err() {
@@ -202,7 +205,15 @@ pub struct StateMessage {
     /// start floor; absent in older messages).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub floor: Option<i32>,
+    /// The walker's distress, while there is one: `alarm` (no motion, the boot's
+    /// alarm) or `mayday` (called); on an `alert` message also `cleared` (the walker
+    /// cancelled it). Absent otherwise.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub alarm: Option<String>,
 }
+
+/// The distress words a message may carry (`cleared` only on an alert).
+pub const ALARM_WORDS: [&str; 3] = ["alarm", "mayday", "cleared"];
 
 /// The floors a state message may carry.
 pub const FLOOR_RANGE: std::ops::RangeInclusive<i32> = -1000..=1000;
@@ -236,6 +247,29 @@ impl StateMessage {
             serde_json::from_slice(payload).map_err(|e| Refusal::Unreadable(e.to_string()))?;
         check_source(team, walker, &m.team, &m.walker)?;
         m.check()?;
+        Ok(m)
+    }
+
+    /// [`StateMessage::receive`] for a message on a topic of `kind`: an alert topic
+    /// carries alerts, a state topic everything else.
+    pub fn receive_on(
+        kind: TopicKind,
+        team: &str,
+        walker: &str,
+        payload: &[u8],
+    ) -> Result<Self, Refusal> {
+        let m = Self::receive(team, walker, payload)?;
+        if (kind == TopicKind::Alert) != (m.kind == "alert") {
+            return Err(Refusal::Invalid(format!(
+                "a {} message on the {} topic",
+                crate::files::quote(&m.kind),
+                if kind == TopicKind::Alert {
+                    "alert"
+                } else {
+                    "state"
+                }
+            )));
+        }
         Ok(m)
     }
 
@@ -296,6 +330,17 @@ impl StateMessage {
                 FLOOR_RANGE.start(),
                 FLOOR_RANGE.end()
             )));
+        }
+        if let Some(a) = &self.alarm
+            && (!ALARM_WORDS.contains(&a.as_str()) || (a == "cleared" && self.kind != "alert"))
+        {
+            return Err(Refusal::Invalid(format!(
+                "alarm {} is not alarm or mayday (or cleared, on an alert)",
+                crate::files::quote(a)
+            )));
+        }
+        if self.kind == "alert" && self.alarm.is_none() {
+            return Err(Refusal::Invalid("an alert without its alarm".into()));
         }
         if let Some(h) = &self.how
             && !HOW_CODES.contains(&h.as_str())

@@ -126,6 +126,11 @@ impl UplinkConfig {
     pub fn status_topic(&self) -> String {
         format!("{TOPIC_ROOT}/{}/{}/status", self.team, self.walker)
     }
+
+    /// The retained alert topic: the walker's last distress (or its clearing).
+    pub fn alert_topic(&self) -> String {
+        format!("{TOPIC_ROOT}/{}/{}/alert", self.team, self.walker)
+    }
 }
 
 pub fn state_topic(team: &str, walker: &str) -> String {
@@ -300,6 +305,10 @@ pub struct Composer {
     link_label: String,
     heard: crate::nav::drift::SourceHeard,
     queued: u64,
+    /// The walker's distress now (`alarm`, `mayday`), and an alert to send (it rose,
+    /// or was cleared).
+    alarm: Option<&'static str>,
+    alert_due: bool,
 }
 
 impl Composer {
@@ -322,6 +331,22 @@ impl Composer {
             link_label: "connecting".into(),
             heard: Default::default(),
             queued: 0,
+            alarm: None,
+            alert_due: false,
+        }
+    }
+
+    /// The boot's alarm now: a distress rising (an alarm, a mayday) or ending sends an
+    /// alert at once, and every message says the distress while it lasts.
+    pub fn set_alarm(&mut self, level: crate::alarm::AlarmLevel) {
+        let word = match level {
+            crate::alarm::AlarmLevel::Alarm => Some("alarm"),
+            crate::alarm::AlarmLevel::Mayday => Some("mayday"),
+            _ => None,
+        };
+        if word != self.alarm {
+            self.alert_due = true;
+            self.alarm = word;
         }
     }
 
@@ -359,6 +384,14 @@ impl Composer {
     ) {
         if !p.aligned() {
             return;
+        }
+        if self.alert_due {
+            self.alert_due = false;
+            let sn = p.snapshot();
+            let t = p.time_s();
+            let mut m = self.message(&sn, "alert", t, sn.steps, sn.distance_m, &sn.position_n);
+            m.alarm = Some(self.alarm.unwrap_or("cleared").into());
+            send(m);
         }
         let mut footfalls = events
             .iter()
@@ -441,6 +474,7 @@ impl Composer {
             alt_m: geo.map(|g| g.2),
             how: Some(sn.gnss.cot_how(t_s).into()),
             floor: Some(sn.floor),
+            alarm: self.alarm.map(String::from),
         }
     }
 }

@@ -21,6 +21,8 @@ use serde::{Deserialize, Serialize};
 use super::StateMessage;
 use crate::nav::validate::{Invalid, check_range};
 
+mod emergency;
+
 pub use sender::{CotSender, CotState, CotView};
 
 /// `[cot]` in the config file.
@@ -139,6 +141,8 @@ struct Last {
     /// Walk time, latitude and longitude of the last event.
     at: Option<(f64, f64, f64)>,
     course_deg: f64,
+    /// While the unit is in distress: the walk time of the last emergency event.
+    emergency_t: Option<f64>,
 }
 
 /// Turns state messages into CoT events. Pure: messages in, XML out.

@@ -110,6 +110,9 @@ pub struct WalkerBoard {
     /// What the post must be told about this walker's messages (a jump, taken or left
     /// out; states after a sign-off): the latest, flagged on its row of the table.
     pub flag: Option<String>,
+    /// The walker's distress, shown until the post acknowledged it and the walker
+    /// cleared it.
+    pub alert: Option<alerts::WalkerAlert>,
 }
 
 impl WalkerBoard {
@@ -125,6 +128,8 @@ impl WalkerBoard {
 /// Why a walker needs attention.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Alarm {
+    /// The walker's distress (`MAYDAY (no motion)`, `MAYDAY (called)`, ...).
+    Mayday(String),
     Silent(f64),
     Offline,
     Unreliable(String),
@@ -133,6 +138,7 @@ pub enum Alarm {
 impl std::fmt::Display for Alarm {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
+            Alarm::Mayday(w) => write!(f, "MAYDAY {w}"),
             Alarm::Silent(s) => write!(f, "SILENT {s:.0} s"),
             Alarm::Offline => f.write_str("OFFLINE"),
             Alarm::Unreliable(w) => f.write_str(w),
@@ -170,6 +176,8 @@ pub enum Received {
     Late(String),
     Duplicate,
     Status(String),
+    /// A walker's distress rose, changed or was cleared (see [`WalkerBoard::alert`]).
+    Alert(String),
     /// Not believed (counted in [`TeamBoard::refused`]).
     Refused(Refusal),
 }
@@ -216,16 +224,27 @@ impl TeamBoard {
             return self.refuse(Refusal::Topic(format!("topic of team {team}")));
         }
         match kind {
-            TopicKind::State => match StateMessage::receive(team, walker, payload) {
-                Ok(m) => {
-                    let rx = match retained_now_epoch_s {
-                        Some(now_epoch) => now_s - (now_epoch - m.epoch_s()).max(0.0),
-                        None => now_s,
-                    };
-                    self.on_state(walker, m, rx, retained_now_epoch_s.is_some())
+            TopicKind::State | TopicKind::Alert => {
+                match StateMessage::receive_on(kind, team, walker, payload) {
+                    Ok(m) => {
+                        let rx = match retained_now_epoch_s {
+                            Some(now_epoch) => now_s - (now_epoch - m.epoch_s()).max(0.0),
+                            None => now_s,
+                        };
+                        // The distress a message says (an alert, or a state while it
+                        // lasts), once the message is believed.
+                        let distress = m.alarm.is_some().then(|| m.clone());
+                        let got = self.on_state(walker, m, rx, retained_now_epoch_s.is_some());
+                        if let (Some(m), Received::State(_) | Received::Late(_)) = (distress, &got)
+                            && self.on_alert(walker, &m, rx)
+                        {
+                            return Received::Alert(walker.into());
+                        }
+                        got
+                    }
+                    Err(r) => self.refuse(r),
                 }
-                Err(r) => self.refuse(r),
-            },
+            }
             TopicKind::Status => match StatusMessage::receive(team, walker, payload) {
                 Ok(s) => self.on_status(walker, s),
                 Err(r) => self.refuse(r),
@@ -294,6 +313,7 @@ impl TeamBoard {
                 pending: None,
                 jumps: 0,
                 flag: None,
+                alert: None,
             };
             Self::take(&mut w, m, now_s, true);
             if let Some(st) = early_status {
@@ -464,7 +484,9 @@ impl TeamBoard {
     /// A walker's alarm now, if any.
     pub fn alarm(&self, w: &WalkerBoard, now_s: f64, cfg: &TeamConfig) -> Option<Alarm> {
         let age = now_s - w.last_rx_s;
-        if w.signed_off {
+        if let Some(a) = w.alert.as_ref().filter(|a| a.shown()) {
+            Some(Alarm::Mayday(a.word()))
+        } else if w.signed_off {
             None
         } else if w.online == Some(false) {
             Some(Alarm::Offline)
@@ -513,6 +535,8 @@ impl TeamBoard {
     }
 }
 
+mod alerts;
 mod map;
+pub use alerts::WalkerAlert;
 #[cfg(test)]
 mod tests;

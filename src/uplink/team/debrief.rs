@@ -149,16 +149,18 @@ pub fn read_records(dir: &Path) -> Result<Debrief, String> {
                     }
                     Err(r) => d.skip("refused", at(&r.to_string())),
                 },
-                TopicKind::State => match StateMessage::receive(team, walker, payload.as_bytes()) {
-                    Ok(m) => {
-                        by.entry(key)
-                            .or_default()
-                            .entry(m.session.clone())
-                            .or_default()
-                            .insert(m.seq, m);
+                TopicKind::State | TopicKind::Alert => {
+                    match StateMessage::receive_on(kind, team, walker, payload.as_bytes()) {
+                        Ok(m) => {
+                            by.entry(key)
+                                .or_default()
+                                .entry(m.session.clone())
+                                .or_default()
+                                .insert(m.seq, m);
+                        }
+                        Err(r) => d.skip("refused", at(&r.to_string())),
                     }
-                    Err(r) => d.skip("refused", at(&r.to_string())),
-                },
+                }
             }
         }
     }

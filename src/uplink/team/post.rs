@@ -293,6 +293,7 @@ impl CommandPost {
                         let topics = [
                             format!("{TOPIC_ROOT}/{team}/+/state"),
                             format!("{TOPIC_ROOT}/{team}/+/status"),
+                            format!("{TOPIC_ROOT}/{team}/+/alert"),
                         ];
                         for t in &topics {
                             let _ = client.subscribe(t.clone(), QoS::AtLeastOnce).await;
@@ -325,12 +326,20 @@ impl CommandPost {
                                     let retained = p.retain.then(crate::uplink::now_epoch_s);
                                     let got =
                                         g.board.on_message_at(&p.topic, &p.payload, now, retained);
-                                    if let (Some((em, snd)), super::Received::State(w)) =
-                                        (gateway.as_mut(), &got)
-                                        && let Some(m) =
-                                            g.board.walkers.get(w).map(|b| b.last.clone())
+                                    if let (
+                                        Some((em, snd)),
+                                        super::Received::State(w) | super::Received::Alert(w),
+                                    ) = (gateway.as_mut(), &got)
+                                        && let Some(b) = g.board.walkers.get(w)
                                     {
+                                        let m = b.last.clone();
                                         if let Some(ev) = em.on_state(&m, false) {
+                                            snd.send(ev);
+                                        }
+                                        // The distress on the TAK map: while a state says it,
+                                        // and its cancel when the alert clears it.
+                                        let said = b.alert.as_ref().filter(|a| a.message.seq >= m.seq).map_or(m, |a| a.message.clone());
+                                        if let Some(ev) = em.on_alarm(&said, false) {
                                             snd.send(ev);
                                         }
                                         g.cot = Some(snd.view());

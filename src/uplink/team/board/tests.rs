@@ -26,6 +26,7 @@ fn msg(walker: &str, seq: u64, steps: u64) -> StateMessage {
         alt_m: None,
         how: None,
         floor: None,
+        alarm: None,
     }
 }
 

@@ -1,0 +1,143 @@
+//! A walker's distress on the TAK map as ATAK's own emergency tool sends it (ATAK-CIV
+//! `EmergencyManager.java`, `EmergencyType.java`): a `b-a-o-tbl` ("911 Alert") event
+//! under the unit's uid plus `-9-1-1`, its point the unit's, a `link` back to the unit
+//! (`relation="p-p"`), the contact `CALLSIGN-Alert` and `<emergency type="911
+//! Alert">CALLSIGN</emergency>`, stale 10 s after it and sent again every 5 s while the
+//! distress lasts (ATAK repeats its beacon so); when it ends, `b-a-o-can` with
+//! `<emergency cancel="true">CALLSIGN</emergency>` under the same uid. ATAK raises its
+//! emergency banner on the first and takes it down on the second. The MITRE schema has
+//! no `<emergency>`: it is written as ATAK writes it.
+
+use std::fmt::Write as _;
+
+use super::{CotEmitter, CotEvent, UNKNOWN, esc};
+use crate::uplink::StateMessage;
+
+/// How long an emergency event stands, s (ATAK's own).
+const EMERGENCY_STALE_S: f64 = 10.0;
+/// While the distress lasts, the event again after this, s.
+const EMERGENCY_REPEAT_S: f64 = 5.0;
+
+impl CotEmitter {
+    /// The emergency event a message calls for, if any: the first of a distress, its
+    /// repeats, and the cancel when it ends (without latitude and longitude, none).
+    pub fn on_alarm(&mut self, m: &StateMessage, own: bool) -> Option<CotEvent> {
+        let (Some(lat), Some(lon)) = (m.lat, m.lon) else {
+            return None;
+        };
+        let unit = self.uid(m, own);
+        let distress = matches!(m.alarm.as_deref(), Some("alarm" | "mayday"));
+        let last = self.last.entry(unit.clone()).or_default();
+        let cancel = match (distress, last.emergency_t) {
+            (true, Some(t)) if m.t_s >= t && m.t_s - t < EMERGENCY_REPEAT_S => return None,
+            (true, _) => {
+                last.emergency_t = Some(m.t_s);
+                false
+            }
+            (false, Some(_)) => {
+                last.emergency_t = None;
+                true
+            }
+            (false, None) => return None,
+        };
+        let callsign = if own && !self.cfg.callsign.is_empty() {
+            self.cfg.callsign.clone()
+        } else {
+            m.walker.clone()
+        };
+        let uid = format!("{unit}-9-1-1");
+        let t = m.t_utc.as_str();
+        let stale = crate::walk::time::parse_iso(t)
+            .map(|e| crate::walk::time::iso_ms(e + EMERGENCY_STALE_S))
+            .unwrap_or_else(|| t.to_string());
+        let hae = m.alt_m.unwrap_or(UNKNOWN);
+        let ce = m.pos_sigma_m.clamp(0.1, UNKNOWN);
+        let le = m.z_sigma_m.map_or(UNKNOWN, |z| z.clamp(0.1, UNKNOWN));
+        let mut s = String::with_capacity(700);
+        s.push_str("<?xml version=\"1.0\" encoding=\"UTF-8\" standalone=\"yes\"?>\n");
+        let _ = write!(
+            s,
+            "<event version=\"2.0\" uid=\"{}\" type=\"{}\" how=\"{}\" time=\"{t}\" start=\"{t}\" stale=\"{stale}\">",
+            esc(&uid),
+            if cancel { "b-a-o-can" } else { "b-a-o-tbl" },
+            esc(m.how.as_deref().unwrap_or("m-n")),
+        );
+        let _ = write!(
+            s,
+            "<point lat=\"{lat:.8}\" lon=\"{lon:.8}\" hae=\"{hae:.2}\" ce=\"{ce:.2}\" le=\"{le:.2}\"/>"
+        );
+        if cancel {
+            let _ = write!(
+                s,
+                "<detail><emergency cancel=\"true\">{}</emergency></detail></event>",
+                esc(&callsign)
+            );
+        } else {
+            let why = if m.alarm.as_deref() == Some("mayday") {
+                "a mayday called by the walker"
+            } else {
+                "no motion: the boot's alarm (not a certified PASS device)"
+            };
+            let _ = write!(
+                s,
+                "<detail><link uid=\"{}\" type=\"{}\" relation=\"p-p\"/><contact callsign=\"{}-Alert\"/><emergency type=\"911 Alert\">{}</emergency><remarks>pdr: {why}{}</remarks></detail></event>",
+                esc(&unit),
+                esc(&self.cfg.cot_type),
+                esc(&callsign),
+                esc(&callsign),
+                m.floor.map_or(String::new(), |f| format!(", floor {f}")),
+            );
+        }
+        Some(CotEvent { uid, xml: s })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::CotConfig;
+    use super::*;
+
+    fn msg(t_s: f64, alarm: Option<&str>) -> StateMessage {
+        let j = serde_json::json!({
+            "walker": "w1", "team": "t", "session": "s", "seq": 1, "kind": "heartbeat",
+            "t_utc": "2026-12-16T12:00:00.000Z", "t_s": t_s, "steps": 3, "distance_m": 4.0,
+            "x_m": 1.0, "y_m": 2.0, "z_m": 0.0, "heading_deg": 0.0, "pos_sigma_m": 1.5,
+            "drift": "DRIFT OK", "motion": "still", "link": "ok", "queued": 0,
+            "lat": 42.29, "lon": -83.71, "alt_m": 250.0, "floor": 2
+        });
+        let mut m: StateMessage = serde_json::from_value(j).unwrap();
+        m.alarm = alarm.map(String::from);
+        m
+    }
+
+    #[test]
+    fn a_distress_is_atak_s_911_alert_repeated_then_cancelled() {
+        let mut e = CotEmitter::new(&CotConfig {
+            url: "tcp://127.0.0.1:8087".into(),
+            ..CotConfig::default()
+        });
+        assert!(e.on_alarm(&msg(0.0, None), false).is_none());
+        let ev = e.on_alarm(&msg(1.0, Some("alarm")), false).unwrap();
+        assert_eq!(ev.uid, "pdr-t-w1-9-1-1");
+        for part in [
+            "type=\"b-a-o-tbl\"",
+            "<link uid=\"pdr-t-w1\" type=\"a-f-G-U-C\" relation=\"p-p\"/>",
+            "<contact callsign=\"w1-Alert\"/>",
+            "<emergency type=\"911 Alert\">w1</emergency>",
+            "stale=\"2026-12-16T12:00:10.000Z\"",
+        ] {
+            assert!(ev.xml.contains(part), "{part} not in {}", ev.xml);
+        }
+        // Repeated every 5 s while it lasts, not on every message.
+        assert!(e.on_alarm(&msg(3.0, Some("alarm")), false).is_none());
+        assert!(e.on_alarm(&msg(6.5, Some("mayday")), false).is_some());
+        let can = e.on_alarm(&msg(8.0, Some("cleared")), false).unwrap();
+        assert!(can.xml.contains("type=\"b-a-o-can\""), "{}", can.xml);
+        assert!(
+            can.xml
+                .contains("<emergency cancel=\"true\">w1</emergency>")
+        );
+        assert_eq!(can.uid, "pdr-t-w1-9-1-1");
+        assert!(e.on_alarm(&msg(9.0, None), false).is_none());
+    }
+}
