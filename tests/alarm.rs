@@ -309,6 +309,8 @@ fn a_walker_down_is_a_mayday_at_the_post_and_on_tak_within_a_second() {
     }
     let _ = walker.kill();
     let _ = post.kill();
+    let _ = walker.wait();
+    let _ = post.wait();
     let late =
         |at: Option<Instant>| at.map(|t| t.saturating_duration_since(alarm_at).as_secs_f64());
     let post_late =
