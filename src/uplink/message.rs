@@ -391,3 +391,91 @@ impl StatusMessage {
         self.origin.as_deref().and_then(|o| Origin::parse(o).ok())
     }
 }
+
+/// The level of the command post's own topics under a team: no walker can be named so
+/// (a walker's name cannot start with '.').
+pub const POST_LEVEL: &str = ".post";
+
+/// The orders a post gives.
+pub const ORDERS: [&str; 3] = ["evacuate", "roll-call", "ack-mayday"];
+
+/// An order from the command post, retained on `pdr/v1/TEAM/.post/order/ORDER`: the
+/// latest of each kind stays for a walker who joins later.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OrderMessage {
+    pub team: String,
+    /// Unique among the post's orders (its session and a count).
+    pub id: String,
+    /// `evacuate`, `roll-call` or `ack-mayday` (the post has the walker's distress).
+    pub order: String,
+    /// The walkers it is for; empty: all of the team.
+    #[serde(default)]
+    pub to: Vec<String>,
+    pub t_utc: String,
+    /// Free text the post adds ("by the east stairs").
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub note: String,
+}
+
+/// The topic of an order of this kind.
+pub fn order_topic(team: &str, order: &str) -> String {
+    format!("{TOPIC_ROOT}/{team}/{POST_LEVEL}/order/{order}")
+}
+
+impl OrderMessage {
+    /// An order from `payload` on `topic`, believed only on the post's order topic of
+    /// its own kind and team, with every field within what a post sends.
+    pub fn receive(team: &str, topic: &str, payload: &[u8]) -> Result<Self, Refusal> {
+        if payload.len() > MAX_MESSAGE_BYTES {
+            return Err(Refusal::Oversized(payload.len()));
+        }
+        let o: OrderMessage =
+            serde_json::from_slice(payload).map_err(|e| Refusal::Unreadable(e.to_string()))?;
+        if !ORDERS.contains(&o.order.as_str()) {
+            return Err(Refusal::Invalid(format!(
+                "order {} is not one of {}",
+                crate::files::quote(&o.order),
+                ORDERS.join(", ")
+            )));
+        }
+        if topic != order_topic(team, &o.order) || o.team != team {
+            return Err(Refusal::Forged(format!(
+                "a {} order of team {} on {}",
+                crate::files::quote(&o.order),
+                crate::files::quote(&o.team),
+                crate::files::quote(topic)
+            )));
+        }
+        check_text("id", &o.id, MAX_SESSION + 16)?;
+        check_text("note", &o.note, MAX_TEXT)?;
+        if o.to.len() > 1000 {
+            return Err(Refusal::Invalid("an order for over 1000 walkers".into()));
+        }
+        for w in &o.to {
+            check_name("to", w).map_err(|e| Refusal::Invalid(e.to_string()))?;
+        }
+        if crate::walk::time::parse_iso(&o.t_utc).is_none() {
+            return Err(Refusal::Invalid("t_utc is not a UTC time".into()));
+        }
+        Ok(o)
+    }
+
+    /// Whether it is for `walker`.
+    pub fn is_for(&self, walker: &str) -> bool {
+        self.to.is_empty() || self.to.iter().any(|w| w == walker)
+    }
+
+    /// In words for a walker's screen: "EVACUATE (by the east stairs)".
+    pub fn words(&self) -> String {
+        let what = match self.order.as_str() {
+            "evacuate" => "EVACUATE",
+            "roll-call" => "ROLL CALL (PAR): answer",
+            _ => "the post has your MAYDAY",
+        };
+        if self.note.is_empty() {
+            what.to_string()
+        } else {
+            format!("{what} ({})", self.note)
+        }
+    }
+}

@@ -15,9 +15,11 @@
 //! track, steps and drift word, de-duplicated by `(session, seq)`.
 
 pub mod client;
+mod connect;
 pub mod cot;
 mod events;
 pub mod message;
+pub mod orders;
 pub mod queue;
 pub mod team;
 

@@ -1,0 +1,89 @@
+//! The orders from the command post, as a walker keeps them: the latest of each kind
+//! that is for this walker, from the post's own order topics only. Anything else on
+//! those topics (another team's, a kind on another kind's topic, garbage) is refused and
+//! counted, as the post does for walkers. Under the ACL of `docs/mosquitto/acl` only the
+//! post's login may publish there; without it anyone on the broker could.
+
+use super::message::{ORDERS, OrderMessage, POST_LEVEL};
+use super::TOPIC_ROOT;
+
+/// What a walker holds of the post's orders.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct OrderBook {
+    /// The latest order of each kind for this walker (an order for others is not kept).
+    pub orders: Vec<OrderMessage>,
+    /// Messages on the order topics not believed.
+    pub refused: u64,
+    pub last_refusal: Option<String>,
+}
+
+/// The topic filter a walker subscribes to.
+pub fn order_filter(team: &str) -> String {
+    format!("{TOPIC_ROOT}/{team}/{POST_LEVEL}/order/+")
+}
+
+impl OrderBook {
+    /// A message on the order topics: true when the walker's orders changed.
+    pub fn on_publish(&mut self, team: &str, walker: &str, topic: &str, payload: &[u8]) -> bool {
+        match OrderMessage::receive(team, topic, payload) {
+            Ok(o) => {
+                let before = self.orders.clone();
+                self.orders.retain(|x| x.order != o.order);
+                if o.is_for(walker) {
+                    self.orders.push(o);
+                }
+                self.orders.sort_by_key(|x| ORDERS.iter().position(|k| *k == x.order));
+                before != self.orders
+            }
+            Err(r) => {
+                self.refused += 1;
+                self.last_refusal = Some(r.to_string());
+                false
+            }
+        }
+    }
+
+    /// The latest roll call for this walker, if any.
+    pub fn roll_call(&self) -> Option<&OrderMessage> {
+        self.orders.iter().find(|o| o.order == "roll-call")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::uplink::message::order_topic;
+
+    fn order(kind: &str, to: &[&str]) -> Vec<u8> {
+        serde_json::to_vec(&OrderMessage {
+            team: "t".into(),
+            id: format!("p1-{kind}"),
+            order: kind.into(),
+            to: to.iter().map(|s| s.to_string()).collect(),
+            t_utc: "2026-12-16T12:00:00.000Z".into(),
+            note: String::new(),
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn a_walker_keeps_its_own_orders_from_the_post_topics_only() {
+        let mut b = OrderBook::default();
+        assert!(b.on_publish("t", "w1", &order_topic("t", "evacuate"), &order("evacuate", &[])));
+        assert!(b.on_publish("t", "w1", &order_topic("t", "roll-call"), &order("roll-call", &["w1", "w2"])));
+        // For another walker: not kept.
+        assert!(!b.on_publish("t", "w1", &order_topic("t", "ack-mayday"), &order("ack-mayday", &["w3"])));
+        assert_eq!(b.orders.len(), 2);
+        assert_eq!(b.roll_call().unwrap().id, "p1-roll-call");
+        // On another kind's topic, another team's, garbage: refused and counted.
+        for (topic, payload) in [
+            (order_topic("t", "roll-call"), order("evacuate", &[])),
+            (order_topic("u", "evacuate"), order("evacuate", &[])),
+            (order_topic("t", "evacuate"), br#"{"order":1}"#.to_vec()),
+        ] {
+            assert!(!b.on_publish("t", "w1", &topic, &payload));
+        }
+        assert_eq!(b.refused, 3);
+        assert_eq!(b.orders.len(), 2);
+    }
+}
