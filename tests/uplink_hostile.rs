@@ -475,3 +475,121 @@ fn a_second_post_on_the_host_never_kicks_the_first_off_the_broker() {
     assert!(r.contains(&format!("steps {:>5}", DEMO_STEPS)), "{r}");
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// The bar: a PAR roll call from the post to three replayed walkers: each shows it,
+/// answers through standard input (`par`), and the post lists all three answered, each
+/// with its time. An order on the post's topic that is not one (another kind's, another
+/// team's) is refused and counted by the walkers.
+#[test]
+fn a_roll_call_reaches_every_walker_and_the_post_lists_who_answered() {
+    use std::io::BufRead;
+    let Some(bin) = mosquitto("a_roll_call_reaches_every_walker_and_the_post_lists_who_answered")
+    else {
+        return;
+    };
+    let d = tmp("roll-call");
+    let b = Broker::start(bin, &d, "");
+    let mut post = pdr(&d)
+        .args(["team", "--broker", &b.url(false), "--team", "t", "--no-tui"])
+        .args(["--duration", "25"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut post_in = post.stdin.take().unwrap();
+    let (ptx, prx) = std::sync::mpsc::channel::<String>();
+    let pout = post.stdout.take().unwrap();
+    std::thread::spawn(move || {
+        for l in std::io::BufReader::new(pout).lines().map_while(Result::ok) {
+            let _ = ptx.send(l);
+        }
+    });
+    std::thread::sleep(Duration::from_millis(800));
+    let mut walkers = Vec::new();
+    let (wtx, wrx) = std::sync::mpsc::channel::<(usize, String)>();
+    for k in 0..3 {
+        let mut c = walker(&d, &b.url(false), &format!("w{}", k + 1), "5", &[])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let o = c.stdout.take().unwrap();
+        let tx = wtx.clone();
+        std::thread::spawn(move || {
+            for l in std::io::BufReader::new(o).lines().map_while(Result::ok) {
+                let _ = tx.send((k, l));
+            }
+        });
+        walkers.push(c);
+    }
+    // The post sees the three walkers, then calls the roll.
+    let deadline = Instant::now() + Duration::from_secs(15);
+    let mut post_text = String::new();
+    while Instant::now() < deadline && !post_text.contains("3 walkers") {
+        if let Ok(l) = prx.recv_timeout(Duration::from_millis(100)) {
+            post_text.push_str(&l);
+            post_text.push('\n');
+        }
+    }
+    assert!(post_text.contains("3 walkers"), "{post_text}");
+    // Something on the post's topic that is no order of the post's: refused.
+    publish(
+        &b,
+        &d,
+        "pdr/v1/t/.post/order/roll-call",
+        br#"{"team":"t","id":"x","order":"evacuate","t_utc":"2026-12-16T12:00:00.000Z"}"#,
+        false,
+    );
+    writeln!(post_in, "roll-call").unwrap();
+    // Each walker shows the order and answers it.
+    let mut shown = [false; 3];
+    let mut walker_text = String::new();
+    while Instant::now() < deadline && shown.iter().any(|s| !s) {
+        if let Ok((k, l)) = wrx.recv_timeout(Duration::from_millis(100)) {
+            if l.contains("ORDER from the post: ROLL CALL") && !shown[k] {
+                shown[k] = true;
+                let stdin = walkers[k].stdin.as_mut().unwrap();
+                writeln!(stdin, "par").unwrap();
+            }
+            walker_text.push_str(&format!("w{}: {l}\n", k + 1));
+        }
+    }
+    assert!(shown.iter().all(|s| *s), "{walker_text}");
+    let mut answered = None;
+    while Instant::now() < deadline + Duration::from_secs(5) && answered.is_none() {
+        if let Ok(l) = prx.recv_timeout(Duration::from_millis(100)) {
+            if l.contains("ROLL CALL") && l.contains("not yet none") {
+                answered = Some(l.clone());
+            }
+            post_text.push_str(&l);
+            post_text.push('\n');
+        }
+    }
+    let line = answered.unwrap_or_else(|| panic!("not all answered:\n{post_text}"));
+    for w in ["w1", "w2", "w3"] {
+        assert!(
+            line.contains(&format!("{w} 20")),
+            "{w} with its time: {line}"
+        );
+    }
+    // The walkers counted what they refused on the post's topic.
+    let until = Instant::now() + Duration::from_secs(8);
+    while Instant::now() < until && !walker_text.contains("order topics refused") {
+        if let Ok((k, l)) = wrx.recv_timeout(Duration::from_millis(100)) {
+            walker_text.push_str(&format!("w{}: {l}\n", k + 1));
+        }
+    }
+    assert!(
+        walker_text.contains("1 messages on the post's order topics refused"),
+        "{walker_text}"
+    );
+    for mut c in walkers {
+        let _ = c.kill();
+        let _ = c.wait();
+    }
+    let _ = post.kill();
+    let _ = post.wait();
+    let _ = std::fs::remove_dir_all(&d);
+}

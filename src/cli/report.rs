@@ -85,6 +85,7 @@ pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
     } = how;
     let mut fixes = fixes.iter().peekable();
     let mut alarm = pdr::alarm::NoMotionAlarm::new(alarm.clone());
+    let mut orders = OrdersSaid::default();
     super::signals::read_alarm_keys_from_stdin();
     use pdr::nav::NavEvent;
     let mut navigator = pdr::nav::Navigator::new(nav.clone(), rate_hz);
@@ -104,14 +105,16 @@ pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
             navigator.push_fix(*f);
         }
         navigator.push(&s);
-        if i % 256 == 0 {
+        if i % 32 == 0 {
             for k in super::signals::take_alarm_keys() {
                 match k {
                     pdr::live::AlarmKey::Fine => alarm.fine(),
                     pdr::live::AlarmKey::Mayday => alarm.mayday(),
                     pdr::live::AlarmKey::Cancel => alarm.cancel(),
+                    k => orders.answer(k, uplink.as_mut(), s.t_s, out)?,
                 }
             }
+            orders.say_new(uplink.as_ref(), s.t_s, out)?;
         }
         alarm.push(&s);
         if let Some(u) = uplink.as_mut() {
@@ -259,4 +262,72 @@ pub fn floors_line(sn: &pdr::nav::NavSnapshot) -> String {
         sn.lifts,
         if sn.lifts == 1 { "" } else { "s" }
     )
+}
+
+/// The post's orders in a replay's status lines: each said once as it comes (with the
+/// bell), answered or acknowledged by the walker's lines on standard input.
+#[derive(Default)]
+struct OrdersSaid {
+    said: Vec<String>,
+    done: Vec<String>,
+}
+
+impl OrdersSaid {
+    fn open(&self, u: Option<&pdr::live::UplinkFeed>) -> Vec<pdr::uplink::message::OrderMessage> {
+        u.and_then(|u| u.views().0)
+            .map(|v| {
+                v.orders
+                    .orders
+                    .into_iter()
+                    .filter(|o| !self.done.contains(&o.id))
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+
+    fn say_new(
+        &mut self,
+        u: Option<&pdr::live::UplinkFeed>,
+        t_s: f64,
+        out: &mut impl std::io::Write,
+    ) -> Result<()> {
+        for o in self.open(u) {
+            if !self.said.contains(&o.id) {
+                let how = match o.order.as_str() {
+                    "roll-call" => " (`par` on standard input answers)",
+                    "evacuate" => " (`ack` on standard input acknowledges)",
+                    _ => "",
+                };
+                writeln!(
+                    out,
+                    "{t_s:6.1} s  ORDER from the post: {}{how}\u{7}",
+                    pdr::files::printable(&o.words())
+                )?;
+                self.said.push(o.id);
+            }
+        }
+        Ok(())
+    }
+
+    fn answer(
+        &mut self,
+        k: pdr::live::AlarmKey,
+        u: Option<&mut pdr::live::UplinkFeed>,
+        t_s: f64,
+        out: &mut impl std::io::Write,
+    ) -> Result<()> {
+        let Some(u) = u else { return Ok(()) };
+        for o in self.open(Some(&*u)) {
+            let roll = o.order == "roll-call";
+            if roll != (k == pdr::live::AlarmKey::Answer) {
+                continue;
+            }
+            if o.order != "ack-mayday" {
+                u.composer.answer(&o.id);
+            }
+            writeln!(out, "{t_s:6.1} s  answered the post's {}", o.order)?;
+            self.done.push(o.id);
+        }
+        Ok(())
+    }
 }

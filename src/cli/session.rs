@@ -278,6 +278,7 @@ pub(crate) fn run_live(
     let start = std::time::Instant::now();
     super::signals::read_alarm_keys_from_stdin();
     let mut alarm_said = 0;
+    let mut orders_said: Vec<String> = Vec::new();
     let mut next_line = 1.0;
     while !stop.load(std::sync::atomic::Ordering::Relaxed)
         && duration.is_none_or(|d| start.elapsed().as_secs_f64() < d)
@@ -298,6 +299,17 @@ pub(crate) fn run_live(
             writeln!(out, "{:6.1} s  {}{bell}", e.t_s, pdr::alarm::describe(e))?;
         }
         alarm_said = st.alarm_events.len();
+        for o in st.open_orders() {
+            if !orders_said.contains(&o.id) {
+                writeln!(
+                    out,
+                    "{:6.1} s  ORDER from the post: {} (`par` answers a roll call, `ack` acknowledges)\u{7}",
+                    st.snapshot.t_s,
+                    pdr::files::printable(&o.words())
+                )?;
+                orders_said.push(o.id.clone());
+            }
+        }
         if start.elapsed().as_secs_f64() < next_line {
             continue;
         }

@@ -37,13 +37,21 @@ pub(crate) fn stops_by_itself() {
 
 /// The walker's alarm keys without a screen, counted until the session takes them:
 /// "I am fine", mayday (SIGUSR1), cancel (SIGUSR2).
-static ALARM_KEYS: [AtomicI32; 3] = [AtomicI32::new(0), AtomicI32::new(0), AtomicI32::new(0)];
+static ALARM_KEYS: [AtomicI32; 5] = [
+    AtomicI32::new(0),
+    AtomicI32::new(0),
+    AtomicI32::new(0),
+    AtomicI32::new(0),
+    AtomicI32::new(0),
+];
 
 fn alarm_key(k: pdr::live::AlarmKey) {
     let i = match k {
         pdr::live::AlarmKey::Fine => 0,
         pdr::live::AlarmKey::Mayday => 1,
         pdr::live::AlarmKey::Cancel => 2,
+        pdr::live::AlarmKey::Answer => 3,
+        pdr::live::AlarmKey::AckOrders => 4,
     };
     ALARM_KEYS[i].fetch_add(1, Ordering::SeqCst);
 }
@@ -52,9 +60,15 @@ fn alarm_key(k: pdr::live::AlarmKey) {
 pub(crate) fn take_alarm_keys() -> Vec<pdr::live::AlarmKey> {
     use pdr::live::AlarmKey;
     let mut v = Vec::new();
-    for (i, k) in [AlarmKey::Fine, AlarmKey::Mayday, AlarmKey::Cancel]
-        .into_iter()
-        .enumerate()
+    for (i, k) in [
+        AlarmKey::Fine,
+        AlarmKey::Mayday,
+        AlarmKey::Cancel,
+        AlarmKey::Answer,
+        AlarmKey::AckOrders,
+    ]
+    .into_iter()
+    .enumerate()
     {
         if ALARM_KEYS[i].swap(0, Ordering::SeqCst) > 0 {
             v.push(k);
@@ -63,8 +77,9 @@ pub(crate) fn take_alarm_keys() -> Vec<pdr::live::AlarmKey> {
     v
 }
 
-/// Without a screen, the walker's alarm keys are lines on standard input: `fine`,
-/// `mayday`, `cancel` (read on a thread of its own; an input that ends, such as
+/// Without a screen, the walker's keys are lines on standard input: `fine`, `mayday`,
+/// `cancel` (the alarm), `par` (answer the post's roll call), `ack` (acknowledge its
+/// orders) (read on a thread of its own; an input that ends, such as
 /// /dev/null, ends the thread and nothing else).
 pub(crate) fn read_alarm_keys_from_stdin() {
     let _ = std::thread::Builder::new()
@@ -77,9 +92,11 @@ pub(crate) fn read_alarm_keys_from_stdin() {
                     "fine" | "ok" => alarm_key(pdr::live::AlarmKey::Fine),
                     "mayday" => alarm_key(pdr::live::AlarmKey::Mayday),
                     "cancel" => alarm_key(pdr::live::AlarmKey::Cancel),
+                    "par" | "answer" => alarm_key(pdr::live::AlarmKey::Answer),
+                    "ack" => alarm_key(pdr::live::AlarmKey::AckOrders),
                     "" => {}
                     other => tracing::warn!(
-                        "standard input: {:?} is not fine, mayday or cancel",
+                        "standard input: {:?} is not fine, mayday, cancel, par or ack",
                         pdr::files::printable(other)
                     ),
                 }

@@ -58,10 +58,21 @@ pub(crate) fn team(a: TeamArgs) -> Result<()> {
     }
     let mut out = std::io::stdout().lock();
     let mut next = 0.0;
+    let commands = post_commands_from_stdin();
     // The distresses already said (walker, its alert as last said).
     let mut said: std::collections::BTreeMap<String, String> = Default::default();
     loop {
         let t = start.elapsed().as_secs_f64();
+        while let Ok(line) = commands.try_recv() {
+            let said = match post_command(&post, &line) {
+                Ok(m) => m,
+                Err(e) => format!("not done: {e}"),
+            };
+            std::io::Write::write_all(
+                &mut out,
+                format!("{t:6.1} s  {}\n", pdr::files::printable(&said)).as_bytes(),
+            )?;
+        }
         {
             // A distress that rose or changed is said at once, first, with the bell.
             let g = post.lock();
@@ -98,6 +109,9 @@ pub(crate) fn team(a: TeamArgs) -> Result<()> {
                 if let Some(l) = pdr::uplink::team::TeamBoard::alert_line(w) {
                     s.push_str(&format!("  {}\n", pdr::files::printable(&l)));
                 }
+            }
+            for l in g.board.order_lines() {
+                s.push_str(&format!("  {}\n", pdr::files::printable(&l)));
             }
             for r in rows {
                 let r = r.map(|c| pdr::files::printable(&c).into_owned());
@@ -218,4 +232,55 @@ fn team_export(
         say!("{what}");
     }
     Ok(())
+}
+
+/// The post's commands without a screen: lines on standard input, handed to the loop.
+fn post_commands_from_stdin() -> std::sync::mpsc::Receiver<String> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    let _ = std::thread::Builder::new()
+        .name("pdr-stdin".into())
+        .spawn(move || {
+            use std::io::BufRead;
+            for line in std::io::stdin().lock().lines() {
+                let Ok(line) = line else { return };
+                if tx.send(line).is_err() {
+                    return;
+                }
+            }
+        });
+    rx
+}
+
+/// One command of the post: `evacuate [WALKER...]`, `roll-call` (or `par`) and `ack
+/// WALKER` (the post has that walker's distress). What it did, in words.
+pub(crate) fn post_command(post: &CommandPost, line: &str) -> Result<String, String> {
+    let mut words = line.split_whitespace();
+    let Some(cmd) = words.next() else {
+        return Ok(String::new());
+    };
+    let to: Vec<String> = words.map(String::from).collect();
+    match cmd {
+        "evacuate" => {
+            let o = post.order("evacuate", to, "")?;
+            Ok(format!("ordered EVACUATE ({})", o.id))
+        }
+        "roll-call" | "par" => {
+            let o = post.order("roll-call", to, "")?;
+            Ok(format!("called the roll (PAR, {})", o.id))
+        }
+        "ack" => {
+            let [w] = &to[..] else {
+                return Err("ack takes the walker whose distress the post has".into());
+            };
+            if !post.lock().board.acknowledge(w) {
+                return Err(format!("{w} has no distress to acknowledge"));
+            }
+            post.order("ack-mayday", vec![w.clone()], "")?;
+            Ok(format!("acknowledged {w}'s MAYDAY (the walker is told)"))
+        }
+        other => Err(format!(
+            "{:?} is not evacuate [WALKER...], roll-call or ack WALKER",
+            pdr::files::printable(other)
+        )),
+    }
 }

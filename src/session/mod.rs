@@ -34,6 +34,26 @@ pub struct LiveState {
     pub alarm_events: Vec<crate::alarm::AlarmEvent>,
     /// The walker's alarm keys, waiting for the session's thread.
     pub alarm_keys: Vec<AlarmKey>,
+    /// The post's orders the walker has answered or acknowledged (their ids).
+    pub orders_done: Vec<String>,
+}
+
+impl LiveState {
+    /// The post's orders still to be shown to the walker: those not yet answered or
+    /// acknowledged.
+    pub fn open_orders(&self) -> Vec<&crate::uplink::message::OrderMessage> {
+        self.link
+            .uplink
+            .as_ref()
+            .map(|u| {
+                u.orders
+                    .orders
+                    .iter()
+                    .filter(|o| !self.orders_done.contains(&o.id))
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
 }
 
 /// What the walker says to the alarm (a key on the screen, a signal or a line on
@@ -46,6 +66,10 @@ pub enum AlarmKey {
     Mayday,
     /// The walker cancels a full alarm or a mayday.
     Cancel,
+    /// The walker answers the post's roll call (PAR).
+    Answer,
+    /// The walker acknowledges the post's orders on the screen.
+    AckOrders,
 }
 
 /// Hands a key to a session's thread (it takes it within 50 ms).
@@ -64,6 +88,7 @@ impl LiveState {
             alarm: Default::default(),
             alarm_events: Vec::new(),
             alarm_keys: Vec::new(),
+            orders_done: Vec::new(),
         }
     }
 }
@@ -101,6 +126,7 @@ pub(crate) fn refresh_from(shared: &Mutex<LiveState>, st: &mut LiveState) {
     st.link.clone_from(&g.link);
     st.gaps = g.gaps;
     st.alarm = g.alarm;
+    st.orders_done.clone_from(&g.orders_done);
     match g.alarm_events.get(st.alarm_events.len()..) {
         Some(new) => st.alarm_events.extend_from_slice(new),
         None => st.alarm_events.clone_from(&g.alarm_events),
@@ -234,6 +260,29 @@ impl Outbox {
                 AlarmKey::Fine => self.alarm.fine(),
                 AlarmKey::Mayday => self.alarm.mayday(),
                 AlarmKey::Cancel => self.alarm.cancel(),
+                AlarmKey::Answer | AlarmKey::AckOrders => {
+                    // What the walker answers: the roll call; or every order shown.
+                    let open: Vec<crate::uplink::message::OrderMessage> =
+                        g.open_orders().into_iter().cloned().collect();
+                    for o in open {
+                        let answers = if k == AlarmKey::Answer {
+                            o.order == "roll-call"
+                        } else {
+                            o.order != "roll-call"
+                        };
+                        if !answers {
+                            continue;
+                        }
+                        // An evacuation's acknowledgement goes to the post too.
+                        if o.order != "ack-mayday"
+                            && let Some(u) = self.uplink.as_mut()
+                        {
+                            u.composer.answer(&o.id);
+                        }
+                        tracing::info!("answered the post's {} ({})", o.order, o.id);
+                        g.orders_done.push(o.id);
+                    }
+                }
             }
         }
         for e in self.alarm.take_events() {

@@ -222,6 +222,14 @@ impl App {
         }
         match key.code {
             KeyCode::Char('!') => self.confirm = Some(Confirm::Mayday),
+            KeyCode::Char('p') => {
+                source.alarm_key(crate::live::AlarmKey::Answer);
+                self.message = Some("answered the roll call".into());
+            }
+            KeyCode::Char('k') => {
+                source.alarm_key(crate::live::AlarmKey::AckOrders);
+                self.message = Some("acknowledged the post's orders".into());
+            }
             KeyCode::Char('x') if st.alarm.level.is_distress() => {
                 self.confirm = Some(Confirm::CancelAlarm)
             }

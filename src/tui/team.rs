@@ -162,12 +162,17 @@ pub fn draw(f: &mut Frame, st: &PostState, now_s: f64, cfg: &TeamConfig, view: &
     f.render_widget(Paragraph::new(Line::from(title)), rows[0]);
     // A walker's distress first, in red, until acknowledged here and cleared by the
     // walker.
-    let alerts: Vec<String> = b
+    let mut alerts: Vec<String> = b
         .alerts()
         .iter()
         .filter_map(|w| crate::uplink::team::TeamBoard::alert_line(w))
         .map(|l| crate::files::printable(&l).into_owned())
         .collect();
+    alerts.extend(
+        b.order_lines()
+            .iter()
+            .map(|l| crate::files::printable(l).into_owned()),
+    );
     let mut body_area = rows[1];
     if !alerts.is_empty() {
         let h = (alerts.len() as u16 + 2).min(6).min(body_area.height / 2);
@@ -191,7 +196,7 @@ pub fn draw(f: &mut Frame, st: &PostState, now_s: f64, cfg: &TeamConfig, view: &
             .block(
                 Block::default()
                     .borders(Borders::ALL)
-                    .title(" MAYDAY: a acknowledges the oldest ")
+                    .title(" MAYDAY and orders: a acknowledges the oldest MAYDAY, E evacuates all, R calls the roll ")
                     .style(red),
             ),
             split[0],
@@ -442,16 +447,21 @@ pub fn run_terminal(
                 && k.kind == KeyEventKind::Press
             {
                 if k.code == KeyCode::Char('a') {
-                    let mut g = post.lock();
-                    let oldest = g
+                    let oldest = post
+                        .lock()
                         .board
                         .alerts()
                         .iter()
                         .find(|w| w.alert.as_ref().is_some_and(|a| !a.acknowledged))
                         .map(|w| w.name.clone());
                     if let Some(name) = oldest {
-                        g.board.acknowledge(&name);
+                        post.lock().board.acknowledge(&name);
+                        let _ = post.order("ack-mayday", vec![name], "");
                     }
+                } else if k.code == KeyCode::Char('E') {
+                    let _ = post.order("evacuate", Vec::new(), "");
+                } else if k.code == KeyCode::Char('R') {
+                    let _ = post.order("roll-call", Vec::new(), "");
                 } else if !view.on_key(k.code, walkers, span) {
                     return Ok(());
                 }

@@ -12,14 +12,12 @@ use std::time::Duration;
 use rumqttc::{AsyncClient, Event, MqttOptions, Outgoing, Packet, QoS};
 use tokio::sync::mpsc;
 
+use super::connect::{WINDOW, options};
 pub use super::connect::{classify_error, queue_dir, tls_client_config};
-use super::connect::options;
 use super::events::Events;
 use super::queue::{DiskQueue, QueueError};
 use super::{BrokerUrl, StateMessage, StatusMessage, UplinkConfig};
 
-/// Messages in flight (sent, not yet acknowledged) at most.
-pub(super) const WINDOW: usize = 32;
 /// Longest wait between attempts to reach the broker, s.
 const MAX_BACKOFF_S: f64 = 5.0;
 
@@ -80,6 +78,12 @@ impl UplinkView {
         }
         if self.oversized > 0 {
             losses.push_str(&format!(", {} oversized dropped", self.oversized));
+        }
+        if self.orders.refused > 0 {
+            losses.push_str(&format!(
+                ", {} messages on the post's order topics refused",
+                self.orders.refused
+            ));
         }
         if let Some(e) = &self.disk_error {
             losses.push_str(&format!(

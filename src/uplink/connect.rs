@@ -10,8 +10,10 @@ use rumqttc::{
     ConnectReturnCode, ConnectionError, LastWill, MqttOptions, QoS, TlsConfiguration, Transport,
 };
 
-use super::client::WINDOW;
 use super::{BrokerUrl, MAX_MESSAGE_BYTES, UplinkConfig};
+
+/// Messages in flight (sent, not yet acknowledged) at most.
+pub(super) const WINDOW: usize = 32;
 
 /// Where a walker's queue lives: `DATA_DIR/uplink/TEAM/WALKER`.
 pub fn queue_dir(data_dir: &Path, cfg: &UplinkConfig) -> PathBuf {
@@ -71,7 +73,11 @@ pub fn tls_client_config(cfg: &UplinkConfig) -> Result<rustls::ClientConfig, Str
 }
 
 /// The connection's options: client id, keep-alive, login, TLS, last will.
-pub(super) fn options(cfg: &UplinkConfig, url: &BrokerUrl, will: &str) -> Result<MqttOptions, String> {
+pub(super) fn options(
+    cfg: &UplinkConfig,
+    url: &BrokerUrl,
+    will: &str,
+) -> Result<MqttOptions, String> {
     let id = format!("pdr-{}-{}-{}", cfg.team, cfg.walker, std::process::id());
     let mut o = MqttOptions::new(id, url.host.clone(), url.port);
     o.set_keep_alive(Duration::from_secs_f64(cfg.keepalive_s.max(1.0)));
@@ -135,4 +141,3 @@ pub fn classify_error(e: &ConnectionError) -> (String, bool) {
         }
     }
 }
-

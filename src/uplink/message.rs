@@ -210,6 +210,10 @@ pub struct StateMessage {
     /// cancelled it). Absent otherwise.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub alarm: Option<String>,
+    /// On an `answer` message: the id of the post's order the walker answers (a roll
+    /// call) or acknowledges (an evacuation).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub answer: Option<String>,
 }
 
 /// The distress words a message may carry (`cleared` only on an alert).
@@ -338,6 +342,12 @@ impl StateMessage {
                 "alarm {} is not alarm or mayday (or cleared, on an alert)",
                 crate::files::quote(a)
             )));
+        }
+        if let Some(a) = &self.answer {
+            check_text("answer", a, MAX_SESSION + 16)?;
+        }
+        if (self.kind == "answer") != self.answer.is_some() {
+            return Err(Refusal::Invalid("an answer is a message of its own".into()));
         }
         if self.kind == "alert" && self.alarm.is_none() {
             return Err(Refusal::Invalid("an alert without its alarm".into()));

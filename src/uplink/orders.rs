@@ -4,8 +4,8 @@
 //! counted, as the post does for walkers. Under the ACL of `docs/mosquitto/acl` only the
 //! post's login may publish there; without it anyone on the broker could.
 
-use super::message::{ORDERS, OrderMessage, POST_LEVEL};
 use super::TOPIC_ROOT;
+use super::message::{ORDERS, OrderMessage, POST_LEVEL};
 
 /// What a walker holds of the post's orders.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
@@ -32,7 +32,8 @@ impl OrderBook {
                 if o.is_for(walker) {
                     self.orders.push(o);
                 }
-                self.orders.sort_by_key(|x| ORDERS.iter().position(|k| *k == x.order));
+                self.orders
+                    .sort_by_key(|x| ORDERS.iter().position(|k| *k == x.order));
                 before != self.orders
             }
             Err(r) => {
@@ -69,10 +70,25 @@ mod tests {
     #[test]
     fn a_walker_keeps_its_own_orders_from_the_post_topics_only() {
         let mut b = OrderBook::default();
-        assert!(b.on_publish("t", "w1", &order_topic("t", "evacuate"), &order("evacuate", &[])));
-        assert!(b.on_publish("t", "w1", &order_topic("t", "roll-call"), &order("roll-call", &["w1", "w2"])));
+        assert!(b.on_publish(
+            "t",
+            "w1",
+            &order_topic("t", "evacuate"),
+            &order("evacuate", &[])
+        ));
+        assert!(b.on_publish(
+            "t",
+            "w1",
+            &order_topic("t", "roll-call"),
+            &order("roll-call", &["w1", "w2"])
+        ));
         // For another walker: not kept.
-        assert!(!b.on_publish("t", "w1", &order_topic("t", "ack-mayday"), &order("ack-mayday", &["w3"])));
+        assert!(!b.on_publish(
+            "t",
+            "w1",
+            &order_topic("t", "ack-mayday"),
+            &order("ack-mayday", &["w3"])
+        ));
         assert_eq!(b.orders.len(), 2);
         assert_eq!(b.roll_call().unwrap().id, "p1-roll-call");
         // On another kind's topic, another team's, garbage: refused and counted.

@@ -71,6 +71,7 @@ pub fn draw(f: &mut Frame, app: &App, st: &LiveState) {
         draw_help(f, area);
     }
     overlays::draw_alarm(f, app, &st.alarm, area);
+    overlays::draw_orders(f, app, st, area);
     if let Some(c) = app.confirm {
         draw_confirm(f, app, c, area);
     }

@@ -32,6 +32,8 @@ pub(super) fn draw_help(f: &mut Frame, area: Rect) {
         ("r", "reset the origin here (asks)"),
         ("!", "MAYDAY: call for help (! again to confirm)"),
         ("x", "cancel an alarm or a mayday (asks)"),
+        ("p", "answer the post's roll call (PAR)"),
+        ("k", "acknowledge the post's orders"),
         ("any", "in a pre-alarm: you are fine"),
         ("?", "this help; any key closes it"),
     ];
@@ -168,6 +170,47 @@ pub(super) fn draw_alarm(f: &mut Frame, app: &App, a: &crate::alarm::AlarmState,
                 .borders(Borders::ALL)
                 .title(" ALARM (not a certified PASS device) ")
                 .style(level_style(app, level)),
+        ),
+        r,
+    );
+}
+
+/// The post's orders still open, below the alarm's place: what the post asks and the key
+/// that answers it.
+pub(super) fn draw_orders(f: &mut Frame, app: &App, st: &crate::live::LiveState, area: Rect) {
+    let open = st.open_orders();
+    if open.is_empty() || area.height < 8 {
+        return;
+    }
+    let lines: Vec<Line> = open
+        .iter()
+        .take(3)
+        .map(|o| {
+            let key = match o.order.as_str() {
+                "roll-call" => "  p answers",
+                "evacuate" => "  k acknowledges",
+                _ => "  k clears",
+            };
+            Line::from(Span::styled(
+                format!("{}{key}", crate::files::printable(&o.words())),
+                level_style(app, Level::Warn).add_modifier(Modifier::BOLD),
+            ))
+        })
+        .collect();
+    let top = if st.alarm.level == crate::alarm::AlarmLevel::Quiet {
+        1
+    } else {
+        4
+    };
+    let h = (lines.len() as u16 + 2).min(area.height.saturating_sub(top + 1));
+    let r = Rect::new(area.x, area.y + top, area.width, h);
+    f.render_widget(Clear, r);
+    f.render_widget(
+        Paragraph::new(lines).block(
+            Block::default()
+                .borders(Borders::ALL)
+                .title(" from the command post ")
+                .style(level_style(app, Level::Warn)),
         ),
         r,
     );

@@ -160,6 +160,10 @@ pub struct TeamBoard {
     pub last_refusal: Option<String>,
     /// Walkers taken off the board to make room for fresher ones.
     pub evicted: u64,
+    /// The orders this post gave (the newest), with when, on the post's clock.
+    pub orders: Vec<(crate::uplink::message::OrderMessage, f64)>,
+    /// The walkers' answers to them: order id, walker, the answer's UTC time.
+    pub answers: BTreeMap<String, BTreeMap<String, String>>,
     /// Statuses of walkers not on the board yet (a retained status may come before
     /// the retained state), applied when their first state comes; with the order they
     /// came in (the oldest goes first when it is full).
@@ -234,7 +238,11 @@ impl TeamBoard {
                         // The distress a message says (an alert, or a state while it
                         // lasts), once the message is believed.
                         let distress = m.alarm.is_some().then(|| m.clone());
+                        let answer = m.answer.is_some().then(|| m.clone());
                         let got = self.on_state(walker, m, rx, retained_now_epoch_s.is_some());
+                        if let (Some(m), Received::State(_) | Received::Late(_)) = (answer, &got) {
+                            self.on_answer(walker, &m);
+                        }
                         if let (Some(m), Received::State(_) | Received::Late(_)) = (distress, &got)
                             && self.on_alert(walker, &m, rx)
                         {

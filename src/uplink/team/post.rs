@@ -207,6 +207,12 @@ pub struct CommandPost {
     stop: Arc<std::sync::atomic::AtomicBool>,
     thread: Option<std::thread::JoinHandle<()>>,
     started: std::time::Instant,
+    /// Orders to publish, for the post's thread.
+    orders: std::sync::mpsc::Sender<crate::uplink::message::OrderMessage>,
+    team: String,
+    /// This post's orders are `POST-N`.
+    order_prefix: String,
+    order_count: std::sync::atomic::AtomicU64,
 }
 
 fn lock(s: &Mutex<PostState>) -> std::sync::MutexGuard<'_, PostState> {
@@ -272,6 +278,8 @@ impl CommandPost {
         let started = std::time::Instant::now();
         let team = cfg.team.clone();
         let client_id = id;
+        let (orders_tx, orders_rx) =
+            std::sync::mpsc::channel::<crate::uplink::message::OrderMessage>();
         let thread = std::thread::Builder::new()
             .name("pdr-post".into())
             .spawn(move || {
@@ -284,6 +292,8 @@ impl CommandPost {
                 };
                 rt.block_on(async move {
                     let _id_lock = id_lock;
+                    let mut last_orders: std::collections::BTreeMap<String, crate::uplink::message::OrderMessage> = Default::default();
+                    let mut resend_orders = false;
                     let mut backoff = 0.25f64;
                     // Connections the broker closed soon after they were made.
                     let mut quick_drops = 0u32;
@@ -306,6 +316,21 @@ impl CommandPost {
                                 let _ = client.disconnect().await;
                                 return;
                             }
+                            // The post's orders, retained on their kind's topic (the
+                            // latest of each again after a reconnection).
+                            while let Ok(o) = orders_rx.try_recv() {
+                                last_orders.insert(o.order.clone(), o);
+                                resend_orders = true;
+                            }
+                            if resend_orders && matches!(lock(&st).link, PostLink::Subscribed) {
+                                resend_orders = false;
+                                for o in last_orders.values() {
+                                    let topic = crate::uplink::message::order_topic(&o.team, &o.order);
+                                    if let Ok(json) = serde_json::to_string(o) {
+                                        let _ = client.try_publish(topic, QoS::AtLeastOnce, true, json);
+                                    }
+                                }
+                            }
                             let ev =
                                 tokio::time::timeout(Duration::from_millis(200), events.next())
                                     .await;
@@ -317,6 +342,7 @@ impl CommandPost {
                                 Ok(Event::Incoming(Packet::SubAck(_))) => {
                                     backoff = 0.25;
                                     lock(&st).link = PostLink::Subscribed;
+                                    resend_orders = !last_orders.is_empty();
                                 }
                                 Ok(Event::Incoming(Packet::Publish(p))) => {
                                     let now = started.elapsed().as_secs_f64();
@@ -403,12 +429,50 @@ impl CommandPost {
             stop,
             thread: Some(thread),
             started,
+            orders: orders_tx,
+            team: cfg.team.clone(),
+            order_prefix: crate::uplink::session_id(crate::uplink::now_epoch_s()),
+            order_count: std::sync::atomic::AtomicU64::new(0),
         })
     }
 
     /// Seconds on the post's clock (what `last_rx_s` is measured on).
     pub fn now_s(&self) -> f64 {
         self.started.elapsed().as_secs_f64()
+    }
+
+    /// Gives an order (`evacuate`, `roll-call`, `ack-mayday`) to `to` (empty: every
+    /// walker of the team): published retained on the post's order topic of its kind,
+    /// and kept on the board, where the walkers' answers come in.
+    pub fn order(
+        &self,
+        order: &str,
+        to: Vec<String>,
+        note: &str,
+    ) -> Result<crate::uplink::message::OrderMessage, String> {
+        let n = self
+            .order_count
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+            + 1;
+        let o = crate::uplink::message::OrderMessage {
+            team: self.team.clone(),
+            id: format!("{}-{n}", self.order_prefix),
+            order: order.into(),
+            to,
+            t_utc: crate::walk::time::iso_ms(crate::uplink::now_epoch_s()),
+            note: note.into(),
+        };
+        // What a walker would refuse is not sent.
+        let json = serde_json::to_vec(&o).map_err(|e| e.to_string())?;
+        let topic = crate::uplink::message::order_topic(&o.team, &o.order);
+        crate::uplink::message::OrderMessage::receive(&o.team, &topic, &json)
+            .map_err(|e| e.to_string())?;
+        self.orders
+            .send(o.clone())
+            .map_err(|_| "the post's link has ended".to_string())?;
+        let now = self.now_s();
+        self.lock().board.order_given(&o, now);
+        Ok(o)
     }
 
     pub fn lock(&self) -> std::sync::MutexGuard<'_, PostState> {

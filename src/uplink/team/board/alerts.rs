@@ -4,6 +4,10 @@
 
 use super::{TeamBoard, WalkerBoard};
 use crate::uplink::StateMessage;
+use crate::uplink::message::OrderMessage;
+
+/// Orders the board keeps (the newest).
+const ORDERS_KEPT: usize = 64;
 
 /// A walker's distress as the post knows it.
 #[derive(Debug, Clone, PartialEq)]
@@ -132,5 +136,76 @@ impl TeamBoard {
             },
             m.t_utc
         ))
+    }
+}
+
+impl TeamBoard {
+    /// An order this post gave (kept with the answers that come to it).
+    pub fn order_given(&mut self, o: &OrderMessage, now_s: f64) {
+        self.orders.push((o.clone(), now_s));
+        if self.orders.len() > ORDERS_KEPT {
+            let gone = self.orders.remove(0);
+            self.answers.remove(&gone.0.id);
+        }
+    }
+
+    /// A believed answer (or acknowledgement) of a walker to one of this post's orders.
+    pub(super) fn on_answer(&mut self, walker: &str, m: &StateMessage) {
+        let Some(id) = m.answer.as_deref() else {
+            return;
+        };
+        if self.orders.iter().any(|(o, _)| o.id == id) {
+            self.answers
+                .entry(id.to_string())
+                .or_default()
+                .entry(walker.to_string())
+                .or_insert_with(|| m.t_utc.clone());
+        }
+    }
+
+    /// The latest order of each kind, with who answered (and when) and who has not: "ROLL
+    /// CALL at 12:00:00.000Z: answered w1 12:00:03.120Z, w2 12:00:04.002Z; not yet w3".
+    pub fn order_lines(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        for kind in ["evacuate", "roll-call"] {
+            let Some((o, _)) = self.orders.iter().rev().find(|(o, _)| o.order == kind) else {
+                continue;
+            };
+            let answered = self.answers.get(&o.id);
+            let expected: Vec<&str> = self
+                .walkers
+                .values()
+                .filter(|w| !w.signed_off && o.is_for(&w.name))
+                .map(|w| w.name.as_str())
+                .collect();
+            let yes: Vec<String> = answered
+                .map(|a| a.iter().map(|(w, t)| format!("{w} {t}")).collect())
+                .unwrap_or_default();
+            let not: Vec<&str> = expected
+                .into_iter()
+                .filter(|w| !answered.is_some_and(|a| a.contains_key(*w)))
+                .collect();
+            out.push(format!(
+                "{} {} at {}: answered {}; not yet {}",
+                if kind == "roll-call" {
+                    "ROLL CALL"
+                } else {
+                    "EVACUATE"
+                },
+                o.id,
+                o.t_utc,
+                if yes.is_empty() {
+                    "none".into()
+                } else {
+                    yes.join(", ")
+                },
+                if not.is_empty() {
+                    "none".into()
+                } else {
+                    not.join(", ")
+                }
+            ));
+        }
+        out
     }
 }

@@ -27,6 +27,7 @@ fn msg(walker: &str, seq: u64, steps: u64) -> StateMessage {
         how: None,
         floor: None,
         alarm: None,
+        answer: None,
     }
 }
 
