@@ -242,6 +242,8 @@ fn a_walker_down_is_a_mayday_at_the_post_and_on_tak_within_a_second() {
             "--duration",
             "60",
         ])
+        .arg("--record")
+        .arg(d.join("rec"))
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()
@@ -326,5 +328,20 @@ fn a_walker_down_is_a_mayday_at_the_post_and_on_tak_within_a_second() {
     );
     assert!(tak_text.contains("uid=\"pdr-t-w1-9-1-1\""), "{tak_text}");
     assert!(post_text.contains("(no motion)"), "{post_text}");
+    // The debrief has the MAYDAY at its time and place.
+    let gpx = d.join("team.gpx");
+    let o = pdr(&[
+        "team".as_ref(),
+        "export".as_ref(),
+        d.join("rec").as_os_str(),
+        "-f".as_ref(),
+        "gpx".as_ref(),
+        "-o".as_ref(),
+        gpx.as_os_str(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let g = std::fs::read_to_string(&gpx).unwrap();
+    assert!(g.contains("<name>w1 MAYDAY (no motion)</name>"), "{g}");
+    assert!(g.contains("<type>alert</type>"), "{g}");
     let _ = std::fs::remove_dir_all(&d);
 }

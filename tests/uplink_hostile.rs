@@ -491,7 +491,8 @@ fn a_roll_call_reaches_every_walker_and_the_post_lists_who_answered() {
     let b = Broker::start(bin, &d, "");
     let mut post = pdr(&d)
         .args(["team", "--broker", &b.url(false), "--team", "t", "--no-tui"])
-        .args(["--duration", "25"])
+        .args(["--duration", "25", "--record"])
+        .arg(d.join("rec"))
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
@@ -591,5 +592,33 @@ fn a_roll_call_reaches_every_walker_and_the_post_lists_who_answered() {
     }
     let _ = post.kill();
     let _ = post.wait();
+    // The debrief has the order and the three answers, at their times and places.
+    let json = d.join("team.geojson");
+    let o = pdr(&d)
+        .args(["team", "export"])
+        .arg(d.join("rec"))
+        .args(["-f", "geojson", "--origin", "42.29,-83.71,250,30", "-o"])
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", out(&o));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let features = v["features"].as_array().unwrap();
+    let answers: Vec<&serde_json::Value> = features
+        .iter()
+        .filter(|f| f["properties"]["event"] == "answer")
+        .collect();
+    assert_eq!(answers.len(), 3, "{v}");
+    for a in &answers {
+        assert!(a["properties"]["time"].as_str().unwrap().starts_with("20"));
+        assert_eq!(a["geometry"]["type"], "Point");
+    }
+    assert!(
+        features
+            .iter()
+            .any(|f| f["properties"]["event"] == "order" && f["properties"]["order"] == "roll-call"),
+        "{v}"
+    );
     let _ = std::fs::remove_dir_all(&d);
 }

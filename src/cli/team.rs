@@ -201,6 +201,7 @@ fn team_export(
         pdr::uplink::team::export_team(
             walks,
             debrief.teams,
+            &debrief.orders,
             match format {
                 TeamFormat::Gpx => pdr::uplink::team::TeamExport::Gpx,
                 TeamFormat::GeoJson => pdr::uplink::team::TeamExport::GeoJson,

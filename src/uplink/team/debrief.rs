@@ -46,6 +46,8 @@ pub struct Debrief {
     pub skipped: BTreeMap<&'static str, u64>,
     /// The first few passed-over lines, `file:line: why`.
     pub examples: Vec<String>,
+    /// The orders the post gave, in the order given.
+    pub orders: Vec<crate::uplink::message::OrderMessage>,
 }
 
 impl Debrief {
@@ -129,6 +131,25 @@ pub fn read_records(dir: &Path) -> Result<Debrief, String> {
                 continue;
             }
             let topic = v["topic"].as_str().unwrap_or_default();
+            // The post's own orders (their topic names no walker).
+            let order_team = topic
+                .strip_prefix(crate::uplink::TOPIC_ROOT)
+                .and_then(|r| r.strip_prefix('/'))
+                .and_then(|r| r.split_once('/'))
+                .filter(|(_, rest)| rest.starts_with(crate::uplink::message::POST_LEVEL))
+                .map(|(t, _)| t.to_string());
+            if let Some(team) = order_team {
+                let payload = v["message"].to_string();
+                match crate::uplink::message::OrderMessage::receive(
+                    &team,
+                    topic,
+                    payload.as_bytes(),
+                ) {
+                    Ok(o) => d.orders.push(o),
+                    Err(r) => d.skip("refused", at(&r.to_string())),
+                }
+                continue;
+            }
             let (team, walker, kind) = match parse_topic(topic) {
                 Ok(t) => t,
                 Err(r) => {
@@ -210,6 +231,7 @@ pub enum TeamExport {
 fn write_team_kml(
     walks: &[RecordedWalk],
     teams: usize,
+    orders: &[crate::uplink::message::OrderMessage],
     origin: Option<Origin>,
     out: &mut dyn Write,
 ) -> std::io::Result<()> {
@@ -239,6 +261,14 @@ fn write_team_kml(
             if let Some(p) = pts.last() {
                 kml::placemark(&mut s, "    ", &label, &format!("last known: {desc}"), *p);
             }
+            // The walker's distress and answers, where and when they happened.
+            for m in msgs {
+                if let (Some(name), Some(p)) =
+                    (super::events::event_name(m, orders), lat_lon(m, o.as_ref()))
+                {
+                    kml::placemark(&mut s, "    ", &format!("{label} {name}"), &m.t_utc, p);
+                }
+            }
         }
         s.push_str("  </Folder>\n");
     }
@@ -261,6 +291,7 @@ fn lat_lon(m: &StateMessage, origin: Option<&Origin>) -> Option<(f64, f64, f64)>
 pub fn export_team(
     walks: &[RecordedWalk],
     teams: usize,
+    orders: &[crate::uplink::message::OrderMessage],
     format: TeamExport,
     origin: Option<Origin>,
     out: &mut dyn Write,
@@ -285,7 +316,7 @@ pub fn export_team(
     }
     let io = |e: std::io::Error| e.to_string();
     if format == TeamExport::Kml {
-        return write_team_kml(walks, teams, origin, out).map_err(io);
+        return write_team_kml(walks, teams, orders, origin, out).map_err(io);
     }
     if format == TeamExport::GeoJson {
         let mut features = Vec::new();
@@ -313,6 +344,33 @@ pub fn export_team(
                 }));
             }
         }
+        for w in walks {
+            let o = origin.or(w.origin);
+            for m in w.sessions.iter().flat_map(|(_, m)| m) {
+                if let (Some(name), Some((a, b, h))) =
+                    (super::events::event_name(m, orders), lat_lon(m, o.as_ref()))
+                {
+                    features.push(serde_json::json!({
+                        "type": "Feature",
+                        "properties": {
+                            "walker": w.walker, "team": w.team, "event": m.kind, "name": name,
+                            "time": m.t_utc, "alarm": m.alarm, "answer": m.answer,
+                        },
+                        "geometry": { "type": "Point", "coordinates": [b, a, h] },
+                    }));
+                }
+            }
+        }
+        for ord in orders {
+            features.push(serde_json::json!({
+                "type": "Feature",
+                "properties": {
+                    "event": "order", "order": ord.order, "id": ord.id, "to": ord.to,
+                    "time": ord.t_utc, "name": super::events::order_words(ord),
+                },
+                "geometry": null,
+            }));
+        }
         let doc = serde_json::json!({ "type": "FeatureCollection", "features": features });
         writeln!(out, "{doc}").map_err(io)?;
         return Ok(());
@@ -323,6 +381,29 @@ pub fn export_team(
         "<gpx version=\"1.1\" creator=\"pdr {}\" xmlns=\"http://www.topografix.com/GPX/1/1\">\n",
         env!("CARGO_PKG_VERSION")
     ));
+    if !orders.is_empty() {
+        let said: Vec<String> = orders.iter().map(super::events::order_words).collect();
+        s.push_str(&format!(
+            "  <metadata><desc>{}</desc></metadata>\n",
+            crate::walk::export::xml_escape(&format!("the post's orders: {}", said.join("; ")))
+        ));
+    }
+    // The walkers' distress and answers, at their time and place.
+    for w in walks {
+        let o = origin.or(w.origin);
+        for m in w.sessions.iter().flat_map(|(_, m)| m) {
+            if let (Some(name), Some((lat, lon, h))) =
+                (super::events::event_name(m, orders), lat_lon(m, o.as_ref()))
+            {
+                s.push_str(&format!(
+                    "  <wpt lat=\"{lat:.9}\" lon=\"{lon:.9}\"><ele>{h:.3}</ele><time>{}</time><name>{}</name><type>{}</type></wpt>\n",
+                    crate::walk::export::xml_escape(&m.t_utc),
+                    crate::walk::export::xml_escape(&format!("{} {name}", w.label(teams))),
+                    crate::walk::export::xml_escape(&m.kind),
+                ));
+            }
+        }
+    }
     for w in walks {
         let o = origin.or(w.origin);
         s.push_str(&format!(
@@ -459,6 +540,7 @@ mod tests {
         export_team(
             &db.walks,
             db.teams,
+            &[],
             TeamExport::Gpx,
             Some(Origin::parse("52,13,0,0").unwrap()),
             &mut out,
@@ -472,7 +554,7 @@ mod tests {
         // KML: a folder per walker, its line and its last known position.
         let mut out = Vec::new();
         let o = Some(Origin::parse("52,13,0,0").unwrap());
-        export_team(&db.walks, db.teams, TeamExport::Kml, o, &mut out).unwrap();
+        export_team(&db.walks, db.teams, &[], TeamExport::Kml, o, &mut out).unwrap();
         let k = String::from_utf8(out).unwrap();
         assert_eq!(k.matches("<Folder>").count(), 2, "{k}");
         assert!(

@@ -10,6 +10,7 @@
 
 pub mod board;
 pub mod debrief;
+pub mod events;
 pub mod post;
 
 use serde::{Deserialize, Serialize};

@@ -319,6 +319,11 @@ impl CommandPost {
                             // The post's orders, retained on their kind's topic (the
                             // latest of each again after a reconnection).
                             while let Ok(o) = orders_rx.try_recv() {
+                                // In the record too, for the debrief.
+                                if let (Some(r), Ok(json)) = (record.as_mut(), serde_json::to_vec(&o)) {
+                                    let topic = crate::uplink::message::order_topic(&o.team, &o.order);
+                                    let _ = r.append(&topic, &json, crate::uplink::now_epoch_s(), None);
+                                }
                                 last_orders.insert(o.order.clone(), o);
                                 resend_orders = true;
                             }
