@@ -194,6 +194,11 @@ impl AppConfig {
         if !shown.uplink.password.is_empty() {
             shown.uplink.password = "(set, not shown)".into();
         }
+        for k in [&mut shown.uplink.order_key, &mut shown.team.order_key] {
+            if !k.is_empty() {
+                *k = "(set, not shown)".into();
+            }
+        }
         // The directory actually used, not the empty "default" it stands for.
         if shown.live.data_dir.is_empty() {
             shown.live.data_dir = cfg.live.data_dir().display().to_string();

@@ -489,6 +489,13 @@ fn a_roll_call_reaches_every_walker_and_the_post_lists_who_answered() {
     };
     let d = tmp("roll-call");
     let b = Broker::start(bin, &d, "");
+    // The post and the walkers share the team's order key (their config).
+    std::fs::create_dir_all(d.join("config/pdr")).unwrap();
+    std::fs::write(
+        d.join("config/pdr/pdr.toml"),
+        "[uplink]\norder_key = \"a team key of twenty-four\"\n[team]\norder_key = \"a team key of twenty-four\"\n",
+    )
+    .unwrap();
     let mut post = pdr(&d)
         .args(["team", "--broker", &b.url(false), "--team", "t", "--no-tui"])
         .args(["--duration", "25", "--record"])
@@ -535,12 +542,21 @@ fn a_roll_call_reaches_every_walker_and_the_post_lists_who_answered() {
         }
     }
     assert!(post_text.contains("3 walkers"), "{post_text}");
-    // Something on the post's topic that is no order of the post's: refused.
+    // On the post's topics, from an anonymous client on a broker without the ACL: an
+    // order of another kind's topic, and a well-formed evacuation the post did not
+    // sign. Both refused.
     publish(
         &b,
         &d,
         "pdr/v1/t/.post/order/roll-call",
         br#"{"team":"t","id":"x","order":"evacuate","t_utc":"2026-12-16T12:00:00.000Z"}"#,
+        false,
+    );
+    publish(
+        &b,
+        &d,
+        "pdr/v1/t/.post/order/evacuate",
+        br#"{"team":"t","id":"y","order":"evacuate","t_utc":"2026-12-16T12:00:01.000Z"}"#,
         false,
     );
     writeln!(post_in, "roll-call").unwrap();
@@ -558,6 +574,10 @@ fn a_roll_call_reaches_every_walker_and_the_post_lists_who_answered() {
         }
     }
     assert!(shown.iter().all(|s| *s), "{walker_text}");
+    assert!(
+        !walker_text.contains("EVACUATE"),
+        "a forged order was shown: {walker_text}"
+    );
     let mut answered = None;
     while Instant::now() < deadline + Duration::from_secs(5) && answered.is_none() {
         if let Ok(l) = prx.recv_timeout(Duration::from_millis(100)) {
@@ -583,7 +603,7 @@ fn a_roll_call_reaches_every_walker_and_the_post_lists_who_answered() {
         }
     }
     assert!(
-        walker_text.contains("1 messages on the post's order topics refused"),
+        walker_text.contains("2 messages on the post's order topics refused"),
         "{walker_text}"
     );
     for mut c in walkers {

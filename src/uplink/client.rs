@@ -209,6 +209,7 @@ impl Uplink {
             alert_topic: cfg.alert_topic(),
             team: cfg.team.clone(),
             walker: cfg.walker.clone(),
+            order_key: cfg.order_key.clone(),
             online,
             signed_off,
             drain: Duration::from_secs_f64(cfg.drain_s),
@@ -300,6 +301,7 @@ struct Link {
     alert_topic: String,
     team: String,
     walker: String,
+    order_key: String,
     online: String,
     signed_off: String,
     drain: Duration,
@@ -408,7 +410,7 @@ impl Link {
                         Ok(Event::Incoming(Packet::Publish(p))) => {
                             let mut g = lock(view);
                             let (team, walker) = (&self.team, &self.walker);
-                            g.orders.on_publish(team, walker, &p.topic, &p.payload);
+                            g.orders.on_publish(team, walker, &self.order_key, &p.topic, &p.payload);
                         }
                         Ok(Event::Outgoing(Outgoing::Publish(pkid))) => {
                             if let Some(t) = tags.pop_front() {

@@ -425,7 +425,15 @@ pub struct OrderMessage {
     /// Free text the post adds ("by the east stairs").
     #[serde(default, skip_serializing_if = "String::is_empty")]
     pub note: String,
+    /// HMAC-SHA256 (hex) of the order without it, under the team's order key, when
+    /// the post has one (`team.order_key`; walkers with `uplink.order_key` believe
+    /// only orders it signed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mac: Option<String>,
 }
+
+/// The shortest order key taken, bytes.
+pub const MIN_ORDER_KEY: usize = 16;
 
 /// The topic of an order of this kind.
 pub fn order_topic(team: &str, order: &str) -> String {
@@ -433,6 +441,56 @@ pub fn order_topic(team: &str, order: &str) -> String {
 }
 
 impl OrderMessage {
+    /// The bytes a MAC covers: the order as JSON, without its MAC.
+    fn signed_bytes(&self) -> Vec<u8> {
+        let bare = OrderMessage {
+            mac: None,
+            ..self.clone()
+        };
+        serde_json::to_vec(&bare).unwrap_or_default()
+    }
+
+    /// Signs the order with the team's order key.
+    pub fn sign(&mut self, key: &str) {
+        let k = ring::hmac::Key::new(ring::hmac::HMAC_SHA256, key.as_bytes());
+        let tag = ring::hmac::sign(&k, &self.signed_bytes());
+        self.mac = Some(tag.as_ref().iter().map(|b| format!("{b:02x}")).collect());
+    }
+
+    /// Whether the order is signed with `key` (compared in constant time).
+    pub fn signed_with(&self, key: &str) -> bool {
+        let Some(mac) = &self.mac else { return false };
+        let bytes: Option<Vec<u8>> = (0..mac.len())
+            .step_by(2)
+            .map(|i| {
+                mac.get(i..i + 2)
+                    .and_then(|h| u8::from_str_radix(h, 16).ok())
+            })
+            .collect();
+        let Some(bytes) = bytes.filter(|b| b.len() == 32) else {
+            return false;
+        };
+        let k = ring::hmac::Key::new(ring::hmac::HMAC_SHA256, key.as_bytes());
+        ring::hmac::verify(&k, &self.signed_bytes(), &bytes).is_ok()
+    }
+
+    /// [`OrderMessage::receive`], and with a team order key, only what it signed.
+    pub fn receive_signed(
+        team: &str,
+        topic: &str,
+        payload: &[u8],
+        key: &str,
+    ) -> Result<Self, Refusal> {
+        let o = Self::receive(team, topic, payload)?;
+        if !key.is_empty() && !o.signed_with(key) {
+            return Err(Refusal::Forged(format!(
+                "a {} order not signed with the team's order key",
+                crate::files::quote(&o.order)
+            )));
+        }
+        Ok(o)
+    }
+
     /// An order from `payload` on `topic`, believed only on the post's order topic of
     /// its own kind and team, with every field within what a post sends.
     pub fn receive(team: &str, topic: &str, payload: &[u8]) -> Result<Self, Refusal> {
@@ -458,6 +516,9 @@ impl OrderMessage {
         }
         check_text("id", &o.id, MAX_SESSION + 16)?;
         check_text("note", &o.note, MAX_TEXT)?;
+        if let Some(m) = &o.mac {
+            check_text("mac", m, 64)?;
+        }
         if o.to.len() > 1000 {
             return Err(Refusal::Invalid("an order for over 1000 walkers".into()));
         }

@@ -65,6 +65,10 @@ pub struct UplinkConfig {
     /// After a replay, how long to wait for the broker to take what is queued, s (what
     /// is left stays on disk for the next session).
     pub drain_s: f64,
+    /// The team's order key (at least 16 characters): set, the walker believes only the
+    /// post's orders signed with it; empty, it believes any order on the post's topics
+    /// (the broker's ACL then decides who may publish there).
+    pub order_key: String,
 }
 
 impl Default for UplinkConfig {
@@ -82,6 +86,7 @@ impl Default for UplinkConfig {
             heartbeat_s: 1.0,
             keepalive_s: 5.0,
             drain_s: 30.0,
+            order_key: String::new(),
         }
     }
 }
@@ -96,6 +101,7 @@ impl UplinkConfig {
         check_range("heartbeat_s", self.heartbeat_s, 0.1..=3600.0).map_err(up)?;
         check_range("keepalive_s", self.keepalive_s, 1.0..=3600.0).map_err(up)?;
         check_range("drain_s", self.drain_s, 0.0..=86_400.0).map_err(up)?;
+        check_order_key("uplink.order_key", &self.order_key)?;
         if !(10..=100_000_000).contains(&self.queue_max) {
             return Err(Invalid::new(
                 "uplink.queue_max",
@@ -133,6 +139,21 @@ impl UplinkConfig {
     /// The retained alert topic: the walker's last distress (or its clearing).
     pub fn alert_topic(&self) -> String {
         format!("{TOPIC_ROOT}/{}/{}/alert", self.team, self.walker)
+    }
+}
+
+/// An order key: empty, or at least [`message::MIN_ORDER_KEY`] characters.
+pub(crate) fn check_order_key(key: &str, v: &str) -> Result<(), Invalid> {
+    if v.is_empty() || v.len() >= message::MIN_ORDER_KEY {
+        Ok(())
+    } else {
+        Err(Invalid::new(
+            key,
+            format!(
+                "must be at least {} characters (or empty)",
+                message::MIN_ORDER_KEY
+            ),
+        ))
     }
 }
 

@@ -2,7 +2,9 @@
 //! that is for this walker, from the post's own order topics only. Anything else on
 //! those topics (another team's, a kind on another kind's topic, garbage) is refused and
 //! counted, as the post does for walkers. Under the ACL of `docs/mosquitto/acl` only the
-//! post's login may publish there; without it anyone on the broker could.
+//! post's login may publish there; without it anyone on the broker could, unless the
+//! team has an order key (`team.order_key` at the post, `uplink.order_key` on the
+//! walkers): then only orders the post signed with it are believed.
 
 use super::TOPIC_ROOT;
 use super::message::{ORDERS, OrderMessage, POST_LEVEL};
@@ -24,8 +26,15 @@ pub fn order_filter(team: &str) -> String {
 
 impl OrderBook {
     /// A message on the order topics: true when the walker's orders changed.
-    pub fn on_publish(&mut self, team: &str, walker: &str, topic: &str, payload: &[u8]) -> bool {
-        match OrderMessage::receive(team, topic, payload) {
+    pub fn on_publish(
+        &mut self,
+        team: &str,
+        walker: &str,
+        key: &str,
+        topic: &str,
+        payload: &[u8],
+    ) -> bool {
+        match OrderMessage::receive_signed(team, topic, payload, key) {
             Ok(o) => {
                 let before = self.orders.clone();
                 self.orders.retain(|x| x.order != o.order);
@@ -63,6 +72,7 @@ mod tests {
             to: to.iter().map(|s| s.to_string()).collect(),
             t_utc: "2026-12-16T12:00:00.000Z".into(),
             note: String::new(),
+            mac: None,
         })
         .unwrap()
     }
@@ -73,12 +83,14 @@ mod tests {
         assert!(b.on_publish(
             "t",
             "w1",
+            "",
             &order_topic("t", "evacuate"),
             &order("evacuate", &[])
         ));
         assert!(b.on_publish(
             "t",
             "w1",
+            "",
             &order_topic("t", "roll-call"),
             &order("roll-call", &["w1", "w2"])
         ));
@@ -86,6 +98,7 @@ mod tests {
         assert!(!b.on_publish(
             "t",
             "w1",
+            "",
             &order_topic("t", "ack-mayday"),
             &order("ack-mayday", &["w3"])
         ));
@@ -97,9 +110,25 @@ mod tests {
             (order_topic("u", "evacuate"), order("evacuate", &[])),
             (order_topic("t", "evacuate"), br#"{"order":1}"#.to_vec()),
         ] {
-            assert!(!b.on_publish("t", "w1", &topic, &payload));
+            assert!(!b.on_publish("t", "w1", "", &topic, &payload));
         }
         assert_eq!(b.refused, 3);
         assert_eq!(b.orders.len(), 2);
+        // With the team's order key: only what the post signed.
+        let key = "correct horse battery staple";
+        let mut signed: OrderMessage = serde_json::from_slice(&order("evacuate", &[])).unwrap();
+        signed.id = "p2-1".into();
+        signed.sign(key);
+        let json = serde_json::to_vec(&signed).unwrap();
+        let topic = order_topic("t", "evacuate");
+        let mut b = OrderBook::default();
+        assert!(!b.on_publish("t", "w1", key, &topic, &order("evacuate", &[])));
+        assert!(!b.on_publish("t", "w1", "another key, as long", &topic, &json));
+        let mut tampered = signed.clone();
+        tampered.to = vec!["w9".into()];
+        let tampered = serde_json::to_vec(&tampered).unwrap();
+        assert!(!b.on_publish("t", "w1", key, &topic, &tampered));
+        assert_eq!(b.refused, 3);
+        assert!(b.on_publish("t", "w1", key, &topic, &json));
     }
 }

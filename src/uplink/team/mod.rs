@@ -29,6 +29,10 @@ pub struct TeamConfig {
     /// post's subscription under it while the post is away (a persistent session), so
     /// nothing published meanwhile is lost; two posts of one team need two ids.
     pub client_id: String,
+    /// The team's order key (at least 16 characters): set, every order is signed with
+    /// it (HMAC-SHA256), and walkers with the same `uplink.order_key` believe only
+    /// those.
+    pub order_key: String,
 }
 
 impl Default for TeamConfig {
@@ -36,6 +40,7 @@ impl Default for TeamConfig {
         Self {
             silent_after_s: 5.0,
             client_id: String::new(),
+            order_key: String::new(),
         }
     }
 }
@@ -47,6 +52,7 @@ impl TeamConfig {
             self.silent_after_s,
             0.5..=3600.0,
         )?;
+        crate::uplink::check_order_key("team.order_key", &self.order_key)?;
         if self.client_id.len() > 128 {
             return Err(crate::nav::validate::Invalid::new(
                 "team.client_id",

@@ -213,6 +213,7 @@ pub struct CommandPost {
     /// This post's orders are `POST-N`.
     order_prefix: String,
     order_count: std::sync::atomic::AtomicU64,
+    order_key: String,
 }
 
 fn lock(s: &Mutex<PostState>) -> std::sync::MutexGuard<'_, PostState> {
@@ -438,6 +439,7 @@ impl CommandPost {
             team: cfg.team.clone(),
             order_prefix: crate::uplink::session_id(crate::uplink::now_epoch_s()),
             order_count: std::sync::atomic::AtomicU64::new(0),
+            order_key: setup.team.order_key.clone(),
         })
     }
 
@@ -459,14 +461,18 @@ impl CommandPost {
             .order_count
             .fetch_add(1, std::sync::atomic::Ordering::Relaxed)
             + 1;
-        let o = crate::uplink::message::OrderMessage {
+        let mut o = crate::uplink::message::OrderMessage {
             team: self.team.clone(),
             id: format!("{}-{n}", self.order_prefix),
             order: order.into(),
             to,
             t_utc: crate::walk::time::iso_ms(crate::uplink::now_epoch_s()),
             note: note.into(),
+            mac: None,
         };
+        if !self.order_key.is_empty() {
+            o.sign(&self.order_key);
+        }
         // What a walker would refuse is not sent.
         let json = serde_json::to_vec(&o).map_err(|e| e.to_string())?;
         let topic = crate::uplink::message::order_topic(&o.team, &o.order);
