@@ -10,7 +10,7 @@
 
 use std::fmt::Write as _;
 
-use super::{CotEmitter, CotEvent, UNKNOWN, esc};
+use super::{CotEmitter, CotEvent, esc};
 use crate::uplink::StateMessage;
 
 /// How long an emergency event stands, s (ATAK's own).
@@ -40,31 +40,14 @@ impl CotEmitter {
             }
             (false, None) => return None,
         };
-        let callsign = if own && !self.cfg.callsign.is_empty() {
-            self.cfg.callsign.clone()
-        } else {
-            m.walker.clone()
-        };
+        let callsign = self.callsign(m, own);
         let uid = format!("{unit}-9-1-1");
-        let t = m.t_utc.as_str();
-        let stale = crate::walk::time::parse_iso(t)
-            .map(|e| crate::walk::time::iso_ms(e + EMERGENCY_STALE_S))
-            .unwrap_or_else(|| t.to_string());
-        let hae = m.alt_m.unwrap_or(UNKNOWN);
-        let ce = m.pos_sigma_m.clamp(0.1, UNKNOWN);
-        let le = m.z_sigma_m.map_or(UNKNOWN, |z| z.clamp(0.1, UNKNOWN));
-        let mut s = String::with_capacity(700);
-        s.push_str("<?xml version=\"1.0\" encoding=\"UTF-8\" standalone=\"yes\"?>\n");
-        let _ = write!(
-            s,
-            "<event version=\"2.0\" uid=\"{}\" type=\"{}\" how=\"{}\" time=\"{t}\" start=\"{t}\" stale=\"{stale}\">",
-            esc(&uid),
+        let mut s = self.envelope(
+            m,
+            &uid,
             if cancel { "b-a-o-can" } else { "b-a-o-tbl" },
-            esc(m.how.as_deref().unwrap_or("m-n")),
-        );
-        let _ = write!(
-            s,
-            "<point lat=\"{lat:.8}\" lon=\"{lon:.8}\" hae=\"{hae:.2}\" ce=\"{ce:.2}\" le=\"{le:.2}\"/>"
+            EMERGENCY_STALE_S,
+            (lat, lon),
         );
         if cancel {
             let _ = write!(

@@ -219,6 +219,50 @@ impl CotEmitter {
         })
     }
 
+    /// The walker's name on the map: the configured callsign for the walker that sends
+    /// itself, else its walker name.
+    fn callsign(&self, m: &StateMessage, own: bool) -> String {
+        if own && !self.cfg.callsign.is_empty() {
+            self.cfg.callsign.clone()
+        } else {
+            m.walker.clone()
+        }
+    }
+
+    /// An event's start, through its point: the XML header, `<event>` (its time the
+    /// message's, stale `stale_s` after it) and `<point>`. The caller adds the detail.
+    fn envelope(
+        &self,
+        m: &StateMessage,
+        uid: &str,
+        cot_type: &str,
+        stale_s: f64,
+        (lat, lon): (f64, f64),
+    ) -> String {
+        let t = m.t_utc.as_str();
+        let stale = crate::walk::time::parse_iso(t)
+            .map(|e| crate::walk::time::iso_ms(e + stale_s))
+            .unwrap_or_else(|| t.to_string());
+        let hae = m.alt_m.unwrap_or(UNKNOWN);
+        // ce/le: the filter's 1-sigma (the MITRE schema's meaning), not CE90/LE90.
+        let ce = m.pos_sigma_m.clamp(0.1, UNKNOWN);
+        let le = m.z_sigma_m.map_or(UNKNOWN, |z| z.clamp(0.1, UNKNOWN));
+        let mut s = String::with_capacity(900);
+        s.push_str("<?xml version=\"1.0\" encoding=\"UTF-8\" standalone=\"yes\"?>\n");
+        let _ = write!(
+            s,
+            "<event version=\"2.0\" uid=\"{}\" type=\"{}\" how=\"{}\" time=\"{t}\" start=\"{t}\" stale=\"{stale}\">",
+            esc(uid),
+            esc(cot_type),
+            esc(m.how.as_deref().unwrap_or("m-n")),
+        );
+        let _ = write!(
+            s,
+            "<point lat=\"{lat:.8}\" lon=\"{lon:.8}\" hae=\"{hae:.2}\" ce=\"{ce:.2}\" le=\"{le:.2}\"/>"
+        );
+        s
+    }
+
     #[allow(clippy::too_many_arguments)]
     fn xml(
         &self,
@@ -230,32 +274,8 @@ impl CotEmitter {
         course: f64,
         speed: f64,
     ) -> String {
-        let t = m.t_utc.as_str();
-        let stale = crate::walk::time::parse_iso(t)
-            .map(|e| crate::walk::time::iso_ms(e + self.cfg.stale_s))
-            .unwrap_or_else(|| t.to_string());
-        let callsign = if own && !self.cfg.callsign.is_empty() {
-            self.cfg.callsign.clone()
-        } else {
-            m.walker.clone()
-        };
-        let hae = m.alt_m.unwrap_or(UNKNOWN);
-        // ce/le: the filter's 1-sigma (the MITRE schema's meaning), not CE90/LE90.
-        let ce = m.pos_sigma_m.clamp(0.1, UNKNOWN);
-        let le = m.z_sigma_m.map_or(UNKNOWN, |z| z.clamp(0.1, UNKNOWN));
-        let mut s = String::with_capacity(900);
-        s.push_str("<?xml version=\"1.0\" encoding=\"UTF-8\" standalone=\"yes\"?>\n");
-        let _ = write!(
-            s,
-            "<event version=\"2.0\" uid=\"{}\" type=\"{}\" how=\"{}\" time=\"{t}\" start=\"{t}\" stale=\"{stale}\">",
-            esc(uid),
-            esc(&self.cfg.cot_type),
-            esc(m.how.as_deref().unwrap_or("m-n")),
-        );
-        let _ = write!(
-            s,
-            "<point lat=\"{lat:.8}\" lon=\"{lon:.8}\" hae=\"{hae:.2}\" ce=\"{ce:.2}\" le=\"{le:.2}\"/>"
-        );
+        let callsign = self.callsign(m, own);
+        let mut s = self.envelope(m, uid, &self.cfg.cot_type, self.cfg.stale_s, (lat, lon));
         let _ = write!(
             s,
             "<detail><contact callsign=\"{}\"/><__group name=\"{}\" role=\"{}\"/><track course=\"{course:.1}\" speed=\"{speed:.2}\"/><precisionlocation geopointsrc=\"DR\" altsrc=\"DR\"/><remarks>pdr dead reckoning: steps {}, {:.1} m walked, {}, {}{}</remarks></detail></event>",
