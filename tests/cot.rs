@@ -180,6 +180,73 @@ print(json.dumps(out))
     }
 }
 
+/// ATAK's emergency for a walker in distress, as pdr writes it: the envelope valid
+/// against the MITRE schema (`<emergency>` and `<link>` are laxly validated: the MITRE
+/// detail takes any element, and there is no schema for `<emergency>`), decoded by
+/// takproto with the type, uid and point written.
+#[test]
+fn the_emergency_events_are_valid_cot_and_decode() {
+    let dir = tmp_dir("cot-emergency");
+    let msg = |t_s: f64, alarm: &str| -> pdr::uplink::StateMessage {
+        serde_json::from_value(serde_json::json!({
+            "walker": "w1", "team": "t", "session": "s", "seq": 1, "kind": "alert",
+            "t_utc": "2026-12-16T12:00:00.000Z", "t_s": t_s, "steps": 3, "distance_m": 4.0,
+            "x_m": 1.0, "y_m": 2.0, "z_m": 0.0, "heading_deg": 0.0, "pos_sigma_m": 1.5,
+            "drift": "DRIFT OK", "motion": "still", "link": "ok", "queued": 0,
+            "lat": 52.0, "lon": 13.0, "alt_m": 40.0, "floor": 2, "alarm": alarm
+        }))
+        .unwrap()
+    };
+    let mut e = pdr::uplink::cot::CotEmitter::new(&pdr::uplink::cot::CotConfig {
+        url: "tcp://127.0.0.1:8087".into(),
+        ..Default::default()
+    });
+    let events: Vec<String> = [msg(1.0, "alarm"), msg(2.0, "cleared")]
+        .iter()
+        .map(|m| e.on_alarm(m, false).unwrap().xml)
+        .collect();
+    validate(&dir, &events);
+    let Some(py) = std::env::var_os("PDR_TAK_PYTHON")
+        .map(PathBuf::from)
+        .filter(|p| p.exists())
+    else {
+        if std::env::var_os("CI").is_some() {
+            panic!("PDR_TAK_PYTHON (a Python with takproto) is missing: .ci/run installs it");
+        }
+        common::skipped("takproto decode", "PDR_TAK_PYTHON not set");
+        return;
+    };
+    let script = r#"
+import sys, json, takproto
+out = []
+for xml in json.load(sys.stdin):
+    ev = takproto.parse_proto(takproto.xml2proto(xml)).cotEvent
+    out.append([ev.uid, ev.type, ev.lat, ev.lon])
+print(json.dumps(out))
+"#;
+    let mut c = Command::new(py)
+        .args(["-c", script])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    {
+        use std::io::Write;
+        let mut i = c.stdin.take().unwrap();
+        i.write_all(serde_json::to_string(&events).unwrap().as_bytes())
+            .unwrap();
+    }
+    let o = c.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let d: Vec<serde_json::Value> = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(d[0][0], "pdr-t-w1-9-1-1");
+    assert_eq!(d[0][1], "b-a-o-tbl");
+    assert_eq!(d[1][1], "b-a-o-can");
+    assert!((d[0][2].as_f64().unwrap() - 52.0).abs() < 1e-7);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// The walk's last footfall, placed with the same origin by `pdr export -f csv`.
 fn last_footfall(dir: &Path) -> (f64, f64) {
     let o = pdr(dir)
