@@ -158,6 +158,23 @@ pub fn refuse_known_inputs(output: &Path) -> std::io::Result<()> {
     }
 }
 
+/// Takes the lock `path` (created if absent, never truncated) with `flock`, without
+/// waiting: the file, held for as long as it is kept; `None` when another process (or
+/// another open of it here) holds it.
+pub fn try_lock_file(path: &Path) -> std::io::Result<Option<std::fs::File>> {
+    let f = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(path)?;
+    match f.try_lock() {
+        Ok(()) => Ok(Some(f)),
+        Err(std::fs::TryLockError::WouldBlock) => Ok(None),
+        Err(std::fs::TryLockError::Error(e)) => Err(e),
+    }
+}
+
 /// Whether an output path means standard output (`-o -`).
 pub fn is_stdout(path: &Path) -> bool {
     path.as_os_str() == "-"

@@ -136,6 +136,17 @@ pub fn describe(e: &AlarmEvent) -> String {
     }
 }
 
+/// An event as a status line says it: its time, its words, and the terminal bell when
+/// the alarm rises.
+pub fn event_line(e: &AlarmEvent) -> String {
+    let bell = if e.level == AlarmLevel::Quiet {
+        ""
+    } else {
+        "\u{7}"
+    };
+    format!("{:6.1} s  {}{bell}", e.t_s, describe(e))
+}
+
 /// The alarm on a status line: "ALARM since 71.2 s (no motion for 3 s)".
 pub fn status_word(a: &AlarmState) -> String {
     format!(

@@ -107,11 +107,11 @@ pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
         navigator.push(&s);
         if i % 32 == 0 {
             for k in super::signals::take_alarm_keys() {
-                match k {
-                    pdr::live::AlarmKey::Fine => alarm.fine(),
-                    pdr::live::AlarmKey::Mayday => alarm.mayday(),
-                    pdr::live::AlarmKey::Cancel => alarm.cancel(),
-                    k => orders.answer(k, uplink.as_mut(), s.t_s, out)?,
+                let open = orders.open(uplink.as_ref());
+                let composer = uplink.as_mut().map(|u| &mut u.composer);
+                for o in pdr::live::take_key(k, &mut alarm, &open, composer) {
+                    writeln!(out, "{:6.1} s  answered the post's {}", s.t_s, o.order)?;
+                    orders.done.push(o.id);
                 }
             }
             orders.say_new(uplink.as_ref(), s.t_s, out)?;
@@ -121,12 +121,7 @@ pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
             u.composer.set_alarm(alarm.level());
         }
         for e in alarm.take_events() {
-            let bell = if e.level.is_distress() || e.level == pdr::alarm::AlarmLevel::PreAlarm {
-                "\u{7}"
-            } else {
-                ""
-            };
-            writeln!(out, "{:6.1} s  {}{bell}", e.t_s, pdr::alarm::describe(&e))?;
+            writeln!(out, "{}", pdr::alarm::event_line(&e))?;
         }
         if let Some(u) = uplink.as_mut() {
             u.on_sample(navigator.last_events(), navigator.pipeline());
@@ -293,40 +288,9 @@ impl OrdersSaid {
     ) -> Result<()> {
         for o in self.open(u) {
             if !self.said.contains(&o.id) {
-                let how = match o.order.as_str() {
-                    "roll-call" => " (`par` on standard input answers)",
-                    "evacuate" => " (`ack` on standard input acknowledges)",
-                    _ => "",
-                };
-                writeln!(
-                    out,
-                    "{t_s:6.1} s  ORDER from the post: {}{how}\u{7}",
-                    pdr::files::printable(&o.words())
-                )?;
+                writeln!(out, "{}", pdr::live::order_line(t_s, &o))?;
                 self.said.push(o.id);
             }
-        }
-        Ok(())
-    }
-
-    fn answer(
-        &mut self,
-        k: pdr::live::AlarmKey,
-        u: Option<&mut pdr::live::UplinkFeed>,
-        t_s: f64,
-        out: &mut impl std::io::Write,
-    ) -> Result<()> {
-        let Some(u) = u else { return Ok(()) };
-        for o in self.open(Some(&*u)) {
-            let roll = o.order == "roll-call";
-            if roll != (k == pdr::live::AlarmKey::Answer) {
-                continue;
-            }
-            if o.order != "ack-mayday" {
-                u.composer.answer(&o.id);
-            }
-            writeln!(out, "{t_s:6.1} s  answered the post's {}", o.order)?;
-            self.done.push(o.id);
         }
         Ok(())
     }

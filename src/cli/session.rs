@@ -291,22 +291,12 @@ pub(crate) fn run_live(
         }
         session.refresh(&mut st);
         for e in st.alarm_events.get(alarm_said..).unwrap_or_default() {
-            let bell = if e.level == pdr::alarm::AlarmLevel::Quiet {
-                ""
-            } else {
-                "\u{7}"
-            };
-            writeln!(out, "{:6.1} s  {}{bell}", e.t_s, pdr::alarm::describe(e))?;
+            writeln!(out, "{}", pdr::alarm::event_line(e))?;
         }
         alarm_said = st.alarm_events.len();
         for o in st.open_orders() {
             if !orders_said.contains(&o.id) {
-                writeln!(
-                    out,
-                    "{:6.1} s  ORDER from the post: {} (`par` answers a roll call, `ack` acknowledges)\u{7}",
-                    st.snapshot.t_s,
-                    pdr::files::printable(&o.words())
-                )?;
+                writeln!(out, "{}", pdr::live::order_line(st.snapshot.t_s, o))?;
                 orders_said.push(o.id.clone());
             }
         }

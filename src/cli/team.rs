@@ -273,10 +273,7 @@ pub(crate) fn post_command(post: &CommandPost, line: &str) -> Result<String, Str
             let [w] = &to[..] else {
                 return Err("ack takes the walker whose distress the post has".into());
             };
-            if !post.lock().board.acknowledge(w) {
-                return Err(format!("{w} has no distress to acknowledge"));
-            }
-            post.order("ack-mayday", vec![w.clone()], "")?;
+            post.acknowledge(Some(w))?;
             Ok(format!("acknowledged {w}'s MAYDAY (the walker is told)"))
         }
         other => Err(format!(

@@ -13,7 +13,8 @@
 //!   clock was): dropped and counted.
 //!
 //! Samples wait here only after a jump, until it is decided: at most
-//! [`CONFIRM_SAMPLES`] of them.
+//! [`CONFIRM_SAMPLES`] of them; those still waiting when the link or the session ends
+//! are dropped and counted.
 
 use crate::nav::ImuSample;
 
@@ -60,9 +61,8 @@ pub struct DeviceClock {
 impl DeviceClock {
     /// The source was opened again: the device's clock may start anywhere.
     pub fn reconnected(&mut self) {
-        // What waited is decided by the link's end: a new timeline if it went on.
         self.rebase = true;
-        self.pending.clear();
+        self.drop_pending();
     }
 
     /// One sample from the device; the samples now on the session's timeline (in
@@ -111,15 +111,11 @@ impl DeviceClock {
         }
     }
 
-    /// The end of the stream: samples still waiting on a jump are taken as the clock
-    /// they show when there are at least two of them (one alone is a corrupt time).
-    pub fn finish(&mut self, out: &mut Vec<Timed>) {
-        if self.pending.len() >= 2 {
-            self.take_pending(out);
-        } else {
-            self.counters.bad_times += self.pending.len() as u64;
-            self.pending.clear();
-        }
+    /// The stream ended (or the link did) with samples still waiting on a jump: they
+    /// never showed a clock, and are dropped and counted as bad times.
+    pub fn drop_pending(&mut self) {
+        self.counters.bad_times += self.pending.len() as u64;
+        self.pending.clear();
     }
 
     /// The waiting samples are the device's clock now.
@@ -180,7 +176,7 @@ mod tests {
         for &(t, h) in times {
             c.push(at(t, h), &mut out);
         }
-        c.finish(&mut out);
+        c.drop_pending();
         out.iter().map(|s| s.sample.t_s).collect()
     }
 

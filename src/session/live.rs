@@ -135,7 +135,7 @@ fn recording_failed(link: &mut LinkStatus, e: &std::io::Error) {
 /// and handed to the navigation (held until it starts).
 fn take_fixes(
     rx: &super::gnss::GnssReceiver,
-    limiter: &mut (super::gnss::FixLimiter, u64),
+    limiter: &mut super::gnss::FixLimiter,
     log: &mut Option<GnssLogWriter>,
     waiting: &mut Vec<GnssFix>,
     out: &mut super::Outbox,
@@ -145,8 +145,7 @@ fn take_fixes(
     for mut f in rx.fixes() {
         let Some(t) = now_t else { continue };
         f.t_s = t;
-        if !limiter.0.take(t) {
-            limiter.1 += 1;
+        if !limiter.take(t) {
             continue;
         }
         if let Some(w) = log.as_mut()
@@ -164,7 +163,7 @@ fn take_fixes(
     }
     let mut view = rx.view();
     view.recorded = log.as_ref().map_or(0, |w| w.fixes);
-    view.burst_dropped = limiter.1;
+    view.burst_dropped = limiter.dropped;
     link.gnss = Some(view);
 }
 
@@ -273,7 +272,7 @@ impl LiveSession {
                 let mut timed: Vec<super::clock::Timed> = Vec::new();
                 let mut connected_before = false;
                 let mut gnss_waiting: Vec<GnssFix> = Vec::new();
-                let mut gnss_limiter = (super::gnss::FixLimiter::default(), 0);
+                let mut gnss_limiter = super::gnss::FixLimiter::default();
                 let stale = Duration::from_secs_f64(live.stale_after_s);
                 'session: while !st.load(Ordering::Relaxed) {
                     let mut src = match opener() {
@@ -419,6 +418,8 @@ impl LiveSession {
                 if !out.navigating() && !probe.is_empty() {
                     start(&mut probe, &mut out, &mut link, &mut recorder);
                 }
+                clock.drop_pending();
+                link.clock = clock.counters;
                 flush_recording(&mut recorder, &mut link, None);
                 drop(recorder);
                 // No sample ever came: no empty recording left behind.

@@ -72,6 +72,53 @@ pub enum AlarmKey {
     AckOrders,
 }
 
+/// A walker's key, taken: the alarm's keys go to `alarm`; an answer goes to the post's
+/// `open` orders it is for (a roll call for [`AlarmKey::Answer`], every other order for
+/// [`AlarmKey::AckOrders`]), sent through `composer` (a MAYDAY acknowledged needs no
+/// answer). The orders answered are returned, for the caller to close.
+pub fn take_key(
+    k: AlarmKey,
+    alarm: &mut crate::alarm::NoMotionAlarm,
+    open: &[crate::uplink::message::OrderMessage],
+    mut composer: Option<&mut crate::uplink::Composer>,
+) -> Vec<crate::uplink::message::OrderMessage> {
+    match k {
+        AlarmKey::Fine => alarm.fine(),
+        AlarmKey::Mayday => alarm.mayday(),
+        AlarmKey::Cancel => alarm.cancel(),
+        AlarmKey::Answer | AlarmKey::AckOrders => {
+            let answered: Vec<_> = open
+                .iter()
+                .filter(|o| (o.order == "roll-call") == (k == AlarmKey::Answer))
+                .cloned()
+                .collect();
+            for o in &answered {
+                if o.order != "ack-mayday"
+                    && let Some(c) = composer.as_deref_mut()
+                {
+                    c.answer(&o.id);
+                }
+                tracing::info!("answered the post's {} ({})", o.order, o.id);
+            }
+            return answered;
+        }
+    }
+    Vec::new()
+}
+
+/// An order from the post as the status lines say it, with what answers it.
+pub fn order_line(t_s: f64, o: &crate::uplink::message::OrderMessage) -> String {
+    let how = match o.order.as_str() {
+        "roll-call" => " (`par` on standard input answers)",
+        "evacuate" => " (`ack` on standard input acknowledges)",
+        _ => "",
+    };
+    format!(
+        "{t_s:6.1} s  ORDER from the post: {}{how}\u{7}",
+        crate::files::printable(&o.words())
+    )
+}
+
 /// Hands a key to a session's thread (it takes it within 50 ms).
 pub(crate) fn push_alarm_key(shared: &Mutex<LiveState>, k: AlarmKey) {
     lock(shared).alarm_keys.push(k);
@@ -256,33 +303,11 @@ impl Outbox {
     pub(crate) fn publish(&mut self, link: &LinkStatus) {
         let mut g = lock(&self.shared);
         for k in std::mem::take(&mut g.alarm_keys) {
-            match k {
-                AlarmKey::Fine => self.alarm.fine(),
-                AlarmKey::Mayday => self.alarm.mayday(),
-                AlarmKey::Cancel => self.alarm.cancel(),
-                AlarmKey::Answer | AlarmKey::AckOrders => {
-                    // What the walker answers: the roll call; or every order shown.
-                    let open: Vec<crate::uplink::message::OrderMessage> =
-                        g.open_orders().into_iter().cloned().collect();
-                    for o in open {
-                        let answers = if k == AlarmKey::Answer {
-                            o.order == "roll-call"
-                        } else {
-                            o.order != "roll-call"
-                        };
-                        if !answers {
-                            continue;
-                        }
-                        // An evacuation's acknowledgement goes to the post too.
-                        if o.order != "ack-mayday"
-                            && let Some(u) = self.uplink.as_mut()
-                        {
-                            u.composer.answer(&o.id);
-                        }
-                        tracing::info!("answered the post's {} ({})", o.order, o.id);
-                        g.orders_done.push(o.id);
-                    }
-                }
+            let open: Vec<crate::uplink::message::OrderMessage> =
+                g.open_orders().into_iter().cloned().collect();
+            let composer = self.uplink.as_mut().map(|u| &mut u.composer);
+            for o in take_key(k, &mut self.alarm, &open, composer) {
+                g.orders_done.push(o.id);
             }
         }
         for e in self.alarm.take_events() {

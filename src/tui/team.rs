@@ -447,17 +447,7 @@ pub fn run_terminal(
                 && k.kind == KeyEventKind::Press
             {
                 if k.code == KeyCode::Char('a') {
-                    let oldest = post
-                        .lock()
-                        .board
-                        .alerts()
-                        .iter()
-                        .find(|w| w.alert.as_ref().is_some_and(|a| !a.acknowledged))
-                        .map(|w| w.name.clone());
-                    if let Some(name) = oldest {
-                        post.lock().board.acknowledge(&name);
-                        let _ = post.order("ack-mayday", vec![name], "");
-                    }
+                    let _ = post.acknowledge(None);
                 } else if k.code == KeyCode::Char('E') {
                     let _ = post.order("evacuate", Vec::new(), "");
                 } else if k.code == KeyCode::Char('R') {

@@ -321,28 +321,20 @@ impl Drop for DiskQueue {
 /// holder in the message another process gets.
 fn take_lock(dir: &Path) -> Result<File, QueueError> {
     let path = dir.join("lock");
-    let mut f = OpenOptions::new()
-        .read(true)
-        .write(true)
-        .create(true)
-        .truncate(false)
-        .open(&path)
-        .map_err(io(&path))?;
-    match f.try_lock() {
-        Ok(()) => {
+    match crate::files::try_lock_file(&path).map_err(io(&path))? {
+        Some(mut f) => {
             // Naming the holder is a courtesy: a full disk does not stop the queue.
             let _ = f.set_len(0);
             let _ = writeln!(f, "{}", std::process::id());
             Ok(f)
         }
-        Err(std::fs::TryLockError::WouldBlock) => {
+        None => {
             let holder = std::fs::read_to_string(&path)
                 .ok()
                 .and_then(|s| s.trim().parse::<u32>().ok())
                 .map_or(String::new(), |pid| format!(" (process {pid})"));
             Err(QueueError::Busy { path, holder })
         }
-        Err(std::fs::TryLockError::Error(e)) => Err(io(&path)(e)),
     }
 }
 

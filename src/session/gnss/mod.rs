@@ -130,6 +130,8 @@ pub const MAX_FIXES_PER_S: f64 = 20.0;
 pub struct FixLimiter {
     tokens: f64,
     last_t: Option<f64>,
+    /// Fixes not taken.
+    pub dropped: u64,
 }
 
 impl FixLimiter {
@@ -142,6 +144,7 @@ impl FixLimiter {
             self.tokens -= 1.0;
             true
         } else {
+            self.dropped += 1;
             false
         }
     }
@@ -405,6 +408,7 @@ mod tests {
             .filter(|k| l.take(10.0 + f64::from(*k) * 1e-5))
             .count();
         assert!((20..=41).contains(&taken), "{taken}");
+        assert_eq!(l.dropped, 100_000 - taken as u64);
         // A 10 Hz receiver afterwards loses nothing.
         let taken = (0..100)
             .filter(|k| l.take(12.0 + f64::from(*k) * 0.1))

@@ -302,7 +302,6 @@ impl TeamBoard {
         } else if let Err(r) = self.make_room(now_s) {
             return self.refuse(r);
         }
-        let early_status = self.unseen_status.remove(walker).map(|(_, s)| s);
         let Some(w) = self.walkers.get_mut(walker) else {
             // The first message of a walker: its state.
             let mut w = WalkerBoard {
@@ -323,8 +322,10 @@ impl TeamBoard {
                 flag: None,
                 alert: None,
             };
-            Self::take(&mut w, m, now_s, true);
-            if let Some(st) = early_status {
+            Self::take(&mut w, m, now_s, false);
+            // A status that came before the walker's first state (only a walker not on
+            // the board has one waiting).
+            if let Some((_, st)) = self.unseen_status.remove(walker) {
                 Self::apply_status(&mut w, &st);
             }
             self.walkers.insert(walker.into(), w);
@@ -353,9 +354,6 @@ impl TeamBoard {
                     Self::status_after(w, &p, retained);
                     Self::take(w, p, p_rx, false);
                     Self::take(w, m, now_s, false);
-                    if let Some(st) = early_status {
-                        Self::apply_status(w, &st);
-                    }
                     return Received::State(walker.into());
                 }
                 _ => {
@@ -381,9 +379,6 @@ impl TeamBoard {
             Self::status_after(w, &m, retained);
         }
         Self::take(w, m, now_s, !newer);
-        if let Some(st) = early_status {
-            Self::apply_status(w, &st);
-        }
         if newer {
             Received::State(walker.into())
         } else {
@@ -414,7 +409,7 @@ impl TeamBoard {
             .insert(m.seq);
         w.messages += 1;
         w.last_rx_s = w.last_rx_s.max(now_s);
-        if late && w.messages > 1 {
+        if late {
             return;
         }
         let pos = Self::position(&mut w.anchor, &m);

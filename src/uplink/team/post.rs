@@ -70,23 +70,15 @@ fn take_client_id(
         })
         .collect();
     let path = std::env::temp_dir().join(format!("pdr-post-{safe}.lock"));
-    let f = std::fs::OpenOptions::new()
-        .read(true)
-        .write(true)
-        .create(true)
-        .truncate(false)
-        .open(&path);
-    match f {
-        Ok(f) => match f.try_lock() {
-            Ok(()) => (id.to_string(), true, Some(f), None),
-            Err(_) => {
-                let own = format!("{id}-{}", std::process::id());
-                let note = format!(
-                    "another post holds the client id {id} on this host: this one is {own}, with a session of its own (the broker queues nothing for it while it is away)"
-                );
-                (own, false, None, Some(note))
-            }
-        },
+    match crate::files::try_lock_file(&path) {
+        Ok(Some(f)) => (id.to_string(), true, Some(f), None),
+        Ok(None) => {
+            let own = format!("{id}-{}", std::process::id());
+            let note = format!(
+                "another post holds the client id {id} on this host: this one is {own}, with a session of its own (the broker queues nothing for it while it is away)"
+            );
+            (own, false, None, Some(note))
+        }
         // No lock to be had (a read-only temporary folder): the id as it is.
         Err(_) => (id.to_string(), true, None, None),
     }
@@ -446,6 +438,30 @@ impl CommandPost {
     /// Seconds on the post's clock (what `last_rx_s` is measured on).
     pub fn now_s(&self) -> f64 {
         self.started.elapsed().as_secs_f64()
+    }
+
+    /// The post acknowledges a walker's distress (the oldest not yet acknowledged, for
+    /// `None`), and the walker is told: an `ack-mayday` order to it. The walker's name.
+    pub fn acknowledge(&self, walker: Option<&str>) -> Result<String, String> {
+        let name = {
+            let mut g = self.lock();
+            let name = match walker {
+                Some(w) => w.to_string(),
+                None => g
+                    .board
+                    .alerts()
+                    .iter()
+                    .find(|w| w.alert.as_ref().is_some_and(|a| !a.acknowledged))
+                    .map(|w| w.name.clone())
+                    .ok_or("no MAYDAY waits to be acknowledged")?,
+            };
+            if !g.board.acknowledge(&name) {
+                return Err(format!("{name} has no distress to acknowledge"));
+            }
+            name
+        };
+        self.order("ack-mayday", vec![name.clone()], "")?;
+        Ok(name)
     }
 
     /// Gives an order (`evacuate`, `roll-call`, `ack-mayday`) to `to` (empty: every
