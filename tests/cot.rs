@@ -125,9 +125,10 @@ fn validate(dir: &Path, events: &[String]) {
     );
 }
 
-/// Each event decoded by takproto (TAK's protobuf encoding made from the XML by an
-/// independent implementation): uid, type, callsign and position as pdr wrote them.
-fn decode_with_takproto(events: &[String]) {
+/// `script` run by the Python with takproto (`PDR_TAK_PYTHON`) on `events` (a JSON
+/// list on its standard input): what it printed as JSON, or None (said as SKIPPED) when
+/// there is no such Python; in CI there must be.
+fn takproto(script: &str, events: &[String]) -> Option<Vec<serde_json::Value>> {
     let py = std::env::var_os("PDR_TAK_PYTHON")
         .map(PathBuf::from)
         .filter(|p| p.exists());
@@ -139,17 +140,8 @@ fn decode_with_takproto(events: &[String]) {
             "takproto decode",
             "PDR_TAK_PYTHON not set (a venv with pip install takproto)",
         );
-        return;
+        return None;
     };
-    let script = r#"
-import sys, json, takproto
-out = []
-for xml in json.load(sys.stdin):
-    msg = takproto.parse_proto(takproto.xml2proto(xml))
-    ev = msg.cotEvent
-    out.append([ev.uid, ev.type, ev.how, ev.lat, ev.lon, ev.ce, ev.detail.contact.callsign])
-print(json.dumps(out))
-"#;
     let mut c = Command::new(py)
         .args(["-c", script])
         .stdin(Stdio::piped())
@@ -169,7 +161,24 @@ print(json.dumps(out))
         "takproto: {}",
         String::from_utf8_lossy(&o.stderr)
     );
-    let decoded: Vec<serde_json::Value> = serde_json::from_slice(&o.stdout).unwrap();
+    Some(serde_json::from_slice(&o.stdout).unwrap())
+}
+
+/// Each event decoded by takproto (TAK's protobuf encoding made from the XML by an
+/// independent implementation): uid, type, callsign and position as pdr wrote them.
+fn decode_with_takproto(events: &[String]) {
+    let script = r#"
+import sys, json, takproto
+out = []
+for xml in json.load(sys.stdin):
+    msg = takproto.parse_proto(takproto.xml2proto(xml))
+    ev = msg.cotEvent
+    out.append([ev.uid, ev.type, ev.how, ev.lat, ev.lon, ev.ce, ev.detail.contact.callsign])
+print(json.dumps(out))
+"#;
+    let Some(decoded) = takproto(script, events) else {
+        return;
+    };
     assert_eq!(decoded.len(), events.len());
     for (d, e) in decoded.iter().zip(events) {
         assert_eq!(d[0].as_str(), attr(e, "event", "uid"));
@@ -206,16 +215,6 @@ fn the_emergency_events_are_valid_cot_and_decode() {
         .map(|m| e.on_alarm(m, false).unwrap().xml)
         .collect();
     validate(&dir, &events);
-    let Some(py) = std::env::var_os("PDR_TAK_PYTHON")
-        .map(PathBuf::from)
-        .filter(|p| p.exists())
-    else {
-        if std::env::var_os("CI").is_some() {
-            panic!("PDR_TAK_PYTHON (a Python with takproto) is missing: .ci/run installs it");
-        }
-        common::skipped("takproto decode", "PDR_TAK_PYTHON not set");
-        return;
-    };
     let script = r#"
 import sys, json, takproto
 out = []
@@ -224,22 +223,9 @@ for xml in json.load(sys.stdin):
     out.append([ev.uid, ev.type, ev.lat, ev.lon])
 print(json.dumps(out))
 "#;
-    let mut c = Command::new(py)
-        .args(["-c", script])
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    {
-        use std::io::Write;
-        let mut i = c.stdin.take().unwrap();
-        i.write_all(serde_json::to_string(&events).unwrap().as_bytes())
-            .unwrap();
-    }
-    let o = c.wait_with_output().unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let d: Vec<serde_json::Value> = serde_json::from_slice(&o.stdout).unwrap();
+    let Some(d) = takproto(script, &events) else {
+        return;
+    };
     assert_eq!(d[0][0], "pdr-t-w1-9-1-1");
     assert_eq!(d[0][1], "b-a-o-tbl");
     assert_eq!(d[1][1], "b-a-o-can");

@@ -177,18 +177,7 @@ fn a_record_with_unsafe_characters_exports_clean_and_is_never_overwritten() {
 #[test]
 fn a_write_that_fails_says_write_and_a_walk_of_no_distance_says_no_nan() {
     let d = tmp("outside-write");
-    std::fs::write(
-        d.join("m.toml"),
-        "[[recording]]\nname = \"still\"\nfile = \"still.csv\"\nrate_hz = 100.0\nskip_lines = 1\n\
-         time = { column = 0, unit = \"s\" }\ngyro = { columns = [1, 2, 3], unit = \"rad/s\" }\n\
-         accel = { columns = [4, 5, 6], unit = \"m/s^2\" }\n",
-    )
-    .unwrap();
-    let mut csv = String::from("time,gx,gy,gz,ax,ay,az\n");
-    for k in 0..1000 {
-        csv.push_str(&format!("{:.2},0,0,0,0,0,9.81\n", k as f64 * 0.01));
-    }
-    std::fs::write(d.join("still.csv"), &csv).unwrap();
+    common::still_vendor_recording(&d, "m.toml", "still", "still.csv", 1000);
     // The output folder is a file.
     let file = d.join("a-file");
     std::fs::write(&file, "x").unwrap();

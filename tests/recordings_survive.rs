@@ -301,18 +301,7 @@ fn snapshot(dir: &Path) -> Vec<(String, Vec<u8>)> {
 fn no_command_writes_over_its_own_inputs() {
     let dir = tmp("own-inputs");
     // An import whose output folder is its own folder.
-    std::fs::write(
-        dir.join("manifest.toml"),
-        "[[recording]]\nname = \"vendor\"\nfile = \"vendor.csv\"\nrate_hz = 100.0\nskip_lines = 1\n\
-         time = { column = 0, unit = \"s\" }\ngyro = { columns = [1, 2, 3], unit = \"rad/s\" }\n\
-         accel = { columns = [4, 5, 6], unit = \"m/s^2\" }\n",
-    )
-    .unwrap();
-    let mut csv = String::from("time,gx,gy,gz,ax,ay,az\n");
-    for k in 0..300 {
-        csv.push_str(&format!("{:.2},0,0,0,0,0,9.81\n", k as f64 * 0.01));
-    }
-    std::fs::write(dir.join("vendor.csv"), &csv).unwrap();
+    common::still_vendor_recording(&dir, "manifest.toml", "vendor", "vendor.csv", 300);
     let before = snapshot(&dir);
     let o = pdr()
         .arg("import")

@@ -40,3 +40,29 @@ pub fn shared_dataset(rel: &str, test: &str) -> Option<PathBuf> {
         None
     }
 }
+
+/// A vendor CSV of a boot at rest (`rows` samples at 100 Hz: time in s, gyro in rad/s,
+/// accel in m/s^2, one header line) at `dir/FILE`, and the manifest `dir/MANIFEST`
+/// that describes it as the recording `name`.
+pub fn still_vendor_recording(
+    dir: &std::path::Path,
+    manifest: &str,
+    name: &str,
+    file: &str,
+    rows: usize,
+) {
+    std::fs::write(
+        dir.join(manifest),
+        format!(
+            "[[recording]]\nname = \"{name}\"\nfile = \"{file}\"\nrate_hz = 100.0\nskip_lines = 1\n\
+             time = {{ column = 0, unit = \"s\" }}\ngyro = {{ columns = [1, 2, 3], unit = \"rad/s\" }}\n\
+             accel = {{ columns = [4, 5, 6], unit = \"m/s^2\" }}\n"
+        ),
+    )
+    .unwrap();
+    let mut csv = String::from("time,gx,gy,gz,ax,ay,az\n");
+    for k in 0..rows {
+        csv.push_str(&format!("{:.2},0,0,0,0,0,9.81\n", k as f64 * 0.01));
+    }
+    std::fs::write(dir.join(file), &csv).unwrap();
+}
