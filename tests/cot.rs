@@ -716,7 +716,9 @@ fn a_real_tak_server_relays_the_walker_to_another_client() {
     reader
         .set_read_timeout(Some(Duration::from_millis(300)))
         .unwrap();
-    let o = pdr(&d)
+    // The walker calls a mayday at once (a line on its standard input): ATAK's 911
+    // alert goes out with its positions, every 5 s of the walk.
+    let mut walker = pdr(&d)
         .args(["replay", DEMO, "--no-tui", "--speed", "20", "--config"])
         .arg(config(&d))
         .args([
@@ -725,9 +727,22 @@ fn a_real_tak_server_relays_the_walker_to_another_client() {
             "--walker",
             "w1",
         ])
-        .output()
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
         .unwrap();
+    {
+        use std::io::Write;
+        let mut stdin = walker.stdin.take().unwrap();
+        writeln!(stdin, "mayday").unwrap();
+        // ... and cancels it half way through the walk.
+        std::thread::sleep(Duration::from_secs(3));
+        writeln!(stdin, "cancel").unwrap();
+    }
+    let o = walker.wait_with_output().unwrap();
     assert!(o.status.success(), "{}", out(&o));
+    assert!(out(&o).contains("MAYDAY called"), "{}", out(&o));
     let mut text = String::new();
     let mut buf = vec![0u8; 65536];
     let t = Instant::now();
@@ -745,6 +760,34 @@ fn a_real_tak_server_relays_the_walker_to_another_client() {
         "{relayed} relayed: {}",
         &text[..text.len().min(2000)]
     );
+    // The mayday reached the second client as ATAK's emergency: its uid, the link to
+    // the unit and the 911 alert, then its cancel. FreeTAKServer 2.2.1 relays them
+    // under the type names of its own emergency component (`EmergencyAlert`,
+    // `EmergencyCancelled`), not the `b-a-o-tbl` and `b-a-o-can` it got: its
+    // serializer's doing, the same for ATAK's own emergencies.
+    // (Events of its own with the emergency in their detail, as the `t-x-d-d` that
+    // takes the cancelled one off the map, link to it: those are not ours.)
+    let ours: Vec<&str> = text
+        .split("<event")
+        .filter(|e| e[..e.find('>').unwrap_or(e.len())].contains("uid=\"pdr--w1-9-1-1\""))
+        .collect();
+    let (cancels, alerts): (Vec<&str>, Vec<&str>) =
+        ours.iter().partition(|e| e.contains("cancel=\"true\""));
+    eprintln!(
+        "FreeTAKServer relayed {} of the walker's 911 alerts and {} cancel",
+        alerts.len(),
+        cancels.len()
+    );
+    let odd: Vec<&&str> = alerts
+        .iter()
+        .filter(|e| {
+            !(e.contains("type=\"911 Alert\"")
+                && e.contains("relation=\"p-p\"")
+                && e.contains("uid=\"pdr--w1\""))
+        })
+        .collect();
+    assert!(alerts.len() >= 5 && odd.is_empty(), "{odd:?}");
+    assert!(!cancels.is_empty(), "no cancel relayed: {ours:?}");
     let _ = server.kill();
     let _ = std::fs::remove_dir_all(&d);
 }

@@ -66,6 +66,8 @@ pub(crate) struct Playback<'a> {
     pub fixes: &'a [pdr::nav::GnssFix],
     /// The no-motion alarm, on the walk's clock.
     pub alarm: &'a pdr::alarm::AlarmConfig,
+    /// The walker's keys recorded beside the walk (pressed again at their moments).
+    pub keys: &'a [(f64, pdr::live::AlarmKey)],
 }
 
 pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
@@ -82,8 +84,10 @@ pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
         nav,
         fixes,
         alarm,
+        keys,
     } = how;
     let mut fixes = fixes.iter().peekable();
+    let mut keys = keys.iter().peekable();
     let mut alarm = pdr::alarm::NoMotionAlarm::new(alarm.clone());
     let mut orders = OrdersSaid::default();
     super::signals::read_alarm_keys_from_stdin();
@@ -117,6 +121,14 @@ pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
             orders.say_new(uplink.as_ref(), s.t_s, out)?;
         }
         alarm.push(&s);
+        // The live session's keys, at the samples it took them after.
+        while let Some((_, k)) = keys.next_if(|(t, _)| pdr::live::key_due(*t, s.t_s)) {
+            let open = orders.open(uplink.as_ref());
+            let composer = uplink.as_mut().map(|u| &mut u.composer);
+            for o in pdr::live::take_key(*k, &mut alarm, &open, composer) {
+                orders.done.push(o.id);
+            }
+        }
         if let Some(u) = uplink.as_mut() {
             u.composer.set_alarm(alarm.level());
         }

@@ -44,6 +44,7 @@ pub(crate) fn replay(a: ReplayArgs) -> Result<()> {
                 uplink: feed,
                 fixes: pdr::imu::gnss_log::read_fixes_beside(&file)?.unwrap_or_default(),
                 alarm: cfg.alarm.clone(),
+                keys: pdr::live::recorded_keys(&pdr::imu::events_log::read_events_beside(&file)?),
             },
         )?;
         let r = show(&cfg, &src, Some(file.clone()));
@@ -209,6 +210,7 @@ pub(crate) fn play_demo(speed: Option<f64>, on_screen: bool) -> Result<()> {
             nav: &pdr::nav::NavConfig::default(),
             fixes: &[],
             alarm: &pdr::alarm::AlarmConfig::default(),
+            keys: &[],
         },
         None,
         |_| Ok(None),
@@ -508,6 +510,7 @@ pub(crate) fn run_replay(
     // length replays in the same memory; what the file holds is told at the end.
     let (header, reader) = pdr::imu::open_any(file)?;
     let fixes = pdr::imu::gnss_log::read_fixes_beside(file)?.unwrap_or_default();
+    let keys = pdr::live::recorded_keys(&pdr::imu::events_log::read_events_beside(file)?);
     writeln!(
         out,
         "{}: {} Hz, sensor {}",
@@ -525,6 +528,7 @@ pub(crate) fn run_replay(
             nav: &cfg.nav,
             fixes: &fixes,
             alarm: &cfg.alarm,
+            keys: &keys,
         },
         uplink,
         |samples| {

@@ -129,12 +129,15 @@ pub(crate) fn plot(a: PlotArgs) -> Result<()> {
     Ok(())
 }
 
-/// An output may not be the recording it is made from, nor the marks or loop table
-/// beside it (by device and inode: another spelling or a hard link is caught too).
+/// An output may not be the recording it is made from, nor the marks, loop table,
+/// fixes or events beside it (by device and inode: another spelling or a hard link is
+/// caught too).
 fn refuse_overwriting_inputs(output: &std::path::Path, recording: &std::path::Path) -> Result<()> {
     let marks = pdr::walk::marks_path(recording);
     let loops = pdr::walk::loops_path(recording);
-    pdr::files::refuse_input_as_output(output, &[recording, &marks, &loops])?;
+    let fixes = pdr::imu::gnss_log::gnss_path_for(recording);
+    let events = pdr::imu::events_log::events_path_for(recording);
+    pdr::files::refuse_input_as_output(output, &[recording, &marks, &loops, &fixes, &events])?;
     Ok(())
 }
 

@@ -3,6 +3,7 @@
 
 pub mod axes;
 pub mod convert;
+pub mod events_log;
 pub mod gnss_log;
 pub mod import;
 pub mod lines;

@@ -218,6 +218,10 @@ impl LiveSession {
             Some(u) => Some(super::gnss::GnssReceiver::start(u)?),
             None => None,
         };
+        // The keys, alarms and orders go beside the recording, on its clock.
+        let events_log = reserved
+            .as_ref()
+            .map(|r| crate::imu::events_log::EventsLogWriter::beside(r.path()));
         let link = LinkStatus {
             recording: reserved.as_ref().map(|r| r.path().to_path_buf()),
             ..LinkStatus::new(LinkState::Connecting, "serial", &live.port, live.protocol)
@@ -231,6 +235,9 @@ impl LiveSession {
                 let mut link = link;
                 let mut out = Outbox::new(sh, alarm);
                 out.set_uplink(uplink);
+                if let Some(e) = events_log {
+                    out.set_events_log(e);
+                }
                 // The first samples, until their timestamps have told the rate.
                 let mut probe: Vec<ImuSample> = Vec::with_capacity(RATE_PROBE);
                 let mut start = |probe: &mut Vec<ImuSample>,
@@ -433,6 +440,9 @@ impl LiveSession {
                         let gp = g.path().to_path_buf();
                         drop(g);
                         let _ = std::fs::remove_file(gp);
+                    }
+                    if let Some(e) = out.events_file() {
+                        let _ = std::fs::remove_file(e);
                     }
                 }
                 out.finish();

@@ -72,6 +72,47 @@ pub enum AlarmKey {
     AckOrders,
 }
 
+impl AlarmKey {
+    const ALL: [AlarmKey; 5] = [
+        AlarmKey::Fine,
+        AlarmKey::Mayday,
+        AlarmKey::Cancel,
+        AlarmKey::Answer,
+        AlarmKey::AckOrders,
+    ];
+
+    /// Its name in a recording's events file (the `--no-tui` input line's word).
+    pub fn name(self) -> &'static str {
+        match self {
+            AlarmKey::Fine => "fine",
+            AlarmKey::Mayday => "mayday",
+            AlarmKey::Cancel => "cancel",
+            AlarmKey::Answer => "answer",
+            AlarmKey::AckOrders => "ack",
+        }
+    }
+
+    pub fn from_name(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == s)
+    }
+}
+
+/// A recorded key at `key_t_s` is due once the sample at `t_s` has been taken (the
+/// file keeps times to 0.1 ms).
+pub fn key_due(key_t_s: f64, t_s: f64) -> bool {
+    key_t_s <= t_s + 5e-5
+}
+
+/// The keys a recording's events file says the walker pressed, at their times: a
+/// replay presses them again at the same moments of the walk.
+pub fn recorded_keys(events: &[crate::imu::events_log::WalkerEvent]) -> Vec<(f64, AlarmKey)> {
+    events
+        .iter()
+        .filter(|e| e.kind == crate::imu::events_log::EventKind::Key)
+        .filter_map(|e| AlarmKey::from_name(&e.what).map(|k| (e.t_s, k)))
+        .collect()
+}
+
 /// A walker's key, taken: the alarm's keys go to `alarm`; an answer goes to the post's
 /// `open` orders it is for (a roll call for [`AlarmKey::Answer`], every other order for
 /// [`AlarmKey::AckOrders`]), sent through `composer` (a MAYDAY acknowledged needs no
@@ -205,6 +246,10 @@ pub(crate) struct Outbox {
     nav: Option<Navigator>,
     alarm: crate::alarm::NoMotionAlarm,
     uplink: Option<UplinkFeed>,
+    /// The events file beside the recording (a live session that records).
+    events: Option<crate::imu::events_log::EventsLogWriter>,
+    /// The post's orders already written there (their ids).
+    orders_logged: Vec<String>,
     last_publish: Instant,
     rate_window: (Instant, u64),
 }
@@ -216,6 +261,8 @@ impl Outbox {
             nav: None,
             alarm: crate::alarm::NoMotionAlarm::new(alarm),
             uplink: None,
+            events: None,
+            orders_logged: Vec::new(),
             last_publish: Instant::now(),
             rate_window: (Instant::now(), 0),
         }
@@ -228,6 +275,36 @@ impl Outbox {
 
     pub(crate) fn navigating(&self) -> bool {
         self.nav.is_some()
+    }
+
+    /// The session's keys, alarms, orders and answers go to `log` (beside its
+    /// recording).
+    pub(crate) fn set_events_log(&mut self, log: crate::imu::events_log::EventsLogWriter) {
+        self.events = Some(log);
+    }
+
+    /// The events file, once written to (a recording removed takes it along).
+    pub(crate) fn events_file(&self) -> Option<&std::path::Path> {
+        self.events
+            .as_ref()
+            .filter(|e| e.events > 0)
+            .map(|e| e.path())
+    }
+
+    /// A key pressed at this moment of the walk (a replay's recorded one, now due).
+    pub(crate) fn key(&mut self, k: AlarmKey) {
+        push_alarm_key(&self.shared, k);
+    }
+
+    fn log_event(&mut self, kind: crate::imu::events_log::EventKind, what: &str, detail: &str) {
+        if let Some(w) = self.events.as_mut() {
+            w.write(&crate::imu::events_log::WalkerEvent {
+                t_s: self.alarm.state().t_s,
+                kind,
+                what: what.to_string(),
+                detail: detail.to_string(),
+            });
+        }
     }
 
     pub(crate) fn has_uplink(&self) -> bool {
@@ -301,12 +378,16 @@ impl Outbox {
     }
 
     pub(crate) fn publish(&mut self, link: &LinkStatus) {
-        let mut g = lock(&self.shared);
+        use crate::imu::events_log::EventKind;
+        let shared = Arc::clone(&self.shared);
+        let mut g = lock(&shared);
         for k in std::mem::take(&mut g.alarm_keys) {
             let open: Vec<crate::uplink::message::OrderMessage> =
                 g.open_orders().into_iter().cloned().collect();
+            self.log_event(EventKind::Key, k.name(), "");
             let composer = self.uplink.as_mut().map(|u| &mut u.composer);
             for o in take_key(k, &mut self.alarm, &open, composer) {
+                self.log_event(EventKind::Answer, &o.order, &o.id);
                 g.orders_done.push(o.id);
             }
         }
@@ -317,6 +398,7 @@ impl Outbox {
             } else {
                 tracing::warn!("{:.1} s: {says}", e.t_s);
             }
+            self.log_event(EventKind::Alarm, e.level.label(), &says);
             g.alarm_events.push(e);
         }
         g.alarm = self.alarm.state();
@@ -332,6 +414,27 @@ impl Outbox {
             u.composer.set_queued(up.as_ref().map_or(0, |v| v.queued));
             g.link.uplink = up;
             g.link.cot = cot;
+        }
+        // The post's orders, as they arrive.
+        let new: Vec<(String, String, String)> = g
+            .link
+            .uplink
+            .as_ref()
+            .map(|u| {
+                u.orders
+                    .orders
+                    .iter()
+                    .filter(|o| !self.orders_logged.contains(&o.id))
+                    .map(|o| {
+                        let detail = format!("{} {}", o.id, o.words());
+                        (o.id.clone(), o.order.clone(), detail)
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        for (id, order, detail) in new {
+            self.orders_logged.push(id);
+            self.log_event(EventKind::Order, &order, &detail);
         }
         self.last_publish = Instant::now();
     }

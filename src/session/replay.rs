@@ -8,12 +8,14 @@ use super::{LinkState, LinkStatus, LiveState, Outbox, Protocol, StateSource, ref
 use crate::nav::{ImuSample, NavConfig, Navigator};
 
 /// What goes with a replay's samples: the uplink it transmits to, the GNSS fixes
-/// recorded beside it, the alarm's settings.
+/// recorded beside it, the alarm's settings, the walker's keys recorded beside it
+/// (pressed again at their moments of the walk: [`super::recorded_keys`]).
 #[derive(Default)]
 pub struct ReplayWith {
     pub uplink: Option<super::UplinkFeed>,
     pub fixes: Vec<crate::nav::GnssFix>,
     pub alarm: crate::alarm::AlarmConfig,
+    pub keys: Vec<(f64, super::AlarmKey)>,
 }
 
 /// A recording played back through the pipeline at its own pace (times `speed`; 0 is
@@ -44,6 +46,7 @@ impl ReplaySession {
             uplink,
             fixes,
             alarm,
+            keys,
         } = with;
         let samples = samples.into_iter();
         let link = LinkStatus {
@@ -63,6 +66,7 @@ impl ReplaySession {
                 out.start(Navigator::new(nav, rate_hz));
                 let mut t0 = None;
                 let mut fixes = fixes.into_iter().peekable();
+                let mut keys = keys.into_iter().peekable();
                 // Wall-clock time corresponding to t0 (moved on while paused).
                 let mut epoch = Instant::now();
                 for s in samples {
@@ -86,6 +90,15 @@ impl ReplaySession {
                         out.push_fix(f);
                     }
                     out.push(&s);
+                    // A key the live session took after this sample: taken now too.
+                    let mut pressed = false;
+                    while let Some((_, k)) = keys.next_if(|(t, _)| super::key_due(*t, s.t_s)) {
+                        out.key(k);
+                        pressed = true;
+                    }
+                    if pressed {
+                        out.publish(&link);
+                    }
                     link.samples += 1;
                     out.update_rate(&mut link);
                     out.maybe_publish(&link);

@@ -155,6 +155,23 @@ fn write_local(w: &Walk, opt: &Options, out: &mut dyn Write) -> std::io::Result<
         }
         let _ = writeln!(s, "  </wpt>");
     }
+    // The walker's alarms, the post's orders and the answers, where and when.
+    for (e, name) in w.event_points() {
+        let p = c.rel(&w.position_at(e.t_s));
+        let _ = writeln!(
+            s,
+            "  <wpt x=\"{:.4}\" y=\"{:.4}\" z=\"{:.4}\" t_s=\"{:.3}\" kind=\"{}\">",
+            p.x,
+            p.y,
+            p.z,
+            e.t_s,
+            e.kind.name()
+        );
+        if let Some(t) = c.time(e.t_s) {
+            let _ = writeln!(s, "    <time>{t}</time>");
+        }
+        let _ = writeln!(s, "    <name>{}</name>\n  </wpt>", esc(&name));
+    }
     let _ = writeln!(s, "  <trk>\n    <name>track</name>\n    <trkseg>");
     for (t, p) in w.thinned(opt.track_rate_hz) {
         let p = c.rel(&p);
@@ -273,6 +290,10 @@ fn write_gpx(w: &Walk, opt: &Options, o: &Origin, out: &mut dyn Write) -> std::i
             Some(&format!("M{}", k + 1)),
             None,
         );
+    }
+    for (e, name) in w.event_points() {
+        let p = c.rel(&w.position_at(e.t_s));
+        point(&mut s, "wpt", "  ", e.t_s, &p, Some(&name), None);
     }
     // One track: the thinned path with the footfalls in time order among its points
     // (a footfall point carries its step number), so viewers draw the walk once.
@@ -409,15 +430,35 @@ fn write_csv(w: &Walk, opt: &Options, out: &mut dyn Write) -> std::io::Result<()
     } else {
         let _ = writeln!(
             s,
-            "step,t_s,time_utc,x_m,y_m,z_m,stride_m,stride_time_s,distance_m,motion,floor{geo_head}"
+            "step,t_s,time_utc,x_m,y_m,z_m,stride_m,stride_time_s,distance_m,motion,floor{geo_head},event"
         );
         let mut dist = 0.0;
-        for f in &w.footfalls {
+        // The walker's events are rows of their own among the footfalls, in time
+        // order: no step or stride, the distance walked so far, the event named last.
+        let mut events = w.event_points().peekable();
+        let mut floor = 0;
+        for f in w.footfalls.iter().map(Some).chain(std::iter::once(None)) {
+            while let Some((e, name)) = events.next_if(|(e, _)| f.is_none_or(|f| e.t_s < f.t_s)) {
+                let p = c.rel(&w.position_at(e.t_s));
+                let _ = writeln!(
+                    s,
+                    ",{:.3},{},{:.4},{:.4},{:.4},,,{dist:.3},,{floor}{},{}",
+                    e.t_s,
+                    c.time(e.t_s).unwrap_or_default(),
+                    p.x,
+                    p.y,
+                    p.z,
+                    geo(&p),
+                    name.replace([',', '\n'], " ")
+                );
+            }
+            let Some(f) = f else { break };
+            floor = f.floor;
             dist += f.stride_length_m;
             let p = c.rel(&f.position_n);
             let _ = writeln!(
                 s,
-                "{},{:.3},{},{:.4},{:.4},{:.4},{:.4},{:.3},{:.3},{},{}{}",
+                "{},{:.3},{},{:.4},{:.4},{:.4},{:.4},{:.3},{:.3},{},{}{},",
                 f.step,
                 f.t_s,
                 c.time(f.t_s).unwrap_or_default(),
@@ -478,6 +519,14 @@ fn write_geojson(w: &Walk, opt: &Options, o: &Origin, out: &mut dyn Write) -> st
             "type": "Feature",
             "geometry": { "type": "Point", "coordinates": ll(&w.position_at(m.t_s)) },
             "properties": { "kind": "mark", "name": format!("M{}", k + 1), "label": m.label, "t_s": m.t_s }
+        }));
+    }
+    for (e, name) in w.event_points() {
+        features.push(json!({
+            "type": "Feature",
+            "geometry": { "type": "Point", "coordinates": ll(&w.position_at(e.t_s)) },
+            "properties": { "kind": e.kind.name(), "name": name, "t_s": e.t_s,
+                            "time_utc": c.time(e.t_s) }
         }));
     }
     let doc = json!({ "type": "FeatureCollection", "features": features });

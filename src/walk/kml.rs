@@ -110,6 +110,11 @@ pub fn write_kml(
         );
         placemark(&mut s, "  ", &format!("M{}", k + 1), &desc, p);
     }
+    for (e, name) in w.event_points() {
+        let p = o.geodetic(&c.rel(&w.position_at(e.t_s)));
+        let when = c.time(e.t_s).unwrap_or_else(|| format!("{:.1} s", e.t_s));
+        placemark(&mut s, "  ", &name, &format!("at {when}"), p);
+    }
     s.push_str(TAIL);
     out.write_all(s.as_bytes())
 }

@@ -32,6 +32,8 @@ pub enum WalkError {
     File { path: PathBuf, message: String },
     #[error(transparent)]
     Gnss(#[from] crate::imu::gnss_log::GnssLogError),
+    #[error(transparent)]
+    Events(#[from] crate::imu::events_log::EventsLogError),
     #[error("{path}: cannot write: {err}")]
     Write { path: PathBuf, err: std::io::Error },
 }
@@ -59,6 +61,9 @@ pub struct Walk {
     pub exact: Vec<(f64, Vector3<f64>)>,
     pub footfalls: Vec<Footfall>,
     pub marks: Vec<Mark>,
+    /// What happened to the walker (alarms, the post's orders, answers), from the
+    /// events file beside the recording: see [`crate::imu::events_log`].
+    pub events: Vec<crate::imu::events_log::WalkerEvent>,
     pub final_state: NavSnapshot,
     /// What sensor compensation was applied (from the config).
     pub calibration: String,
@@ -190,10 +195,13 @@ impl Walk {
         each: &mut dyn FnMut(f64, &Vector3<f64>),
     ) -> Result<Self, WalkError> {
         let marks = load_marks(&marks_path(recording))?;
+        let events = crate::imu::events_log::read_events_beside(recording)?;
         let (header, reader) = open_any(recording)?;
+        let mut at: Vec<f64> = marks.iter().map(|m| m.t_s).collect();
+        at.extend(events.iter().map(|e| e.t_s));
         let keep = TrackKeep {
             rate_hz: track_rate_hz,
-            at: marks.iter().map(|m| m.t_s).collect(),
+            at,
         };
         let fixes = crate::imu::gnss_log::read_fixes_beside(recording)?.unwrap_or_default();
         let mut samples = crate::imu::Prefetch::start(reader);
@@ -208,12 +216,21 @@ impl Walk {
         w.recording = recording.to_path_buf();
         w.header = header;
         w.marks = marks;
+        w.events = events;
         Ok(w)
     }
 
     /// Where the walk is on the earth: fitted from its GNSS fixes, when it had enough.
     pub fn georef(&self) -> Option<crate::nav::Georef> {
         self.final_state.gnss.georef
+    }
+
+    /// The walker's events that are points on a map (alarms, orders, answers; not the
+    /// keys themselves), each with its name.
+    pub fn event_points(
+        &self,
+    ) -> impl Iterator<Item = (&crate::imu::events_log::WalkerEvent, String)> {
+        self.events.iter().filter_map(|e| e.label().map(|l| (e, l)))
     }
 
     pub fn start(&self) -> Vector3<f64> {

@@ -204,6 +204,7 @@ pub fn navigate_stream(
         first_sample_t_s: first_t,
         duration_s: end_t - first_t,
         marks: Vec::new(),
+        events: Vec::new(),
         calibration: describe_compensation(cfg),
         track,
         track_rate_hz: keep.rate_hz,

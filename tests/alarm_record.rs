@@ -1,0 +1,337 @@
+//! A walker's own recording keeps what happened to them: the mayday called and
+//! cancelled, the post's roll call as it arrived and the walker's answer are in the
+//! events file beside the recording, come out of every `pdr export` at their times,
+//! and a replay presses the walker's keys again at the same moments of the walk.
+//!
+//! The live session runs the real binary on a pseudo-terminal, publishing to a real
+//! Mosquitto on loopback, with a real post (`pdr team`) calling the roll.
+
+mod common;
+
+use std::io::{BufRead, Write};
+use std::path::{Path, PathBuf};
+use std::process::Stdio;
+use std::sync::mpsc::Receiver;
+use std::time::{Duration, Instant};
+
+use common::broker::{Broker, mosquitto, pdr, repo, tmp};
+
+/// The lines of a child's output, as they come.
+fn lines_of(r: impl std::io::Read + Send + 'static) -> Receiver<String> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for l in std::io::BufReader::new(r).lines().map_while(Result::ok) {
+            if tx.send(l).is_err() {
+                return;
+            }
+        }
+    });
+    rx
+}
+
+/// Waits up to `secs` for a line of `rx` containing `what`, keeping every line in
+/// `all`.
+fn wait_for(rx: &Receiver<String>, what: &str, secs: f64, all: &mut String) -> Option<String> {
+    let until = Instant::now() + Duration::from_secs_f64(secs);
+    while Instant::now() < until {
+        if let Ok(l) = rx.recv_timeout(Duration::from_millis(50)) {
+            all.push_str(&l);
+            all.push('\n');
+            if l.contains(what) {
+                return Some(l);
+            }
+        }
+    }
+    None
+}
+
+/// The time (the first word) of the first line of `text` containing `what`.
+fn time_of(text: &str, what: &str) -> f64 {
+    text.lines()
+        .find(|l| l.contains(what))
+        .and_then(|l| l.split_whitespace().next()?.parse().ok())
+        .unwrap_or_else(|| panic!("no {what:?} in\n{text}"))
+}
+
+fn recording_in(dir: &Path) -> PathBuf {
+    let recs: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            let s = p.to_string_lossy();
+            s.ends_with(".csv") && !s.ends_with("-events.csv") && !s.ends_with("-gnss.csv")
+        })
+        .collect();
+    assert_eq!(recs.len(), 1, "{recs:?}");
+    recs[0].clone()
+}
+
+#[test]
+fn a_walkers_mayday_orders_and_answers_are_recorded_exported_and_replayed() {
+    let Some(bin) =
+        mosquitto("a_walkers_mayday_orders_and_answers_are_recorded_exported_and_replayed")
+    else {
+        return;
+    };
+    let d = tmp("alarm-record");
+    let b = Broker::start(bin, &d, "");
+    std::fs::create_dir_all(d.join("config/pdr")).unwrap();
+    std::fs::write(
+        d.join("config/pdr/pdr.toml"),
+        "[uplink]\norder_key = \"a team key of twenty-four\"\n[team]\norder_key = \"a team key of twenty-four\"\n",
+    )
+    .unwrap();
+    let mut post = pdr(&d)
+        .args(["team", "--broker", &b.url(false), "--team", "t", "--no-tui"])
+        .args(["--duration", "40", "--record"])
+        .arg(d.join("post"))
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut post_in = post.stdin.take().unwrap();
+    let post_rx = lines_of(post.stdout.take().unwrap());
+    std::thread::sleep(Duration::from_millis(800));
+
+    // The demo walk's first 30 s, as a CSV board sends it, on a pty at 200 Hz.
+    let (_, rec) = pdr::imu::recording::parse_pdr_recording(
+        &std::fs::read_to_string(repo().join("assets/demo/walk.csv")).unwrap(),
+        Path::new("walk.csv"),
+    )
+    .unwrap();
+    let fmt = pdr::imu::csvline::CsvFormat::default();
+    let lines: Vec<String> = rec
+        .samples
+        .iter()
+        .take(6000)
+        .map(|s| pdr::imu::csvline::encode_line(s, &fmt))
+        .collect();
+    let (mut master, slave) = serialport::TTYPort::pair().unwrap();
+    let pty = serialport::SerialPort::name(&slave).unwrap();
+    drop(slave);
+    let rec_dir = d.join("walker");
+    let mut live = pdr(&d)
+        .args(["live", "--no-tui", "--protocol", "csv", "--duration", "34"])
+        .arg("--port")
+        .arg(&pty)
+        .arg("--record")
+        .arg(&rec_dir)
+        .args(["--publish", &b.url(false), "--team", "t", "--walker", "w1"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut live_in = live.stdin.take().unwrap();
+    let live_rx = lines_of(live.stdout.take().unwrap());
+    std::thread::sleep(Duration::from_millis(800));
+    let feeder = std::thread::spawn(move || {
+        let start = Instant::now();
+        for (k, l) in lines.iter().enumerate() {
+            let due = Duration::from_secs_f64(k as f64 / 200.0);
+            if let Some(w) = due.checked_sub(start.elapsed()) {
+                std::thread::sleep(w);
+            }
+            if master.write_all(l.as_bytes()).is_err() {
+                break;
+            }
+        }
+        // The pty stays open until the session's end.
+        std::thread::sleep(Duration::from_secs(6));
+    });
+
+    let (mut live_text, mut post_text) = (String::new(), String::new());
+    assert!(
+        wait_for(&post_rx, "1 walkers", 12.0, &mut post_text).is_some() || post_text.contains("w1"),
+        "{post_text}"
+    );
+    // The walker calls a mayday and, seen by the post, cancels it.
+    writeln!(live_in, "mayday").unwrap();
+    assert!(
+        wait_for(&live_rx, "MAYDAY called", 5.0, &mut live_text).is_some(),
+        "{live_text}"
+    );
+    assert!(
+        wait_for(&post_rx, "MAYDAY w1", 5.0, &mut post_text).is_some(),
+        "{post_text}"
+    );
+    writeln!(live_in, "cancel").unwrap();
+    assert!(
+        wait_for(&live_rx, "alarm cancelled", 5.0, &mut live_text).is_some(),
+        "{live_text}"
+    );
+    // The post calls the roll; the walker answers.
+    writeln!(post_in, "roll-call").unwrap();
+    assert!(
+        wait_for(
+            &live_rx,
+            "ORDER from the post: ROLL CALL",
+            5.0,
+            &mut live_text
+        )
+        .is_some(),
+        "{live_text}"
+    );
+    writeln!(live_in, "par").unwrap();
+    assert!(
+        wait_for(
+            &live_rx,
+            "answered the post's roll-call",
+            5.0,
+            &mut live_text
+        )
+        .is_some()
+            || wait_for(&post_rx, "not yet none", 5.0, &mut post_text).is_some(),
+        "{live_text}\n{post_text}"
+    );
+    drop(live_in);
+    let out = live.wait_with_output().unwrap();
+    live_text.push_str(&String::from_utf8_lossy(&out.stdout));
+    while let Ok(l) = live_rx.try_recv() {
+        live_text.push_str(&l);
+        live_text.push('\n');
+    }
+    let _ = feeder.join();
+    let _ = post.kill();
+    let _ = post.wait();
+
+    // The events file beside the recording.
+    let rec = recording_in(&rec_dir);
+    let events = pdr::imu::events_log::read_events_beside(&rec).unwrap();
+    let kinds: Vec<(&str, &str)> = events
+        .iter()
+        .map(|e| (e.kind.name(), e.what.as_str()))
+        .collect();
+    for want in [
+        ("key", "mayday"),
+        ("alarm", "MAYDAY"),
+        ("key", "cancel"),
+        ("alarm", "quiet"),
+        ("order", "roll-call"),
+        ("key", "answer"),
+        ("answer", "roll-call"),
+    ] {
+        assert!(kinds.contains(&want), "{want:?} not in {kinds:?}");
+    }
+    let called = events
+        .iter()
+        .find(|e| e.what == "MAYDAY")
+        .map(|e| e.t_s)
+        .unwrap();
+    assert!(
+        (called - time_of(&live_text, "MAYDAY called")).abs() < 0.06,
+        "{events:?}\n{live_text}"
+    );
+
+    // Every export has them at their times.
+    let origin = ["--origin", "42.29,-83.71,250,30"];
+    let export = |format: &str| -> String {
+        let o_path = d.join(format!("walk.{format}"));
+        let o = pdr(&d)
+            .args(["export"])
+            .arg(&rec)
+            .args(["-f", format])
+            .args(origin)
+            .arg("-o")
+            .arg(&o_path)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        std::fs::read_to_string(&o_path).unwrap()
+    };
+    let gpx = export("gpx");
+    assert!(gpx.contains("<name>MAYDAY called</name>"), "{gpx}");
+    assert!(gpx.contains("<name>alarm cancelled by the walker</name>"));
+    assert!(gpx.contains("<name>ORDER "), "{gpx}");
+    assert!(gpx.contains("<name>answered roll-call "), "{gpx}");
+    let at = format!("t_s=\"{called:.3}\"");
+    assert!(gpx.contains(&at), "no waypoint at {at}");
+    let kml = export("kml");
+    assert!(kml.contains("<name>MAYDAY called</name>"), "{kml}");
+    let geo: serde_json::Value = serde_json::from_str(&export("geojson")).unwrap();
+    let feats = geo["features"].as_array().unwrap();
+    assert!(
+        feats
+            .iter()
+            .any(|f| f["properties"]["kind"] == "answer" && f["properties"]["time_utc"].is_string()),
+        "{geo}"
+    );
+    let csv = export("csv");
+    let head = csv.lines().next().unwrap();
+    assert!(head.ends_with(",event"), "{head}");
+    let row = csv
+        .lines()
+        .find(|l| l.ends_with(",MAYDAY called"))
+        .unwrap_or_else(|| panic!("{csv}"));
+    assert_eq!(row.split(',').count(), head.split(',').count(), "{row}");
+    assert!(row.starts_with(&format!(",{called:.3},")), "{row}");
+
+    // A replay presses the keys again at the same moments.
+    let o = pdr(&d)
+        .args(["replay", "--no-tui"])
+        .arg(&rec)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    let replayed = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(o.status.success(), "{replayed}");
+    for what in ["MAYDAY called", "alarm cancelled by the walker"] {
+        let (a, b) = (time_of(&live_text, what), time_of(&replayed, what));
+        assert!(
+            (a - b).abs() < 0.06,
+            "{what}: live {a}, replay {b}\n{replayed}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// A walker whose link is down when it calls a mayday raises it as soon as the link is
+/// back (the disk queue), and a post started after that sees it (the retained alert).
+#[test]
+fn a_mayday_called_offline_reaches_a_post_started_later() {
+    let Some(bin) = mosquitto("a_mayday_called_offline_reaches_a_post_started_later") else {
+        return;
+    };
+    let d = tmp("alarm-offline");
+    let port = common::broker::free_port();
+    let url = format!("mqtt://127.0.0.1:{port}");
+    // No broker yet: the walker calls the mayday with its link down.
+    let mut walker = common::broker::walker(&d, &url, "w1", "4", &[])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut walker_in = walker.stdin.take().unwrap();
+    let walker_rx = lines_of(walker.stdout.take().unwrap());
+    writeln!(walker_in, "mayday").unwrap();
+    let mut walker_text = String::new();
+    assert!(
+        wait_for(&walker_rx, "MAYDAY called", 10.0, &mut walker_text).is_some(),
+        "{walker_text}"
+    );
+    std::thread::sleep(Duration::from_secs(2));
+    // The broker comes up; the walker's queue drains into it.
+    let _b = Broker::start_on(bin, &d, "", port);
+    std::thread::sleep(Duration::from_secs(6));
+    // A post started now sees the walker in MAYDAY at once.
+    let mut post = pdr(&d)
+        .args(["team", "--broker", &url, "--team", "t", "--no-tui"])
+        .args(["--duration", "8"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let post_rx = lines_of(post.stdout.take().unwrap());
+    let mut post_text = String::new();
+    let seen = wait_for(&post_rx, "MAYDAY w1", 8.0, &mut post_text);
+    let _ = post.kill();
+    let _ = post.wait();
+    let _ = walker.kill();
+    let _ = walker.wait();
+    let line = seen.unwrap_or_else(|| panic!("no MAYDAY at the late post:\n{post_text}"));
+    assert!(line.contains("MAYDAY w1 (called) at ("), "{line}");
+    let _ = std::fs::remove_dir_all(&d);
+}
