@@ -27,6 +27,8 @@ pub struct AppConfig {
     pub gnss: crate::session::gnss::GnssSourceConfig,
     /// `[alarm]`: the no-motion alarm (not a certified PASS device).
     pub alarm: crate::alarm::AlarmConfig,
+    /// `[checkin]`: the known points the walker checks in at.
+    pub checkin: crate::walk::points::CheckInConfig,
     /// `[floors]`: the storeys, the same keys as `[nav.floors]` (either, not both).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub floors: Option<crate::nav::FloorConfig>,

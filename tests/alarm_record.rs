@@ -9,12 +9,12 @@
 mod common;
 
 use std::io::{BufRead, Write};
-use std::path::{Path, PathBuf};
 use std::process::Stdio;
 use std::sync::mpsc::Receiver;
 use std::time::{Duration, Instant};
 
-use common::broker::{Broker, mosquitto, pdr, repo, tmp};
+use common::broker::{Broker, mosquitto, pdr, tmp};
+use common::live::{demo_lines, recording_in};
 
 /// The lines of a child's output, as they come.
 fn lines_of(r: impl std::io::Read + Send + 'static) -> Receiver<String> {
@@ -53,19 +53,6 @@ fn time_of(text: &str, what: &str) -> f64 {
         .unwrap_or_else(|| panic!("no {what:?} in\n{text}"))
 }
 
-fn recording_in(dir: &Path) -> PathBuf {
-    let recs: Vec<PathBuf> = std::fs::read_dir(dir)
-        .unwrap()
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            let s = p.to_string_lossy();
-            s.ends_with(".csv") && !s.ends_with("-events.csv") && !s.ends_with("-gnss.csv")
-        })
-        .collect();
-    assert_eq!(recs.len(), 1, "{recs:?}");
-    recs[0].clone()
-}
-
 #[test]
 fn a_walkers_mayday_orders_and_answers_are_recorded_exported_and_replayed() {
     let Some(bin) =
@@ -75,12 +62,7 @@ fn a_walkers_mayday_orders_and_answers_are_recorded_exported_and_replayed() {
     };
     let d = tmp("alarm-record");
     let b = Broker::start(bin, &d, "");
-    std::fs::create_dir_all(d.join("config/pdr")).unwrap();
-    std::fs::write(
-        d.join("config/pdr/pdr.toml"),
-        "[uplink]\norder_key = \"a team key of twenty-four\"\n[team]\norder_key = \"a team key of twenty-four\"\n",
-    )
-    .unwrap();
+    common::broker::share_order_key(&d);
     let mut post = pdr(&d)
         .args(["team", "--broker", &b.url(false), "--team", "t", "--no-tui"])
         .args(["--duration", "40", "--record"])
@@ -95,21 +77,8 @@ fn a_walkers_mayday_orders_and_answers_are_recorded_exported_and_replayed() {
     std::thread::sleep(Duration::from_millis(800));
 
     // The demo walk's first 30 s, as a CSV board sends it, on a pty at 200 Hz.
-    let (_, rec) = pdr::imu::recording::parse_pdr_recording(
-        &std::fs::read_to_string(repo().join("assets/demo/walk.csv")).unwrap(),
-        Path::new("walk.csv"),
-    )
-    .unwrap();
-    let fmt = pdr::imu::csvline::CsvFormat::default();
-    let lines: Vec<String> = rec
-        .samples
-        .iter()
-        .take(6000)
-        .map(|s| pdr::imu::csvline::encode_line(s, &fmt))
-        .collect();
-    let (mut master, slave) = serialport::TTYPort::pair().unwrap();
-    let pty = serialport::SerialPort::name(&slave).unwrap();
-    drop(slave);
+    let lines = demo_lines(6000);
+    let (mut master, pty) = common::live::pty();
     let rec_dir = d.join("walker");
     let mut live = pdr(&d)
         .args(["live", "--no-tui", "--protocol", "csv", "--duration", "34"])

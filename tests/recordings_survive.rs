@@ -6,41 +6,15 @@
 mod common;
 
 use std::io::{BufRead, Write};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use common::broker::{repo, tmp};
+use common::live::{demo_samples, position_after, recording_in};
 
 fn pdr() -> Command {
     Command::new(env!("CARGO_BIN_EXE_pdr"))
-}
-
-/// The bundled demo walk, as the samples a CSV board would send.
-fn demo_samples() -> Vec<pdr::nav::ImuSample> {
-    let (_, rec) = pdr::imu::recording::parse_pdr_recording(
-        &std::fs::read_to_string(repo().join("assets/demo/walk.csv")).unwrap(),
-        Path::new("walk.csv"),
-    )
-    .unwrap();
-    rec.samples
-}
-
-/// `x, y, z` after `key (` in a line of `text` (the live summary's "position (", the
-/// replay's "ended at (").
-fn position_after(text: &str, key: &str) -> [f64; 3] {
-    let line = text
-        .lines()
-        .rev()
-        .find(|l| l.contains(key))
-        .unwrap_or_else(|| panic!("no {key:?} in\n{text}"));
-    let rest = &line[line.find(key).unwrap() + key.len()..];
-    let inner = &rest[..rest.find(')').unwrap()];
-    let v: Vec<f64> = inner
-        .split(',')
-        .map(|x| x.trim().parse().unwrap())
-        .collect();
-    [v[0], v[1], v[2]]
 }
 
 /// `pdr live --no-tui --protocol csv` on a pty, fed `lines` at 200 Hz (with a pause of
@@ -52,9 +26,7 @@ fn live_on_pty(
     pause_s: f64,
     extra: &[String],
 ) -> String {
-    let (mut master, slave) = serialport::TTYPort::pair().unwrap();
-    let pty = serialport::SerialPort::name(&slave).unwrap();
-    drop(slave);
+    let (mut master, pty) = common::live::pty();
     let secs = lines.len() as f64 / 200.0 + pause_s + 3.0;
     let live = pdr()
         .args(["live", "--no-tui", "--protocol", "csv", "--duration"])
@@ -108,20 +80,6 @@ fn demo_live_with_gpsd(dir: &Path, samples: usize, port: u16) -> String {
         0.0,
         &["--gnss".into(), format!("gpsd://127.0.0.1:{port}")],
     )
-}
-
-/// The recording a live session left in `dir`.
-fn recording_in(dir: &Path) -> PathBuf {
-    let recs: Vec<PathBuf> = std::fs::read_dir(dir)
-        .unwrap()
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            let s = p.to_string_lossy();
-            s.ends_with(".csv") && !s.ends_with("-gnss.csv")
-        })
-        .collect();
-    assert_eq!(recs.len(), 1, "{recs:?}");
-    recs[0].clone()
 }
 
 /// `pdr replay --no-tui` of `rec`: it must succeed; its output.

@@ -490,12 +490,7 @@ fn a_roll_call_reaches_every_walker_and_the_post_lists_who_answered() {
     let d = tmp("roll-call");
     let b = Broker::start(bin, &d, "");
     // The post and the walkers share the team's order key (their config).
-    std::fs::create_dir_all(d.join("config/pdr")).unwrap();
-    std::fs::write(
-        d.join("config/pdr/pdr.toml"),
-        "[uplink]\norder_key = \"a team key of twenty-four\"\n[team]\norder_key = \"a team key of twenty-four\"\n",
-    )
-    .unwrap();
+    common::broker::share_order_key(&d);
     let mut post = pdr(&d)
         .args(["team", "--broker", &b.url(false), "--team", "t", "--no-tui"])
         .args(["--duration", "25", "--record"])

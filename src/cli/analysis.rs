@@ -17,6 +17,7 @@ pub(crate) fn eval(a: EvalArgs) -> Result<()> {
         allow_outside,
         config,
         building,
+        check_ins,
     } = a;
     let cfg = load_config_building(config.as_ref(), building)?;
     let re = filter_regex(filter.as_deref())?;
@@ -36,7 +37,7 @@ pub(crate) fn eval(a: EvalArgs) -> Result<()> {
                 .join(", ")
         );
     }
-    let rep = evaluate_manifest(&m, &cfg.nav, re.as_ref())?;
+    let rep = evaluate_manifest(&m, &cfg.nav, re.as_ref(), check_ins)?;
     for r in &rep.recordings {
         if let Some(e) = &r.error {
             eprintln!("pdr: {}: FAILED: {e}", r.name);

@@ -187,6 +187,17 @@ pub struct EvalArgs {
     /// Heading aid for buildings (HDE): `[nav.heading] mode = "building"`.
     #[arg(long)]
     pub building: bool,
+    /// Check in at the truth waypoint nearest each EVERY_M metres of the path (a
+    /// surveyed mark, known to 0.1 m) and score on the other waypoints.
+    #[arg(long, value_name = "EVERY_M", value_parser = check_in_every)]
+    pub check_ins: Option<f64>,
+}
+
+fn check_in_every(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && (1.0..=100_000.0).contains(&v) => Ok(v),
+        _ => Err(format!("{s:?} is not a distance in metres (1 to 100000)")),
+    }
 }
 
 /// The team uplink's options (off unless a broker is given).

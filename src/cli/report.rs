@@ -38,6 +38,84 @@ pub(crate) fn aid_summary(a: &pdr::nav::HeadingAidStatus) -> Option<String> {
     (!parts.is_empty()).then(|| format!("heading aids: {}", parts.join("; ")))
 }
 
+/// The known points for check-ins (`[checkin] points`, else `points.toml` beside the
+/// user's config file; none without either).
+pub(crate) fn known_points(
+    cfg: &pdr::config::AppConfig,
+) -> Result<Vec<pdr::walk::points::KnownPoint>> {
+    let user = pdr::config::user_config_path();
+    match cfg.checkin.path(user.as_deref()) {
+        Some(p) => Ok(pdr::walk::points::load_points(&p)?),
+        None => Ok(Vec::new()),
+    }
+}
+
+/// A check-in at the point `name` (as the walker typed it), or why not.
+pub(crate) fn check_in_ask(
+    points: &[pdr::walk::points::KnownPoint],
+    name: &str,
+    origin: Option<&pdr::walk::geo::Origin>,
+) -> std::result::Result<pdr::live::CheckInAsk, String> {
+    let shown = pdr::files::printable(name);
+    let Some(p) = pdr::walk::points::by_name(points, name) else {
+        let names: Vec<&str> = points.iter().map(|p| p.name.as_str()).collect();
+        return Err(if names.is_empty() {
+            format!("checkin {shown}: no known points ([checkin] points in the config)")
+        } else {
+            format!(
+                "checkin {shown}: no such point (known: {})",
+                names.join(", ")
+            )
+        });
+    };
+    let Some(at) = p.local(origin) else {
+        return Err(format!(
+            "checkin {shown}: {} is given by latitude and longitude, and the walk has no origin (--origin)",
+            p.name
+        ));
+    };
+    Ok(pdr::live::CheckInAsk {
+        name: p.name.clone(),
+        x_m: at.x,
+        y_m: at.y,
+        sigma_m: p.sigma_m,
+    })
+}
+
+/// A check-in made, as a status line says it.
+pub(crate) fn checked_in_line(c: &pdr::live::CheckedInAt) -> String {
+    format!(
+        "{:6.1} s  CHECK-IN at {}: the position moved {:.2} m{}",
+        c.t_s,
+        pdr::files::printable(&c.name),
+        c.shift_m,
+        c.heading_deg
+            .map_or(String::new(), |h| format!(", the heading {h:+.1} deg"))
+    )
+}
+
+/// How well a typed origin is known (position m, heading rad), when one is in use.
+pub(crate) fn typed_origin_error(cfg: &pdr::config::AppConfig) -> Option<(f64, f64)> {
+    let u = &cfg.nav.uncertainty;
+    cfg.export.origin().map(|_| {
+        (
+            u.typed_origin_sigma_m,
+            u.typed_origin_heading_sigma_deg.to_radians(),
+        )
+    })
+}
+
+/// What a status line says of the honest uncertainty: the 95 % radius (on the earth
+/// with an origin, as the team and the TAK map get it) and its level.
+pub(crate) fn confidence_note(sn: &pdr::nav::NavSnapshot, typed: Option<(f64, f64)>) -> String {
+    let u = pdr::nav::uncertainty::on_earth(&sn.drift.uncertainty, typed, sn.gnss.georef.as_ref());
+    let r = u.ce95_m();
+    format!(
+        "  95% {r:.1} m {}",
+        pdr::nav::uncertainty::Confidence::of(r).name()
+    )
+}
+
 /// What a status line says of the motion and of the track's integrity.
 pub(crate) fn integrity_note(sn: &pdr::nav::NavSnapshot) -> String {
     if !sn.aligned {
@@ -68,6 +146,10 @@ pub(crate) struct Playback<'a> {
     pub alarm: &'a pdr::alarm::AlarmConfig,
     /// The walker's keys recorded beside the walk (pressed again at their moments).
     pub keys: &'a [(f64, pdr::live::AlarmKey)],
+    /// The check-ins recorded beside the walk (made again at their moments).
+    pub check_ins: &'a [pdr::nav::CheckIn],
+    /// How well a typed origin is known, when one is in use.
+    pub origin_error: Option<(f64, f64)>,
 }
 
 pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
@@ -85,7 +167,10 @@ pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
         fixes,
         alarm,
         keys,
+        check_ins,
+        origin_error,
     } = how;
+    let mut check_ins = check_ins.iter().peekable();
     let mut fixes = fixes.iter().peekable();
     let mut keys = keys.iter().peekable();
     let mut alarm = pdr::alarm::NoMotionAlarm::new(alarm.clone());
@@ -109,6 +194,15 @@ pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
             navigator.push_fix(*f);
         }
         navigator.push(&s);
+        while let Some(c) = check_ins.next_if(|c| pdr::live::key_due(c.t_s, s.t_s)) {
+            if let Some(done) = navigator.check_in(c) {
+                writeln!(
+                    out,
+                    "{:6.1} s  checked in ({:.1}, {:.1}): moved {:.2} m",
+                    s.t_s, c.x_m, c.y_m, done.shift_m
+                )?;
+            }
+        }
         if i % 32 == 0 {
             for k in super::signals::take_alarm_keys() {
                 let open = orders.open(uplink.as_ref());
@@ -189,7 +283,7 @@ pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
             let sn = p.snapshot();
             writeln!(
                 out,
-                "{:6.1} s  steps {:3}  distance {:6.1} m  position ({:6.1}, {:6.1}) m  heading {:6.1} deg  +-{:.1} m  floor {}{}",
+                "{:6.1} s  steps {:3}  distance {:6.1} m  position ({:6.1}, {:6.1}) m  heading {:6.1} deg  +-{:.1} m{}  floor {}{}",
                 sn.t_s,
                 sn.steps,
                 sn.distance_m,
@@ -197,6 +291,7 @@ pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
                 sn.position_n.y,
                 sn.heading_rad.to_degrees(),
                 sn.drift.position_sigma_m,
+                confidence_note(&sn, origin_error),
                 sn.floor,
                 integrity_note(&sn)
             )?;

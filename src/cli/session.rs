@@ -34,6 +34,7 @@ pub(crate) fn replay(a: ReplayArgs) -> Result<()> {
         let (header, reader) = pdr::imu::open_any(&file)?;
         reader.finish()?;
         let (_, reader) = pdr::imu::open_any(&file)?;
+        let events = pdr::imu::events_log::read_events_beside(&file)?;
         let src = pdr::live::ReplaySession::start(
             pdr::imu::Prefetch::start(reader),
             header.rate_hz,
@@ -44,7 +45,8 @@ pub(crate) fn replay(a: ReplayArgs) -> Result<()> {
                 uplink: feed,
                 fixes: pdr::imu::gnss_log::read_fixes_beside(&file)?.unwrap_or_default(),
                 alarm: cfg.alarm.clone(),
-                keys: pdr::live::recorded_keys(&pdr::imu::events_log::read_events_beside(&file)?),
+                keys: pdr::live::recorded_keys(&events),
+                check_ins: pdr::live::recorded_check_ins(&events),
             },
         )?;
         let r = show(&cfg, &src, Some(file.clone()));
@@ -139,6 +141,7 @@ pub(crate) fn show(
     app.recording = recording;
     app.nav = cfg.nav.clone();
     app.export = cfg.export.clone();
+    app.points = super::report::known_points(cfg)?;
     let r = pdr::tui::run::run_terminal(&mut app, source, &STOP);
     open.store(false, std::sync::atomic::Ordering::SeqCst);
     r.context("the screen failed")?;
@@ -211,6 +214,8 @@ pub(crate) fn play_demo(speed: Option<f64>, on_screen: bool) -> Result<()> {
             fixes: &[],
             alarm: &pdr::alarm::AlarmConfig::default(),
             keys: &[],
+            check_ins: &[],
+            origin_error: None,
         },
         None,
         |_| Ok(None),
@@ -231,6 +236,7 @@ pub(crate) fn run_live(
     let stop = &STOP;
     // The port must open now: a wrong name is an error that lists the ports there are,
     // not a session retrying for ever. (Once open, a lost port is reopened.)
+    let points = super::report::known_points(&cfg)?;
     let mut reopen = serial_opener(&cfg.live);
     let mut first = Some(reopen().map_err(|e| port_error(&cfg.live.port, &e))?);
     let opener: Opener = Box::new(move || match first.take() {
@@ -280,6 +286,7 @@ pub(crate) fn run_live(
     let start = std::time::Instant::now();
     super::signals::read_alarm_keys_from_stdin();
     let mut alarm_said = 0;
+    let mut checked_said = 0;
     let mut orders_said: Vec<String> = Vec::new();
     let mut next_line = 1.0;
     while !stop.load(std::sync::atomic::Ordering::Relaxed)
@@ -291,7 +298,17 @@ pub(crate) fn run_live(
         for k in super::signals::take_alarm_keys() {
             session.alarm_key(k);
         }
+        for name in super::signals::take_check_in_names() {
+            match super::report::check_in_ask(&points, &name, cfg.export.origin().as_ref()) {
+                Ok(a) => session.check_in(a),
+                Err(m) => writeln!(out, "{}", m)?,
+            }
+        }
         session.refresh(&mut st);
+        for c in st.checked_in.get(checked_said..).unwrap_or_default() {
+            writeln!(out, "{}", super::report::checked_in_line(c))?;
+        }
+        checked_said = st.checked_in.len();
         for e in st.alarm_events.get(alarm_said..).unwrap_or_default() {
             writeln!(out, "{}", pdr::alarm::event_line(e))?;
         }
@@ -310,13 +327,14 @@ pub(crate) fn run_live(
         let l = &st.link;
         writeln!(
             out,
-            "{:6.1} s  steps {:4}  distance {:7.1} m  position ({:7.1}, {:7.1}) m  +-{:.1} m  floor {}{}  link {} {:.0} Hz{}{}",
+            "{:6.1} s  steps {:4}  distance {:7.1} m  position ({:7.1}, {:7.1}) m  +-{:.1} m{}  floor {}{}  link {} {:.0} Hz{}{}",
             sn.t_s,
             sn.steps,
             sn.distance_m,
             sn.position_n.x,
             sn.position_n.y,
             sn.drift.position_sigma_m,
+            super::report::confidence_note(sn, super::report::typed_origin_error(&cfg)),
             sn.floor,
             integrity_note(sn),
             l.state.label(),
@@ -510,7 +528,9 @@ pub(crate) fn run_replay(
     // length replays in the same memory; what the file holds is told at the end.
     let (header, reader) = pdr::imu::open_any(file)?;
     let fixes = pdr::imu::gnss_log::read_fixes_beside(file)?.unwrap_or_default();
-    let keys = pdr::live::recorded_keys(&pdr::imu::events_log::read_events_beside(file)?);
+    let events = pdr::imu::events_log::read_events_beside(file)?;
+    let keys = pdr::live::recorded_keys(&events);
+    let check_ins = pdr::imu::events_log::check_ins(&events);
     writeln!(
         out,
         "{}: {} Hz, sensor {}",
@@ -529,6 +549,8 @@ pub(crate) fn run_replay(
             fixes: &fixes,
             alarm: &cfg.alarm,
             keys: &keys,
+            check_ins: &check_ins,
+            origin_error: super::report::typed_origin_error(cfg),
         },
         uplink,
         |samples| {

@@ -77,9 +77,28 @@ pub(crate) fn take_alarm_keys() -> Vec<pdr::live::AlarmKey> {
     v
 }
 
+/// Check-ins asked for on standard input (the points' names), not yet taken.
+static CHECK_IN_NAMES: std::sync::Mutex<Vec<String>> = std::sync::Mutex::new(Vec::new());
+
+fn check_in_name(name: &str) {
+    if let Ok(mut g) = CHECK_IN_NAMES.lock()
+        && g.len() < 100
+    {
+        g.push(name.chars().take(80).collect());
+    }
+}
+
+/// The check-ins asked for on standard input since the last call.
+pub(crate) fn take_check_in_names() -> Vec<String> {
+    CHECK_IN_NAMES
+        .lock()
+        .map(|mut g| std::mem::take(&mut *g))
+        .unwrap_or_default()
+}
+
 /// Without a screen, the walker's keys are lines on standard input: `fine`, `mayday`,
 /// `cancel` (the alarm), `par` (answer the post's roll call), `ack` (acknowledge its
-/// orders) (read on a thread of its own; an input that ends, such as
+/// orders), `checkin NAME` (at the known point NAME) (read on a thread of its own; an input that ends, such as
 /// /dev/null, ends the thread and nothing else).
 pub(crate) fn read_alarm_keys_from_stdin() {
     let _ = std::thread::Builder::new()
@@ -88,7 +107,15 @@ pub(crate) fn read_alarm_keys_from_stdin() {
             use std::io::BufRead;
             for line in std::io::stdin().lock().lines() {
                 let Ok(line) = line else { return };
-                match line.trim().to_ascii_lowercase().as_str() {
+                let said = line.trim();
+                if let Some(name) = said
+                    .strip_prefix("checkin ")
+                    .or_else(|| said.strip_prefix("check-in "))
+                {
+                    check_in_name(name.trim());
+                    continue;
+                }
+                match said.to_ascii_lowercase().as_str() {
                     "fine" | "ok" => alarm_key(pdr::live::AlarmKey::Fine),
                     "mayday" => alarm_key(pdr::live::AlarmKey::Mayday),
                     "cancel" => alarm_key(pdr::live::AlarmKey::Cancel),
@@ -96,7 +123,7 @@ pub(crate) fn read_alarm_keys_from_stdin() {
                     "ack" => alarm_key(pdr::live::AlarmKey::AckOrders),
                     "" => {}
                     other => tracing::warn!(
-                        "standard input: {:?} is not fine, mayday, cancel, par or ack",
+                        "standard input: {:?} is not fine, mayday, cancel, par, ack or checkin NAME",
                         pdr::files::printable(other)
                     ),
                 }

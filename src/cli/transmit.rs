@@ -150,7 +150,12 @@ pub(crate) fn transmitter(cfg: &mut AppConfig, a: &UplinkArgs) -> Result<Option<
     cfg.cot.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
     let started = now_epoch_s();
     let origin = cfg.export.origin();
-    let composer = Composer::new(u, &cfg.tui.drift(), origin, &session_id(started), started);
+    let mut composer = Composer::new(u, &cfg.tui.drift(), origin, &session_id(started), started);
+    let un = &cfg.nav.uncertainty;
+    composer.typed_origin_error = (
+        un.typed_origin_sigma_m,
+        un.typed_origin_heading_sigma_deg.to_radians(),
+    );
     let uplink = if u.enabled() {
         let status = composer.status("online");
         Some(Arc::new(Uplink::start(u, &status, &cfg.live.data_dir())?))

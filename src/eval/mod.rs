@@ -52,6 +52,14 @@ pub enum TruthMetrics {
         waypoints: usize,
         /// PyShoe's metric, for the per-trial oracle (see [`armse`]).
         armse_m: f64,
+        /// The share of waypoints (after the first) inside the stated 95 % circle.
+        ce95_coverage: f64,
+        /// Of how many.
+        ce95_inside: usize,
+        /// The median stated 95 % radius, m.
+        ce95_median_m: f64,
+        /// The median horizontal error at the waypoints, m.
+        error_median_m: f64,
     },
     Distance {
         measured_distance_m: f64,
@@ -93,6 +101,9 @@ pub struct RecordingReport {
     /// What the GNSS fixes beside the recording did (absent without a fixes file).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub gnss: Option<GnssReport>,
+    /// With `--check-ins`: how many truth waypoints were check-ins (not scored).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub check_ins: Option<usize>,
 }
 
 /// GNSS in the eval report.
@@ -148,6 +159,18 @@ pub struct Summary {
     pub distance_median_abs_error_pct: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub step_exact_fraction: Option<f64>,
+    /// All waypoints pooled: the share inside their stated 95 % circle.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ce95_coverage: Option<f64>,
+    /// The same by the recording's main motion (walk, run, shuffle, crawl).
+    #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub ce95_coverage_by_motion: std::collections::BTreeMap<String, f64>,
+    /// The median of the recordings' median 95 % radii, m.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ce95_median_m: Option<f64>,
+    /// The median of the recordings' median horizontal errors, m.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error_median_m: Option<f64>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -269,33 +292,22 @@ const ARMSE_FALLBACK_S: f64 = 1.5;
 /// Waypoint metrics: both tracks relative to the first waypoint, the estimate rotated
 /// by the single best-fitting rotation (no reflection, no scale).
 pub fn waypoint_metrics(walk: &Walk, wps: &[(f64, Vector2<f64>)]) -> TruthMetrics {
-    let t0 = wps[0].1;
-    let e0 = walk.position_at(wps[0].0).xy();
-    let pairs: Vec<(Vector2<f64>, Vector2<f64>)> = wps
-        .iter()
-        .map(|(t, p)| {
-            let e = walk.position_at(*t).xy() - e0;
-            (e, p - t0)
-        })
-        .collect();
-    // Best rotation angle: maximise sum t . R e  ->  atan2(sum e x t, sum e . t).
-    let (mut sc, mut sd) = (0.0, 0.0);
-    for (e, t) in &pairs {
-        sd += e.dot(t);
-        sc += e.x * t.y - e.y * t.x;
-    }
-    let th = sc.atan2(sd);
+    let (pairs, th) = aligned_pairs(walk, wps);
     let (s, c) = th.sin_cos();
     let mut sq = 0.0;
     let mut mx: f64 = 0.0;
     let mut last = 0.0;
+    let mut errors = Vec::with_capacity(pairs.len());
     for (e, t) in &pairs {
         let r = Vector2::new(c * e.x - s * e.y, s * e.x + c * e.y);
         let d = (r - t).norm();
         sq += d * d;
         mx = mx.max(d);
         last = d;
+        errors.push(d);
     }
+    let times: Vec<f64> = wps.iter().map(|(t, _)| *t).collect();
+    let cov = coverage(walk, &times, &errors);
     let rmse = (sq / pairs.len() as f64).sqrt();
     let path: f64 = wps.windows(2).map(|w| (w[1].1 - w[0].1).norm()).sum();
     TruthMetrics::Waypoints {
@@ -313,6 +325,10 @@ pub fn waypoint_metrics(walk: &Walk, wps: &[(f64, Vector2<f64>)]) -> TruthMetric
             f64::NAN
         },
         waypoints: pairs.len(),
+        ce95_coverage: cov.share(),
+        ce95_inside: cov.inside,
+        ce95_median_m: median(&cov.radii_m).unwrap_or(f64::NAN),
+        error_median_m: median(&cov.errors_m).unwrap_or(f64::NAN),
     }
 }
 
@@ -353,11 +369,13 @@ pub fn distance_metrics(
     }
 }
 
-/// Scores one recording.
+/// Scores one recording; with `check_in_every_m`, a recording with waypoint truth is
+/// navigated again with check-ins (see [`checkins`]) and scored on the other waypoints.
 pub fn evaluate_recording(
     spec: &RecordingSpec,
     manifest: &Manifest,
     cfg: &NavConfig,
+    check_in_every_m: Option<f64>,
 ) -> Result<(RecordingReport, Walk), EvalError> {
     manifest.resolve(&spec.file)?;
     let waypoints = match &spec.truth {
@@ -380,6 +398,32 @@ pub fn evaluate_recording(
         &mut |_, _| {},
     );
     let stats = samples.finish()?;
+    let mut check_ins = None;
+    let (walk, waypoints) = match (check_in_every_m, waypoints) {
+        (Some(every), Some(wps)) if walk.unaligned_reason.is_none() && wps.len() > 2 => {
+            let plan = checkins::plan(&walk, &wps, every);
+            let mut samples = Prefetch::start(open_recording(spec, &manifest.dir)?);
+            let w = crate::walk::navigate_checked(
+                &mut samples,
+                &fixes,
+                &plan.check_ins,
+                cfg,
+                spec.rate_hz,
+                &keep,
+                &mut |_, _| {},
+            );
+            samples.finish()?;
+            let others: Vec<(f64, Vector2<f64>)> = wps
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| !plan.used.contains(i))
+                .map(|(_, w)| *w)
+                .collect();
+            check_ins = Some(plan.check_ins.len());
+            (w, Some(others))
+        }
+        (_, wps) => (walk, wps),
+    };
     let error = walk.unaligned_reason.as_ref().map(|reason| {
         EvalError::NotAligned {
             path: path.clone(),
@@ -423,6 +467,7 @@ pub fn evaluate_recording(
         truncated_rows: stats.truncated,
         input: fs.counters,
         gnss: GnssReport::of(&fs.gnss),
+        check_ins,
     };
     Ok((report, walk))
 }
@@ -432,13 +477,35 @@ pub fn summarise(recs: &[RecordingReport]) -> Summary {
     let mut wp = Vec::new();
     let mut dist = Vec::new();
     let mut steps = Vec::new();
+    let mut cover: std::collections::BTreeMap<Option<String>, (usize, usize)> = Default::default();
+    let (mut radii, mut errs) = (Vec::new(), Vec::new());
     let failed = recs.iter().filter(|r| r.error.is_some()).count();
     for r in recs {
         match &r.truth {
             TruthMetrics::ClosedLoop {
                 return_error_pct, ..
             } => cl.push(*return_error_pct),
-            TruthMetrics::Waypoints { rmse_pct, .. } => wp.push(*rmse_pct),
+            TruthMetrics::Waypoints {
+                rmse_pct,
+                waypoints,
+                ce95_inside,
+                ce95_median_m,
+                error_median_m,
+                ..
+            } => {
+                wp.push(*rmse_pct);
+                let scored = waypoints.saturating_sub(1);
+                let class = table::main_motion(&r.motion).to_string();
+                for key in [None, Some(class)] {
+                    let e = cover.entry(key).or_insert((0, 0));
+                    e.0 += ce95_inside;
+                    e.1 += scored;
+                }
+                if ce95_median_m.is_finite() {
+                    radii.push(*ce95_median_m);
+                    errs.push(*error_median_m);
+                }
+            }
             TruthMetrics::Distance {
                 distance_error_pct,
                 step_error,
@@ -462,6 +529,17 @@ pub fn summarise(recs: &[RecordingReport]) -> Summary {
         distance_median_abs_error_pct: median(&dist),
         step_exact_fraction: (!steps.is_empty())
             .then(|| steps.iter().filter(|b| **b).count() as f64 / steps.len() as f64),
+        ce95_coverage: cover
+            .get(&None)
+            .filter(|c| c.1 > 0)
+            .map(|c| c.0 as f64 / c.1 as f64),
+        ce95_coverage_by_motion: cover
+            .iter()
+            .filter(|(_, c)| c.1 > 0)
+            .filter_map(|(k, c)| Some((k.clone()?, c.0 as f64 / c.1 as f64)))
+            .collect(),
+        ce95_median_m: median(&radii),
+        error_median_m: median(&errs),
     }
 }
 
@@ -470,13 +548,14 @@ pub fn evaluate_manifest(
     manifest: &Manifest,
     cfg: &NavConfig,
     filter: Option<&regex::Regex>,
+    check_in_every_m: Option<f64>,
 ) -> Result<EvalReport, EvalError> {
     let mut recs = Vec::new();
     for spec in &manifest.recordings {
         if filter.is_some_and(|re| !re.is_match(&spec.name)) {
             continue;
         }
-        let (r, _) = evaluate_recording(spec, manifest, cfg)?;
+        let (r, _) = evaluate_recording(spec, manifest, cfg, check_in_every_m)?;
         recs.push(r);
     }
     let summary = summarise(&recs);
@@ -486,96 +565,12 @@ pub fn evaluate_manifest(
     })
 }
 
-/// The class that took most of the time, "-" when none was seen.
-fn main_motion(m: &std::collections::BTreeMap<MotionClass, f64>) -> &'static str {
-    m.iter()
-        .filter(|(c, _)| **c != MotionClass::Still)
-        .max_by(|a, b| a.1.total_cmp(b.1))
-        .map_or("-", |(c, _)| c.name())
-}
+pub mod checkins;
+mod coverage;
+mod table;
 
-/// The readable table of `pdr eval`.
-pub fn format_table(rep: &EvalReport) -> String {
-    use std::fmt::Write;
-    let mut s = String::new();
-    let name_w = rep
-        .recordings
-        .iter()
-        .map(|r| r.name.chars().count())
-        .max()
-        .unwrap_or(0)
-        .max(24);
-    let _ = writeln!(
-        s,
-        "{:<name_w$} {:>8} {:>8} {:>6} {:>9}  {:<8} result",
-        "recording", "samples", "time s", "steps", "dist m", "motion"
-    );
-    for r in &rep.recordings {
-        let res = match &r.truth {
-            TruthMetrics::ClosedLoop {
-                return_error_m,
-                return_error_pct,
-                ..
-            } => format!("return error {return_error_m:.3} m = {return_error_pct:.2}%"),
-            TruthMetrics::Waypoints {
-                waypoint_rmse_m,
-                waypoint_max_m,
-                truth_path_m,
-                rmse_pct,
-                armse_m,
-                ..
-            } => format!(
-                "waypoint RMSE {waypoint_rmse_m:.3} m ({rmse_pct:.2}%), max {waypoint_max_m:.3} m, truth path {truth_path_m:.1} m, ARMSE {armse_m:.3} m"
-            ),
-            TruthMetrics::Distance {
-                measured_distance_m,
-                distance_error_pct,
-                step_error,
-            } => format!(
-                "distance {measured_distance_m:.2} m ({distance_error_pct:+.2}%){}",
-                step_error.map_or(String::new(), |e| format!(", step error {e:+}"))
-            ),
-            TruthMetrics::None {} => match &r.error {
-                Some(e) => format!("FAILED: {e}"),
-                None => "no truth".into(),
-            },
-        };
-        let _ = writeln!(
-            s,
-            "{:<w$} {:>8} {:>8.1} {:>6} {:>9.2}  {:<8} {}",
-            r.name,
-            r.samples,
-            r.duration_s,
-            r.steps,
-            r.distance_m,
-            main_motion(&r.motion),
-            res,
-            w = name_w
-        );
-    }
-    let sm = &rep.summary;
-    let mut line = |k: &str, v: Option<f64>, unit: &str| {
-        if let Some(v) = v {
-            let _ = writeln!(s, "{k:<32} {v:.3}{unit}");
-        }
-    };
-    line("closed-loop median", sm.closed_loop_median_pct, " %");
-    line("closed-loop max", sm.closed_loop_max_pct, " %");
-    line("waypoint median RMSE", sm.waypoint_median_rmse_pct, " %");
-    line("waypoint max RMSE", sm.waypoint_max_rmse_pct, " %");
-    line(
-        "distance median |error|",
-        sm.distance_median_abs_error_pct,
-        " %",
-    );
-    line("step count exact", sm.step_exact_fraction, "");
-    let _ = writeln!(
-        s,
-        "{:<32} {} scored, {} failed",
-        "recordings", sm.scored, sm.failed
-    );
-    s
-}
+pub use coverage::{Coverage, aligned_pairs, coverage};
+pub use table::format_table;
 
 #[cfg(test)]
 mod tests;

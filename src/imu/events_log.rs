@@ -14,8 +14,9 @@
 //! ```
 //! `kind` is `key` (`what`: fine, mayday, cancel, answer, ack), `alarm` (`what`: the
 //! level, QUIET, PRE-ALARM, ALARM or MAYDAY; `detail` in words), `order` (`what`: the
-//! order; `detail`: its id and words) or `answer` (`what`: the order answered;
-//! `detail`: its id). Commas and line breaks in a field are written as spaces.
+//! order; `detail`: its id and words), `answer` (`what`: the order answered; `detail`:
+//! its id) or `checkin` (`what`: the known point's name; `detail`: `X_M Y_M SIGMA_M`
+//! in the walk's local frame). Commas and line breaks in a field are written as spaces.
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -35,6 +36,9 @@ pub enum EventKind {
     Order,
     /// The walker answered or acknowledged an order.
     Answer,
+    /// The walker checked in at a known point (`what`: its name; `detail`: `X_M Y_M
+    /// SIGMA_M`, the local frame): a replay and an export check in there again.
+    CheckIn,
 }
 
 impl EventKind {
@@ -44,6 +48,7 @@ impl EventKind {
             EventKind::Alarm => "alarm",
             EventKind::Order => "order",
             EventKind::Answer => "answer",
+            EventKind::CheckIn => "checkin",
         }
     }
 
@@ -53,6 +58,7 @@ impl EventKind {
             EventKind::Alarm,
             EventKind::Order,
             EventKind::Answer,
+            EventKind::CheckIn,
         ]
         .into_iter()
         .find(|k| k.name() == s)
@@ -77,25 +83,46 @@ impl WalkerEvent {
             EventKind::Alarm => Some(self.detail.clone()),
             EventKind::Order => Some(format!("ORDER {}", self.detail)),
             EventKind::Answer => Some(format!("answered {} {}", self.what, self.detail)),
+            EventKind::CheckIn => Some(format!("CHECK-IN {}", self.what)),
+        }
+    }
+
+    /// A check-in's point: (x, y, sigma) in the local frame, m.
+    pub fn check_in_at(&self) -> Option<(f64, f64, f64)> {
+        if self.kind != EventKind::CheckIn {
+            return None;
+        }
+        let v: Vec<f64> = self
+            .detail
+            .split_whitespace()
+            .filter_map(|x| x.parse().ok())
+            .filter(|x: &f64| x.is_finite())
+            .collect();
+        match v[..] {
+            [x, y, s] if s >= 0.0 => Some((x, y, s)),
+            _ => None,
         }
     }
 }
 
-/// A file of events that cannot be read: the place and what is wrong there.
-#[derive(Debug, thiserror::Error)]
-pub enum EventsLogError {
-    #[error("{}: {source}", path.display())]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
-    #[error("{}:{line}: {message}", path.display())]
-    Bad {
-        path: PathBuf,
-        line: usize,
-        message: String,
-    },
+/// The check-ins of a walk's events, as the navigation takes them.
+pub fn check_ins(events: &[WalkerEvent]) -> Vec<crate::nav::CheckIn> {
+    events
+        .iter()
+        .filter_map(|e| {
+            let (x_m, y_m, sigma_m) = e.check_in_at()?;
+            Some(crate::nav::CheckIn {
+                t_s: e.t_s,
+                x_m,
+                y_m,
+                sigma_m,
+            })
+        })
+        .collect()
 }
+
+/// An events file that cannot be read: the place and what is wrong there.
+pub use crate::files::CompanionError as EventsLogError;
 
 /// The events file of a recording: `walk.csv` -> `walk-events.csv`.
 pub fn events_path_for(recording: &Path) -> PathBuf {
@@ -145,32 +172,13 @@ pub fn parse_events(
         line,
         message,
     };
-    let complete = text.ends_with('\n');
-    let lines: Vec<&str> = text.lines().collect();
+    let rows = crate::files::companion_lines(text, EVENTS_MAGIC, EVENTS_COLUMNS, "events")
+        .map_err(|(n, m)| bad(n, m))?;
     let (mut events, mut skipped) = (Vec::new(), Vec::new());
-    let mut header_seen = false;
-    for (i, raw) in lines.iter().enumerate() {
-        let n = i + 1;
-        let line = raw.trim_end_matches('\r');
-        if i == 0 && line.trim() != EVENTS_MAGIC {
-            return Err(bad(
-                n,
-                format!("not a pdr events file (the first line must be {EVENTS_MAGIC:?})"),
-            ));
-        }
-        if line.starts_with('#') || line.trim().is_empty() {
-            continue;
-        }
-        if !header_seen {
-            if line.trim() != EVENTS_COLUMNS {
-                return Err(bad(n, format!("the columns must be {EVENTS_COLUMNS}")));
-            }
-            header_seen = true;
-            continue;
-        }
+    for (n, line, cut) in rows {
         match parse_line(line) {
             Ok(e) => events.push(e),
-            Err(_) if !complete && i + 1 == lines.len() => {}
+            Err(_) if cut => {}
             Err(m) => skipped.push(bad(n, m).to_string()),
         }
     }
@@ -195,7 +203,7 @@ fn parse_line(line: &str) -> Result<WalkerEvent, String> {
     }
     let kind = EventKind::parse(f[1]).ok_or_else(|| {
         format!(
-            "kind {} is not key, alarm, order or answer",
+            "kind {} is not key, alarm, order, answer or checkin",
             crate::files::quote(f[1])
         )
     })?;

@@ -21,20 +21,7 @@ pub const GNSS_MAGIC: &str = "# pdr gnss v1";
 pub const GNSS_COLUMNS: &str = "t_s,utc_s,lat_deg,lon_deg,height_m,eph_m,epv_m,hdop,mode,sats";
 
 /// A fixes file that cannot be read: the place and what is wrong there.
-#[derive(Debug, thiserror::Error)]
-pub enum GnssLogError {
-    #[error("{}: {source}", path.display())]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
-    #[error("{}:{line}: {message}", path.display())]
-    Bad {
-        path: PathBuf,
-        line: usize,
-        message: String,
-    },
-}
+pub use crate::files::CompanionError as GnssLogError;
 
 /// The fixes file of a recording: `walk.csv` -> `walk-gnss.csv`.
 pub fn gnss_path_for(recording: &Path) -> PathBuf {
@@ -100,33 +87,14 @@ pub fn parse_fixes(text: &str, path: &Path) -> Result<FixesFile, GnssLogError> {
         line,
         message,
     };
-    let complete = text.ends_with('\n');
-    let lines: Vec<&str> = text.lines().collect();
+    let rows = crate::files::companion_lines(text, GNSS_MAGIC, GNSS_COLUMNS, "GNSS")
+        .map_err(|(n, m)| bad(n, m))?;
     let mut out = FixesFile::default();
-    let mut header_seen = false;
-    for (i, raw) in lines.iter().enumerate() {
-        let n = i + 1;
-        let line = raw.trim_end_matches('\r');
-        if i == 0 && line.trim() != GNSS_MAGIC {
-            return Err(bad(
-                n,
-                format!("not a pdr GNSS file (the first line must be {GNSS_MAGIC:?})"),
-            ));
-        }
-        if line.starts_with('#') || line.trim().is_empty() {
-            continue;
-        }
-        if !header_seen {
-            if line.trim() != GNSS_COLUMNS {
-                return Err(bad(n, format!("the columns must be {GNSS_COLUMNS}")));
-            }
-            header_seen = true;
-            continue;
-        }
+    for (n, line, cut) in rows {
         match parse_row(line) {
             Ok(f) => out.fixes.push(f),
             // Cut short by a crash: the last line, with no newline after it.
-            Err(_) if !complete && i + 1 == lines.len() => {}
+            Err(_) if cut => {}
             Err(m) => {
                 out.skipped_rows += 1;
                 if out.skipped.len() < SKIPPED_SAID {

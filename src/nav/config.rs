@@ -283,6 +283,8 @@ pub struct NavConfig {
     pub gnss: super::gnss::GnssConfig,
     /// Storeys: their height, and the floor the walk starts on.
     pub floors: super::floors::FloorConfig,
+    /// The errors the filter does not model (the honest uncertainty).
+    pub uncertainty: super::uncertainty::UncertaintyConfig,
 }
 
 impl Default for NavConfig {
@@ -306,6 +308,7 @@ impl Default for NavConfig {
             heading: super::heading::HeadingConfig::default(),
             gnss: super::gnss::GnssConfig::default(),
             floors: super::floors::FloorConfig::default(),
+            uncertainty: super::uncertainty::UncertaintyConfig::default(),
         }
     }
 }
@@ -454,6 +457,9 @@ impl NavConfig {
             .map_err(|e| e.within("nav.compensation"))?;
         self.gnss.validate().map_err(|e| e.within("nav.gnss"))?;
         self.floors.validate().map_err(|e| e.within("nav.floors"))?;
+        self.uncertainty
+            .validate()
+            .map_err(|e| e.within("nav.uncertainty"))?;
         Ok(())
     }
 }

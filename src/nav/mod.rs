@@ -32,6 +32,7 @@ pub mod strapdown;
 #[cfg(test)]
 mod testing;
 mod types;
+pub mod uncertainty;
 pub mod validate;
 
 pub use compensation::{Compensation, SensorCompensation};
@@ -45,8 +46,9 @@ pub use floors::{FloorConfig, FloorTracker};
 pub use gnss::{FixMode, Georef, GnssConfig, GnssFix, GnssStatus};
 pub use heading::{HeadingAidStatus, HeadingConfig, HeadingMode};
 pub use navigator::Navigator;
-pub use pipeline::Pipeline;
+pub use pipeline::{CheckIn, CheckedIn, Pipeline};
 pub use types::{
     DriftStatus, Footfall, ImuSample, InputCounters, MotionClass, NavEvent, NavSnapshot,
     STANDARD_GRAVITY, Unreliable,
 };
+pub use uncertainty::{Uncertainty, UncertaintyConfig};

@@ -41,6 +41,11 @@ impl Navigator {
         self.pipeline.push_fix(fix);
     }
 
+    /// The walker is at a known point now (see [`Pipeline::check_in`]).
+    pub fn check_in(&mut self, c: &super::CheckIn) -> Option<super::CheckedIn> {
+        self.pipeline.check_in(c)
+    }
+
     /// The end of the input: the events of the samples still in the delay line.
     pub fn finish(&mut self) -> &[NavEvent] {
         self.events = self.pipeline.finish();

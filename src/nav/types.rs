@@ -121,6 +121,8 @@ pub struct Footfall {
     pub motion: MotionClass,
     /// The storey the foot is on (see [`crate::nav::floors`]).
     pub floor: i32,
+    /// How sure the position is, honestly (local frame: relative to the start).
+    pub uncertainty: super::Uncertainty,
 }
 
 fn ser_vec3<S: serde::Serializer>(v: &Vector3<f64>, s: S) -> Result<S::Ok, S::Error> {
@@ -229,6 +231,9 @@ pub struct DriftStatus {
     pub heading_aids: HeadingAidStatus,
     /// Set when the track cannot be trusted (the screen says so in red).
     pub unreliable: Option<Unreliable>,
+    /// How sure the position is, honestly: the filter's own figures above plus what
+    /// the filter does not model (see [`crate::nav::uncertainty`]); local frame.
+    pub uncertainty: super::Uncertainty,
 }
 
 /// The latest navigation state, cheap to copy to a UI.

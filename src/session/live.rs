@@ -485,4 +485,7 @@ impl StateSource for LiveSession {
     fn alarm_key(&self, k: super::AlarmKey) {
         super::push_alarm_key(&self.shared, k);
     }
+    fn check_in(&self, a: super::CheckInAsk) {
+        super::checkin::push_check_in(&self.shared, a);
+    }
 }

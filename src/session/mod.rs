@@ -2,6 +2,7 @@
 //! own, through the one navigation loop, publishing the latest state for the screen or
 //! the status lines. Live and replay sessions differ only in their source.
 
+mod checkin;
 pub mod clock;
 mod config;
 pub mod gnss;
@@ -14,6 +15,7 @@ use std::time::{Duration, Instant};
 
 pub use crate::imu::protocol::Protocol;
 use crate::nav::{Footfall, ImuSample, NavSnapshot, Navigator};
+pub use checkin::{CheckInAsk, CheckedInAt, recorded_check_ins};
 pub use config::LiveConfig;
 pub use link::{DEGRADED_SHARE, LinkAlert, LinkState, LinkStatus};
 pub use live::{ByteSource, LiveSession, Opener, SessionSetup, serial_opener};
@@ -36,23 +38,28 @@ pub struct LiveState {
     pub alarm_keys: Vec<AlarmKey>,
     /// The post's orders the walker has answered or acknowledged (their ids).
     pub orders_done: Vec<String>,
+    /// Check-ins asked for, waiting for the session's thread.
+    pub check_ins: Vec<CheckInAsk>,
+    /// Check-ins made, in order.
+    pub checked_in: Vec<CheckedInAt>,
 }
 
 impl LiveState {
     /// The post's orders still to be shown to the walker: those not yet answered or
     /// acknowledged.
     pub fn open_orders(&self) -> Vec<&crate::uplink::message::OrderMessage> {
+        self.orders()
+            .iter()
+            .filter(|o| !self.orders_done.contains(&o.id))
+            .collect()
+    }
+
+    /// Every order of the post the walker holds.
+    pub fn orders(&self) -> &[crate::uplink::message::OrderMessage] {
         self.link
             .uplink
             .as_ref()
-            .map(|u| {
-                u.orders
-                    .orders
-                    .iter()
-                    .filter(|o| !self.orders_done.contains(&o.id))
-                    .collect()
-            })
-            .unwrap_or_default()
+            .map_or(&[], |u| u.orders.orders.as_slice())
     }
 }
 
@@ -177,6 +184,8 @@ impl LiveState {
             alarm_events: Vec::new(),
             alarm_keys: Vec::new(),
             orders_done: Vec::new(),
+            check_ins: Vec::new(),
+            checked_in: Vec::new(),
         }
     }
 }
@@ -204,6 +213,8 @@ pub trait StateSource {
     }
     /// The walker's key for the alarm.
     fn alarm_key(&self, _k: AlarmKey) {}
+    /// The walker is at a known point.
+    fn check_in(&self, _a: CheckInAsk) {}
 }
 
 /// Brings `st` up to date from the published state: the small parts are copied, the
@@ -215,6 +226,7 @@ pub(crate) fn refresh_from(shared: &Mutex<LiveState>, st: &mut LiveState) {
     st.gaps = g.gaps;
     st.alarm = g.alarm;
     st.orders_done.clone_from(&g.orders_done);
+    st.checked_in.clone_from(&g.checked_in);
     match g.alarm_events.get(st.alarm_events.len()..) {
         Some(new) => st.alarm_events.extend_from_slice(new),
         None => st.alarm_events.clone_from(&g.alarm_events),
@@ -391,6 +403,7 @@ impl Outbox {
                 g.orders_done.push(o.id);
             }
         }
+        self.take_check_ins(&mut g);
         for e in self.alarm.take_events() {
             let says = crate::alarm::describe(&e);
             if e.level == crate::alarm::AlarmLevel::Quiet {
@@ -417,21 +430,14 @@ impl Outbox {
         }
         // The post's orders, as they arrive.
         let new: Vec<(String, String, String)> = g
-            .link
-            .uplink
-            .as_ref()
-            .map(|u| {
-                u.orders
-                    .orders
-                    .iter()
-                    .filter(|o| !self.orders_logged.contains(&o.id))
-                    .map(|o| {
-                        let detail = format!("{} {}", o.id, o.words());
-                        (o.id.clone(), o.order.clone(), detail)
-                    })
-                    .collect()
+            .orders()
+            .iter()
+            .filter(|o| !self.orders_logged.contains(&o.id))
+            .map(|o| {
+                let detail = format!("{} {}", o.id, o.words());
+                (o.id.clone(), o.order.clone(), detail)
             })
-            .unwrap_or_default();
+            .collect();
         for (id, order, detail) in new {
             self.orders_logged.push(id);
             self.log_event(EventKind::Order, &order, &detail);
@@ -542,6 +548,7 @@ mod tests {
             stride_time_s: 0.0,
             motion: Default::default(),
             floor: 0,
+            uncertainty: Default::default(),
         };
         shared.lock().unwrap().footfalls = vec![ff(1.0), ff(2.0)];
         let mut st = LiveState::default();

@@ -16,6 +16,8 @@ pub struct ReplayWith {
     pub fixes: Vec<crate::nav::GnssFix>,
     pub alarm: crate::alarm::AlarmConfig,
     pub keys: Vec<(f64, super::AlarmKey)>,
+    /// The check-ins recorded beside it (made again at their moments).
+    pub check_ins: Vec<(f64, super::CheckInAsk)>,
 }
 
 /// A recording played back through the pipeline at its own pace (times `speed`; 0 is
@@ -47,6 +49,7 @@ impl ReplaySession {
             fixes,
             alarm,
             keys,
+            check_ins,
         } = with;
         let samples = samples.into_iter();
         let link = LinkStatus {
@@ -67,6 +70,7 @@ impl ReplaySession {
                 let mut t0 = None;
                 let mut fixes = fixes.into_iter().peekable();
                 let mut keys = keys.into_iter().peekable();
+                let mut check_ins = check_ins.into_iter().peekable();
                 // Wall-clock time corresponding to t0 (moved on while paused).
                 let mut epoch = Instant::now();
                 for s in samples {
@@ -94,6 +98,10 @@ impl ReplaySession {
                     let mut pressed = false;
                     while let Some((_, k)) = keys.next_if(|(t, _)| super::key_due(*t, s.t_s)) {
                         out.key(k);
+                        pressed = true;
+                    }
+                    while let Some((_, a)) = check_ins.next_if(|(t, _)| super::key_due(*t, s.t_s)) {
+                        out.check_in(a);
                         pressed = true;
                     }
                     if pressed {
@@ -134,6 +142,9 @@ impl StateSource for ReplaySession {
     }
     fn alarm_key(&self, k: super::AlarmKey) {
         super::push_alarm_key(&self.shared, k);
+    }
+    fn check_in(&self, a: super::CheckInAsk) {
+        super::checkin::push_check_in(&self.shared, a);
     }
 }
 

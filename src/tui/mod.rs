@@ -145,6 +145,10 @@ pub struct App {
     pub nav: crate::nav::NavConfig,
     /// `[export]`: what `e` writes.
     pub export: crate::walk::export::ExportConfig,
+    /// The known points to check in at (`i`).
+    pub points: Vec<crate::walk::points::KnownPoint>,
+    /// The check-in menu while it is open: the nearest points, numbered from 1.
+    pub check_in_menu: Option<Vec<crate::live::CheckInAsk>>,
 }
 
 impl App {
@@ -167,6 +171,8 @@ impl App {
             show_loops: false,
             nav: crate::nav::NavConfig::default(),
             export: crate::walk::export::ExportConfig::default(),
+            points: Vec::new(),
+            check_in_menu: None,
         }
     }
 
@@ -214,6 +220,23 @@ impl App {
             }
         }
         self.message = None;
+        // The check-in menu: a number chooses a point, any other key closes it.
+        if let Some(menu) = self.check_in_menu.take() {
+            let chosen = match key.code {
+                KeyCode::Char(c) => c
+                    .to_digit(10)
+                    .and_then(|d| menu.get((d as usize).checked_sub(1)?)),
+                _ => None,
+            };
+            self.message = Some(match chosen {
+                Some(a) => {
+                    source.check_in(a.clone());
+                    format!("checked in at {}", a.name)
+                }
+                None => "no check-in".into(),
+            });
+            return Vec::new();
+        }
         // A pre-alarm: any key says the walker is fine (as a PASS device's button).
         if st.alarm.level == crate::alarm::AlarmLevel::PreAlarm {
             source.alarm_key(crate::live::AlarmKey::Fine);
@@ -266,6 +289,7 @@ impl App {
                 self.follow = true;
                 self.center = None;
             }
+            KeyCode::Char('i') => self.open_check_in(st),
             KeyCode::Char('m') => return self.mark(st),
             KeyCode::Char('l') => self.show_loops = !self.show_loops,
             KeyCode::Char('e') => return self.export().into_iter().collect(),
@@ -273,6 +297,47 @@ impl App {
             _ => {}
         }
         Vec::new()
+    }
+
+    /// `i`: the known points nearest the walker's estimate, numbered, on the status line.
+    fn open_check_in(&mut self, st: &LiveState) {
+        let origin = self
+            .export
+            .origin()
+            .or(st.snapshot.gnss.georef.map(|g| g.origin));
+        let near = crate::walk::points::nearest(
+            &self.points,
+            st.snapshot.position_n.xy(),
+            origin.as_ref(),
+            9,
+        );
+        if near.is_empty() {
+            self.message = Some(if self.points.is_empty() {
+                "no known points to check in at ([checkin] points in the config)".into()
+            } else {
+                "no known point can be placed (they need an origin: --origin)".into()
+            });
+            return;
+        }
+        let words: Vec<String> = near
+            .iter()
+            .enumerate()
+            .map(|(i, (p, _, d))| format!("{} {} ({d:.0} m)", i + 1, p.name))
+            .collect();
+        self.message = Some(format!(
+            "CHECK IN at: {}  (number; any other key: none)",
+            words.join("  ")
+        ));
+        self.check_in_menu = Some(
+            near.iter()
+                .map(|(p, at, _)| crate::live::CheckInAsk {
+                    name: p.name.clone(),
+                    x_m: at.x,
+                    y_m: at.y,
+                    sigma_m: p.sigma_m,
+                })
+                .collect(),
+        );
     }
 
     /// What a confirmed question does.

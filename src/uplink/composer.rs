@@ -28,6 +28,8 @@ pub struct Composer {
     alert_due: bool,
     /// The post's orders the walker answered, to send.
     answers: Vec<String>,
+    /// How well a typed origin is known: its position (m, DRMS) and heading (rad).
+    pub typed_origin_error: (f64, f64),
 }
 
 impl Composer {
@@ -53,6 +55,13 @@ impl Composer {
             alarm: None,
             alert_due: false,
             answers: Vec::new(),
+            typed_origin_error: {
+                let u = crate::nav::UncertaintyConfig::default();
+                (
+                    u.typed_origin_sigma_m,
+                    u.typed_origin_heading_sigma_deg.to_radians(),
+                )
+            },
         }
     }
 
@@ -190,6 +199,12 @@ impl Composer {
         // A typed origin wins; else the one the walk's GNSS fixes fitted, once they have.
         let origin = self.origin.or(sn.gnss.georef.map(|g| g.origin));
         let geo = origin.map(|o| o.geodetic(&rel));
+        // The honest uncertainty; on the earth, with the origin's own error.
+        let u = crate::nav::uncertainty::on_earth(
+            &sn.drift.uncertainty,
+            self.origin.map(|_| self.typed_origin_error),
+            sn.gnss.georef.as_ref(),
+        );
         StateMessage {
             walker: self.cfg.walker.clone(),
             team: self.cfg.team.clone(),
@@ -206,6 +221,8 @@ impl Composer {
             heading_deg: sn.heading_rad.to_degrees(),
             pos_sigma_m: sn.drift.position_sigma_m,
             z_sigma_m: Some(sn.drift.vertical_sigma_m),
+            ce95_m: Some(u.ce95_m()),
+            le95_m: Some(u.le95_m()),
             drift: word,
             motion: sn.motion.to_string(),
             link: self.link_label.clone(),

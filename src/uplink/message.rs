@@ -191,6 +191,14 @@ pub struct StateMessage {
     /// The filter's vertical 1-sigma, m (from pdr 0.1 on; absent in older messages).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub z_sigma_m: Option<f64>,
+    /// The honest horizontal 95 % radius, m: the filter's figure plus what it does not
+    /// model, and the origin's own error with latitude and longitude (absent in older
+    /// messages).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub ce95_m: Option<f64>,
+    /// The honest vertical 95 % half interval, m.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub le95_m: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub lat: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none", default)]
@@ -306,6 +314,11 @@ impl StateMessage {
         }
         check_num("heading_deg", self.heading_deg, -720.0, 720.0)?;
         check_num("pos_sigma_m", self.pos_sigma_m, 0.0, 1e7)?;
+        for (k, v) in [("ce95_m", self.ce95_m), ("le95_m", self.le95_m)] {
+            if let Some(v) = v {
+                check_num(k, v, 0.0, 1e7)?;
+            }
+        }
         if let Some(z) = self.z_sigma_m {
             check_num("z_sigma_m", z, 0.0, 1e7)?;
         }

@@ -1,5 +1,7 @@
 //! Exports: the local-frame GPX-like file (schema `assets/schema/pdr-local-1.xsd`),
-//! GPX 1.1 through an origin, CSV and GeoJSON. All writes are atomic.
+//! GPX 1.1 through an origin, CSV (`super::csv`) and GeoJSON. All writes are atomic.
+
+pub use super::csv::export_samples;
 
 use std::fmt::Write as _;
 use std::io::Write;
@@ -9,7 +11,6 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use super::geo::Origin;
-use super::time::parse_iso;
 use super::track::{Ctx, track_points};
 use super::{Walk, WalkError, write_output};
 use crate::nav::validate::{Invalid, check_range};
@@ -65,14 +66,7 @@ impl ExportConfig {
     }
 }
 
-/// What an export needs besides the walk.
-#[derive(Debug, Clone, Copy)]
-pub struct Options {
-    pub origin: Option<Origin>,
-    pub track_rate_hz: f64,
-    /// CSV: a row per sample instead of per footfall.
-    pub samples: bool,
-}
+pub use super::options::Options;
 
 pub const NO_ORIGIN: &str = "needs an origin: give --origin LAT,LON,ALT_M,HEADING_DEG (the \
 start's latitude and longitude in degrees, its altitude in metres, and the bearing the walker \
@@ -201,8 +195,17 @@ fn write_local(w: &Walk, opt: &Options, out: &mut dyn Write) -> std::io::Result<
         let p = c.rel(&f.position_n);
         let _ = writeln!(
             s,
-            "    <fp step=\"{}\" t_s=\"{:.3}\" x=\"{:.4}\" y=\"{:.4}\" z=\"{:.4}\" stride_m=\"{:.4}\" motion=\"{}\" floor=\"{}\"/>",
-            f.step, f.t_s, p.x, p.y, p.z, f.stride_length_m, f.motion, f.floor
+            "    <fp step=\"{}\" t_s=\"{:.3}\" x=\"{:.4}\" y=\"{:.4}\" z=\"{:.4}\" stride_m=\"{:.4}\" motion=\"{}\" floor=\"{}\" ce95_m=\"{:.3}\" le95_m=\"{:.3}\"/>",
+            f.step,
+            f.t_s,
+            p.x,
+            p.y,
+            p.z,
+            f.stride_length_m,
+            f.motion,
+            f.floor,
+            f.uncertainty.ce95_m(),
+            f.uncertainty.le95_m()
         );
     }
     let _ = writeln!(s, "  </footfalls>\n</pdrtrack>");
@@ -252,7 +255,8 @@ fn write_gpx(w: &Walk, opt: &Options, o: &Origin, out: &mut dyn Write) -> std::i
                  t_s: f64,
                  p: &Vector3<f64>,
                  name: Option<&str>,
-                 floor: Option<i32>| {
+                 floor: Option<i32>,
+                 u: Option<&crate::nav::Uncertainty>| {
         let (lat, lon, h) = o.geodetic(p);
         let _ = write!(
             s,
@@ -271,11 +275,18 @@ fn write_gpx(w: &Walk, opt: &Options, o: &Origin, out: &mut dyn Write) -> std::i
             Some(n) => format!(" step=\"{}\"", esc(n)),
             None => String::new(),
         };
-        // A footfall's extension carries its floor too.
+        // A footfall's extension carries its floor and its honest 95 % radius (on the
+        // earth: the origin's error in it) too.
         let floor = floor.map(|f| format!(" floor=\"{f}\"")).unwrap_or_default();
+        let ce = u
+            .map(|u| {
+                let u = opt.uncertainty(u);
+                format!(" ce95_m=\"{:.3}\" le95_m=\"{:.3}\"", u.ce95_m(), u.le95_m())
+            })
+            .unwrap_or_default();
         let _ = writeln!(
             s,
-            "<extensions><pdr:local x=\"{:.4}\" y=\"{:.4}\" z=\"{:.4}\" t_s=\"{t_s:.3}\"{step}{floor}/></extensions></{tag}>",
+            "<extensions><pdr:local x=\"{:.4}\" y=\"{:.4}\" z=\"{:.4}\" t_s=\"{t_s:.3}\"{step}{floor}{ce}/></extensions></{tag}>",
             p.x, p.y, p.z
         );
     };
@@ -289,11 +300,12 @@ fn write_gpx(w: &Walk, opt: &Options, o: &Origin, out: &mut dyn Write) -> std::i
             &p,
             Some(&format!("M{}", k + 1)),
             None,
+            None,
         );
     }
     for (e, name) in w.event_points() {
         let p = c.rel(&w.position_at(e.t_s));
-        point(&mut s, "wpt", "  ", e.t_s, &p, Some(&name), None);
+        point(&mut s, "wpt", "  ", e.t_s, &p, Some(&name), None, None);
     }
     // One track: the thinned path with the footfalls in time order among its points
     // (a footfall point carries its step number), so viewers draw the walk once.
@@ -308,6 +320,7 @@ fn write_gpx(w: &Walk, opt: &Options, o: &Origin, out: &mut dyn Write) -> std::i
             &c.rel(&tp.p),
             step.as_deref(),
             tp.floor,
+            tp.uncertainty.as_ref(),
         );
         if s.len() > 48 * 1024 {
             out.write_all(s.as_bytes())?;
@@ -315,165 +328,6 @@ fn write_gpx(w: &Walk, opt: &Options, o: &Origin, out: &mut dyn Write) -> std::i
         }
     }
     let _ = writeln!(s, "    </trkseg>\n  </trk>\n</gpx>");
-    out.write_all(s.as_bytes())
-}
-
-/// The header of the per-sample CSV.
-fn samples_head(opt: &Options) -> String {
-    let geo_head = if opt.origin.is_some() {
-        ",lat_deg,lon_deg,alt_m"
-    } else {
-        ""
-    };
-    format!("t_s,time_utc,x_m,y_m,z_m{geo_head}")
-}
-
-/// One row of the per-sample CSV: `p` relative to the start.
-fn sample_row(s: &mut String, t: f64, p: &Vector3<f64>, c: &Ctx, opt: &Options) {
-    let _ = write!(
-        s,
-        "{t:.5},{},{:.4},{:.4},{:.4}",
-        c.time(t).unwrap_or_default(),
-        p.x,
-        p.y,
-        p.z
-    );
-    if let Some(o) = opt.origin {
-        let (lat, lon, h) = o.geodetic(p);
-        let _ = write!(s, ",{lat:.9},{lon:.9},{h:.3}");
-    }
-    s.push('\n');
-}
-
-/// The per-sample CSV (`pdr export -f csv --samples`), streamed: each navigated
-/// position is written as it comes, so a walk of any length exports in the same memory.
-/// Returns the walk (its track thinned).
-pub fn export_samples(
-    recording: &Path,
-    nav: &crate::nav::NavConfig,
-    opt: &Options,
-    path: &Path,
-) -> Result<Walk, WalkError> {
-    let (header, _) = crate::imu::open_any(recording)?;
-    let t0 = header
-        .extra
-        .iter()
-        .find(|(k, _)| k == "started")
-        .and_then(|(_, v)| parse_iso(v));
-    let mut walk = None;
-    let mut failed = None;
-    let written = write_output(path, |out| {
-        let mut s = String::with_capacity(64 * 1024);
-        let _ = writeln!(s, "{}", samples_head(opt));
-        let mut ctx: Option<Ctx> = None;
-        let mut write_err: Option<std::io::Error> = None;
-        let loaded = Walk::load_each(recording, nav, Some(opt.track_rate_hz), &mut |t, p| {
-            if write_err.is_some() {
-                return;
-            }
-            let c = ctx.get_or_insert(Ctx { t0, origin_xyz: *p });
-            sample_row(&mut s, t, &c.rel(p), c, opt);
-            if s.len() > 48 * 1024 {
-                if let Err(e) = out.write_all(s.as_bytes()) {
-                    write_err = Some(e);
-                }
-                s.clear();
-            }
-        });
-        match loaded {
-            Ok(w) => walk = Some(w),
-            Err(e) => {
-                failed = Some(e);
-                return Err(std::io::Error::other("the walk could not be navigated"));
-            }
-        }
-        if let Some(e) = write_err {
-            return Err(e);
-        }
-        out.write_all(s.as_bytes())
-    });
-    if let Some(e) = failed {
-        return Err(e);
-    }
-    written?;
-    walk.ok_or_else(|| WalkError::File {
-        path: recording.to_path_buf(),
-        message: "not navigated".into(),
-    })
-}
-
-fn write_csv(w: &Walk, opt: &Options, out: &mut dyn Write) -> std::io::Result<()> {
-    let c = Ctx::new(w);
-    let geo = |p: &Vector3<f64>| {
-        opt.origin
-            .map(|o| {
-                let (lat, lon, h) = o.geodetic(p);
-                format!(",{lat:.9},{lon:.9},{h:.3}")
-            })
-            .unwrap_or_default()
-    };
-    let geo_head = if opt.origin.is_some() {
-        ",lat_deg,lon_deg,alt_m"
-    } else {
-        ""
-    };
-    let mut s = String::new();
-    if opt.samples {
-        let _ = writeln!(s, "{}", samples_head(opt));
-        for (t, p) in &w.track {
-            sample_row(&mut s, *t, &c.rel(p), &c, opt);
-            if s.len() > 48 * 1024 {
-                out.write_all(s.as_bytes())?;
-                s.clear();
-            }
-        }
-    } else {
-        let _ = writeln!(
-            s,
-            "step,t_s,time_utc,x_m,y_m,z_m,stride_m,stride_time_s,distance_m,motion,floor{geo_head},event"
-        );
-        let mut dist = 0.0;
-        // The walker's events are rows of their own among the footfalls, in time
-        // order: no step or stride, the distance walked so far, the event named last.
-        let mut events = w.event_points().peekable();
-        let mut floor = 0;
-        for f in w.footfalls.iter().map(Some).chain(std::iter::once(None)) {
-            while let Some((e, name)) = events.next_if(|(e, _)| f.is_none_or(|f| e.t_s < f.t_s)) {
-                let p = c.rel(&w.position_at(e.t_s));
-                let _ = writeln!(
-                    s,
-                    ",{:.3},{},{:.4},{:.4},{:.4},,,{dist:.3},,{floor}{},{}",
-                    e.t_s,
-                    c.time(e.t_s).unwrap_or_default(),
-                    p.x,
-                    p.y,
-                    p.z,
-                    geo(&p),
-                    name.replace([',', '\n'], " ")
-                );
-            }
-            let Some(f) = f else { break };
-            floor = f.floor;
-            dist += f.stride_length_m;
-            let p = c.rel(&f.position_n);
-            let _ = writeln!(
-                s,
-                "{},{:.3},{},{:.4},{:.4},{:.4},{:.4},{:.3},{:.3},{},{}{},",
-                f.step,
-                f.t_s,
-                c.time(f.t_s).unwrap_or_default(),
-                p.x,
-                p.y,
-                p.z,
-                f.stride_length_m,
-                f.stride_time_s,
-                dist,
-                f.motion,
-                f.floor,
-                geo(&p)
-            );
-        }
-    }
     out.write_all(s.as_bytes())
 }
 
@@ -506,12 +360,15 @@ fn write_geojson(w: &Walk, opt: &Options, o: &Origin, out: &mut dyn Write) -> st
     })];
     for f in &w.footfalls {
         let p = c.rel(&f.position_n);
+        let u = opt.uncertainty(&f.uncertainty);
         features.push(json!({
             "type": "Feature",
             "geometry": { "type": "Point", "coordinates": ll(&f.position_n) },
             "properties": { "kind": "footfall", "step": f.step, "t_s": f.t_s,
                             "x_m": p.x, "y_m": p.y, "z_m": p.z, "stride_m": f.stride_length_m,
-                            "motion": f.motion.name(), "floor": f.floor }
+                            "motion": f.motion.name(), "floor": f.floor,
+                            "ce95_m": (u.ce95_m() * 1e3).round() / 1e3,
+                            "le95_m": (u.le95_m() * 1e3).round() / 1e3 }
         }));
     }
     for (k, m) in w.marks.iter().enumerate() {
@@ -537,9 +394,13 @@ fn write_geojson(w: &Walk, opt: &Options, o: &Origin, out: &mut dyn Write) -> st
 /// Exports a walk to `path` in `format` (atomically). Without an origin given, the
 /// walk's own geo-reference (fitted from its GNSS fixes) places it, when it has one.
 pub fn export(w: &Walk, format: Format, opt: &Options, path: &Path) -> Result<(), WalkError> {
-    let opt = &Options {
-        origin: opt.origin.or_else(|| w.georef().map(|g| g.origin)),
-        ..*opt
+    let opt = &match (opt.origin, w.georef()) {
+        (None, Some(g)) => Options {
+            origin: Some(g.origin),
+            origin_error: (g.position_sigma_m, g.heading_sigma_deg.to_radians()),
+            ..*opt
+        },
+        _ => *opt,
     };
     let need_origin = |what: &str| WalkError::File {
         path: path.to_path_buf(),
@@ -547,7 +408,7 @@ pub fn export(w: &Walk, format: Format, opt: &Options, path: &Path) -> Result<()
     };
     match format {
         Format::Local => write_output(path, |o| write_local(w, opt, o)),
-        Format::Csv => write_output(path, |o| write_csv(w, opt, o)),
+        Format::Csv => write_output(path, |o| super::csv::write_csv(w, opt, o)),
         Format::Gpx => {
             let org = opt
                 .origin
@@ -573,8 +434,7 @@ pub fn export(w: &Walk, format: Format, opt: &Options, path: &Path) -> Result<()
 
 #[cfg(test)]
 mod tests {
-    use super::*;
-    use crate::walk::time::iso_ms;
+    use crate::walk::time::{iso_ms, parse_iso};
 
     #[test]
     fn iso_round_trip() {

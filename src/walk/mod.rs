@@ -1,18 +1,23 @@
 //! The recorded walk: a recording navigated once, with its track, footfalls, marks and
 //! final drift status; exports, closed-loop calibration results and debrief plots.
 
+mod csv;
 pub mod export;
 pub mod geo;
 pub mod geometry;
 pub mod kml;
 pub mod loops;
 mod navigate;
+mod options;
 pub mod plot;
+pub mod points;
 pub mod time;
 pub mod track;
 pub mod xml;
 
-pub use navigate::{TrackKeep, navigate, navigate_stream, navigate_with_fixes, odometer_at};
+pub use navigate::{
+    TrackKeep, navigate, navigate_checked, navigate_stream, navigate_with_fixes, odometer_at,
+};
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -30,10 +35,9 @@ pub enum WalkError {
     Import(#[from] ImportError),
     #[error("{path}: {message}")]
     File { path: PathBuf, message: String },
+    /// A companion file (the fixes, the events) that cannot be read.
     #[error(transparent)]
-    Gnss(#[from] crate::imu::gnss_log::GnssLogError),
-    #[error(transparent)]
-    Events(#[from] crate::imu::events_log::EventsLogError),
+    Companion(#[from] crate::files::CompanionError),
     #[error("{path}: cannot write: {err}")]
     Write { path: PathBuf, err: std::io::Error },
 }
@@ -204,8 +208,19 @@ impl Walk {
             at,
         };
         let fixes = crate::imu::gnss_log::read_fixes_beside(recording)?.unwrap_or_default();
+        // The walker's check-ins, where the live session made them (the track before
+        // each moves with its correction).
+        let check_ins = crate::imu::events_log::check_ins(&events);
         let mut samples = crate::imu::Prefetch::start(reader);
-        let mut w = navigate_stream(&mut samples, &fixes, nav, header.rate_hz, &keep, each);
+        let mut w = navigate_checked(
+            &mut samples,
+            &fixes,
+            &check_ins,
+            nav,
+            header.rate_hz,
+            &keep,
+            each,
+        );
         samples.finish()?;
         if let Some(reason) = &w.unaligned_reason {
             return Err(WalkError::File {
@@ -231,6 +246,16 @@ impl Walk {
         &self,
     ) -> impl Iterator<Item = (&crate::imu::events_log::WalkerEvent, String)> {
         self.events.iter().filter_map(|e| e.label().map(|l| (e, l)))
+    }
+
+    /// The honest uncertainty at `t` (local frame): the last footfall's at or before
+    /// it (none before the first: the start is known exactly).
+    pub fn uncertainty_at(&self, t: f64) -> crate::nav::Uncertainty {
+        let i = self.footfalls.partition_point(|f| f.t_s <= t);
+        match i {
+            0 => crate::nav::Uncertainty::default(),
+            _ => self.footfalls[i - 1].uncertainty,
+        }
     }
 
     pub fn start(&self) -> Vector3<f64> {

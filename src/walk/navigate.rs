@@ -155,6 +155,22 @@ pub fn navigate_stream(
     keep: &TrackKeep,
     each: &mut dyn FnMut(f64, &Vector3<f64>),
 ) -> Walk {
+    navigate_checked(samples, fixes, &[], cfg, rate_hz, keep, each)
+}
+
+/// [`navigate_stream`] with check-ins (in time order, on the samples' clock): each goes
+/// in after the last sample before its time, as a live session takes it.
+pub fn navigate_checked(
+    samples: impl Iterator<Item = ImuSample>,
+    fixes: &[GnssFix],
+    check_ins: &[crate::nav::CheckIn],
+    cfg: &NavConfig,
+    rate_hz: f64,
+    keep: &TrackKeep,
+    each: &mut dyn FnMut(f64, &Vector3<f64>),
+) -> Walk {
+    let mut check_ins = check_ins.iter().peekable();
+    let mut shifts: Vec<(f64, Vector3<f64>)> = Vec::new();
     let mut nav = Navigator::new(cfg.clone(), rate_hz);
     let mut track = TrackBuilder::new(keep);
     let mut aligned = false;
@@ -179,6 +195,12 @@ pub fn navigate_stream(
         first_t.get_or_insert(s.t_s);
         end_t = s.t_s;
         aligned |= started(nav.push(&s));
+        while let Some(c) = check_ins.next_if(|c| c.t_s <= s.t_s + 5e-5) {
+            if let Some(done) = nav.check_in(c) {
+                let t = nav.pipeline().time_s();
+                shifts.push((t, Vector3::new(done.shift_xy_m[0], done.shift_xy_m[1], 0.0)));
+            }
+        }
         record(&nav, aligned);
     }
     for f in fixes {
@@ -197,7 +219,7 @@ pub fn navigate_stream(
         }))
     };
     let first_t = first_t.unwrap_or(0.0);
-    Walk {
+    let mut w = Walk {
         recording: PathBuf::new(),
         header: RecordingHeader::new(rate_hz, "", ""),
         samples: n,
@@ -215,10 +237,67 @@ pub fn navigate_stream(
         gaps: nav.gaps as usize,
         footfalls: nav.take_footfalls(),
         unaligned_reason,
-    }
+    };
+    w.smooth(&shifts);
+    w
 }
 
 impl Walk {
+    /// Each check-in's correction (its time, the move it made) spread back over the
+    /// track since the check-in before it (or the start), in proportion to the
+    /// distance walked: the past moves with the correction, not only the future. The
+    /// positions after a check-in already carry it.
+    pub fn smooth(&mut self, shifts: &[(f64, Vector3<f64>)]) {
+        if shifts.is_empty() {
+            return;
+        }
+        // The odometer at each footfall, to interpolate the distance walked at any time.
+        let mut odo = Vec::with_capacity(self.footfalls.len());
+        let mut d = 0.0;
+        for f in &self.footfalls {
+            d += f.stride_length_m;
+            odo.push((f.t_s, d));
+        }
+        let dist_at = |t: f64| -> f64 {
+            let i = odo.partition_point(|(ft, _)| *ft <= t);
+            match (i.checked_sub(1).map(|j| odo[j]), odo.get(i)) {
+                (None, _) => 0.0,
+                (Some((_, d0)), None) => d0,
+                (Some((t0, d0)), Some(&(t1, d1))) if t1 > t0 => {
+                    d0 + (d1 - d0) * (t - t0) / (t1 - t0)
+                }
+                (Some((_, d0)), Some(_)) => d0,
+            }
+        };
+        let first = self.track.first().map_or(self.first_sample_t_s, |p| p.0);
+        let mut from = first;
+        let mut spans = Vec::with_capacity(shifts.len());
+        for &(t, shift) in shifts {
+            let (d0, d1) = (dist_at(from), dist_at(t));
+            spans.push((from, t, d0, d1, shift));
+            from = t;
+        }
+        let moved = |t: f64| -> Vector3<f64> {
+            for &(a, b, d0, d1, shift) in &spans {
+                if t > a && t < b {
+                    let f = if d1 > d0 {
+                        ((dist_at(t) - d0) / (d1 - d0)).clamp(0.0, 1.0)
+                    } else {
+                        (t - a) / (b - a)
+                    };
+                    return shift * f;
+                }
+            }
+            Vector3::zeros()
+        };
+        for (t, p) in self.track.iter_mut().chain(self.exact.iter_mut()) {
+            *p += moved(*t);
+        }
+        for f in &mut self.footfalls {
+            f.position_n += moved(f.t_s);
+        }
+    }
+
     /// Position at time `t` (linear interpolation in the full track; clamped to the
     /// ends). Exact for the times the navigation was asked to keep; other times are
     /// interpolated in the kept (perhaps thinned) track.

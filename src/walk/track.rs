@@ -39,6 +39,8 @@ pub struct TrackPoint {
     pub p: Vector3<f64>,
     pub step: Option<u64>,
     pub floor: Option<i32>,
+    /// A footfall's honest uncertainty (local frame).
+    pub uncertainty: Option<crate::nav::Uncertainty>,
 }
 
 /// The track thinned to `rate_hz` with every footfall among its points in time order
@@ -63,6 +65,7 @@ pub fn track_points(w: &Walk, rate_hz: f64) -> Vec<TrackPoint> {
                 p: f.position_n,
                 step: Some(f.step),
                 floor: Some(f.floor),
+                uncertainty: Some(f.uncertainty),
             });
             j += 1;
         } else {
@@ -72,6 +75,7 @@ pub fn track_points(w: &Walk, rate_hz: f64) -> Vec<TrackPoint> {
                 p,
                 step: None,
                 floor: None,
+                uncertainty: None,
             });
             i += 1;
         }

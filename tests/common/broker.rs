@@ -355,3 +355,14 @@ pub fn stop_post_when_complete(dir: &Path, post: Child, walkers: usize, sessions
     let _ = Command::new("kill").arg(post.id().to_string()).status();
     let _ = wait_out(post);
 }
+
+/// The team's order key in the config of every pdr run in `dir` (the post signs its
+/// orders with it, the walkers believe only signed ones).
+pub fn share_order_key(dir: &Path) {
+    std::fs::create_dir_all(dir.join("config/pdr")).unwrap();
+    std::fs::write(
+        dir.join("config/pdr/pdr.toml"),
+        "[uplink]\norder_key = \"a team key of twenty-four\"\n[team]\norder_key = \"a team key of twenty-four\"\n",
+    )
+    .unwrap();
+}

@@ -222,7 +222,11 @@ impl Pipeline {
             motion: MotionClass::Still,
             stride_flag: None,
             integrity_var_m2: 0.0,
+            budget: super::super::uncertainty::ErrorBudget::new(self.cfg.uncertainty),
         };
+        let mut nav = nav;
+        let (p0, hv) = (nav.sd.p_n, nav.kf.cov.b[TH][TH][(2, 2)]);
+        nav.budget.start(&p0, hv);
         ev.push(NavEvent::Aligned {
             t_s: s.t_s,
             roll_rad: roll,

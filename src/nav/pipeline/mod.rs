@@ -16,6 +16,7 @@ use super::types::{
 };
 
 mod align;
+mod checkin;
 mod clip;
 mod gnss;
 mod lift;
@@ -23,6 +24,7 @@ mod snapshot;
 mod stride;
 
 use align::AlignAcc;
+pub use checkin::{CheckIn, CheckedIn};
 use snapshot::no_footfall_limit_s;
 
 const DEG: f64 = std::f64::consts::PI / 180.0;
@@ -94,6 +96,8 @@ struct Nav {
     integrity_var_m2: f64,
     /// Time since the last zero-velocity update, s.
     t_since_zupt: f64,
+    /// What the filter does not model, stride by stride (the honest uncertainty).
+    budget: super::uncertainty::ErrorBudget,
 }
 
 /// The navigation pipeline. See the module docs of [`crate::nav`] for frames.
@@ -133,6 +137,8 @@ pub struct Pipeline {
     gnss: gnss::GnssState,
     lift: lift::LiftState,
     floors: super::floors::FloorTracker,
+    /// The last check-in (the next may measure the heading).
+    last_check_in: Option<checkin::LastCheckIn>,
 }
 
 fn yaw_of(q: &UnitQuaternion<f64>, fwd_b: &Vector3<f64>) -> f64 {
@@ -220,6 +226,7 @@ impl Pipeline {
             gnss: gnss::GnssState::default(),
             lift: lift::LiftState::default(),
             floors: super::floors::FloorTracker::new(&cfg.floors),
+            last_check_in: None,
             cfg,
         }
     }

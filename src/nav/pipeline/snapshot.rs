@@ -83,6 +83,12 @@ impl Pipeline {
             since_bias_update_s: self.t_s - nav.last_bias_update_t,
             heading_aids: self.aids.status(),
             unreliable,
+            uncertainty: nav.budget.at(
+                &nav.sd.p_n,
+                pp[(0, 0)] + pp[(1, 1)] + extra_var,
+                pp[(2, 2)],
+                cov[TH][TH][(2, 2)],
+            ),
         };
         snap
     }

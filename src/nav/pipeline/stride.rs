@@ -115,6 +115,16 @@ impl Pipeline {
                     nav.sd.p_n.z = h;
                     nav.last_fall_p.z = h;
                 }
+                let cov = &nav.kf.cov.b;
+                let (pp, hv) = (cov[P][P], cov[TH][TH][(2, 2)]);
+                let foot_yaw = yaw_of(&nav.sd.q_nb, &self.forward_b);
+                nav.budget.on_footfall(&nav.last_fall_p, d.z, foot_yaw, hv);
+                let uncertainty = nav.budget.at(
+                    &nav.last_fall_p,
+                    pp[(0, 0)] + pp[(1, 1)] + nav.integrity_var_m2,
+                    pp[(2, 2)],
+                    hv,
+                );
                 ev.push(NavEvent::Footfall(Footfall {
                     step: nav.steps,
                     t_s: t,
@@ -124,6 +134,7 @@ impl Pipeline {
                     stride_time_s: stride_t,
                     motion,
                     floor,
+                    uncertainty,
                 }));
                 // Heading aids, once per stride with the foot at rest.
                 let sigma = nav.kf.cov.b[TH][TH][(2, 2)].max(0.0).sqrt();

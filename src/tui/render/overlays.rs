@@ -34,6 +34,7 @@ pub(super) fn draw_help(f: &mut Frame, area: Rect) {
         ("x", "cancel an alarm or a mayday (asks)"),
         ("p", "answer the post's roll call (PAR)"),
         ("k", "acknowledge the post's orders"),
+        ("i", "check in at a known point (then its number)"),
         ("any", "in a pre-alarm: you are fine"),
         ("?", "this help; any key closes it"),
     ];

@@ -219,6 +219,34 @@ pub(super) fn draw_panel(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
         Span::raw("  pos "),
         Span::styled(format!("±{p_sig:.1} m"), level_style(app, lp)),
     ]));
+    // The honest confidence: the 95 % radius (on the earth with an origin, as the
+    // team and the TAK map get it) and its level.
+    let un = &app.nav.uncertainty;
+    let u = crate::nav::uncertainty::on_earth(
+        &sn.drift.uncertainty,
+        app.export.origin().map(|_| {
+            (
+                un.typed_origin_sigma_m,
+                un.typed_origin_heading_sigma_deg.to_radians(),
+            )
+        }),
+        sn.gnss.georef.as_ref(),
+    );
+    let conf = crate::nav::uncertainty::Confidence::of(u.ce95_m());
+    let conf_level = match conf {
+        crate::nav::uncertainty::Confidence::High => Level::Ok,
+        crate::nav::uncertainty::Confidence::Medium => Level::Warn,
+        _ => Level::Alarm,
+    };
+    if sn.aligned {
+        lines.push(Line::from(vec![
+            Span::raw("confidence "),
+            Span::styled(
+                format!("{} ±{:.1} m (95%)", conf.name(), u.ce95_m()),
+                level_style(app, conf_level),
+            ),
+        ]));
+    }
     let b = sn.drift.gyro_bias_rps;
     lines.push(Line::from(format!(
         "bias {:+.3} {:+.3} {:+.3}°/s",

@@ -134,6 +134,11 @@ fn esc(s: &str) -> String {
 
 /// `9999999`: CoT's "unknown" for `ce`, `le` and `hae`.
 pub const UNKNOWN: f64 = 9_999_999.0;
+/// A circular Gaussian error's 90 % radius over its 95 % radius.
+pub const CE90_PER_CE95: f64 =
+    crate::nav::uncertainty::CE90_PER_DRMS / crate::nav::uncertainty::CE95_PER_DRMS;
+/// A Gaussian's 90 % half interval over its 95 % one (1.6449 / 1.9600).
+pub const LE90_PER_LE95: f64 = 1.644_854 / crate::nav::uncertainty::LE95_PER_SIGMA;
 
 /// What one walker's last event was (for the rate, the course and the speed).
 #[derive(Debug, Clone, Default)]
@@ -244,9 +249,20 @@ impl CotEmitter {
             .map(|e| crate::walk::time::iso_ms(e + stale_s))
             .unwrap_or_else(|| t.to_string());
         let hae = m.alt_m.unwrap_or(UNKNOWN);
-        // ce/le: the filter's 1-sigma (the MITRE schema's meaning), not CE90/LE90.
-        let ce = m.pos_sigma_m.clamp(0.1, UNKNOWN);
-        let le = m.z_sigma_m.map_or(UNKNOWN, |z| z.clamp(0.1, UNKNOWN));
+        // ce/le as ATAK reads them: the 90 % circle and the 90 % vertical interval
+        // (ATAK shows `ce` as its CE90 and draws the circle so; MITRE's schema says
+        // 1-sigma, but the screen responders look at is ATAK's). From the honest
+        // uncertainty (ce95), converted for a circular Gaussian error; a message
+        // without one (older pdr) gives the filter's 1-sigma as it always did.
+        let ce = m
+            .ce95_m
+            .map_or(m.pos_sigma_m, |c| c * CE90_PER_CE95)
+            .clamp(0.1, UNKNOWN);
+        let le = m
+            .le95_m
+            .map(|l| l * LE90_PER_LE95)
+            .or(m.z_sigma_m)
+            .map_or(UNKNOWN, |z| z.clamp(0.1, UNKNOWN));
         let mut s = String::with_capacity(900);
         s.push_str("<?xml version=\"1.0\" encoding=\"UTF-8\" standalone=\"yes\"?>\n");
         let _ = write!(

@@ -17,6 +17,8 @@ fn msg(walker: &str, seq: u64, steps: u64) -> StateMessage {
         heading_deg: 0.0,
         pos_sigma_m: 0.1,
         z_sigma_m: None,
+        ce95_m: None,
+        le95_m: None,
         drift: "DRIFT OK".into(),
         motion: "walk".into(),
         link: "ok".into(),

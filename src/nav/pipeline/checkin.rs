@@ -1,0 +1,96 @@
+//! Check-ins: the walker says they are at a known point (a pin on a door, a stairwell,
+//! a surveyed mark). The point is a position update in the filter with the point's
+//! own uncertainty; two check-ins far enough apart also measure the heading (the
+//! bearing between the points against the bearing walked between them). The honest
+//! uncertainty starts again from the point's.
+
+use nalgebra::Vector2;
+
+use super::*;
+
+/// Two check-ins at least this far apart measure the heading, m.
+const HEADING_FROM_M: f64 = 5.0;
+
+/// A check-in: where the walker is (local frame, m) and how well the point is known
+/// (its horizontal DRMS, m), at a time on the samples' clock.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct CheckIn {
+    pub t_s: f64,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub sigma_m: f64,
+}
+
+/// What a check-in did.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct CheckedIn {
+    /// How far the position moved, m.
+    pub shift_m: f64,
+    /// The move itself (x, y), m.
+    pub shift_xy_m: [f64; 2],
+    /// The heading's correction, rad, when the previous check-in was far enough away.
+    pub heading_rad: Option<f64>,
+}
+
+/// The last check-in, for the heading of the next.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct LastCheckIn {
+    /// Where the walk was estimated to be just before it (the dead-reckoned position).
+    est: Vector2<f64>,
+    /// The point itself.
+    at: Vector2<f64>,
+    sigma_m: f64,
+}
+
+impl Pipeline {
+    /// The walker is at `c` now (before navigation has started: nothing, `None`).
+    pub fn check_in(&mut self, c: &CheckIn) -> Option<CheckedIn> {
+        if !(c.x_m.is_finite() && c.y_m.is_finite() && c.sigma_m.is_finite() && c.sigma_m >= 0.0) {
+            return None;
+        }
+        let nav = self.nav.as_mut()?;
+        let at = Vector2::new(c.x_m, c.y_m);
+        let est = nav.sd.p_n.xy();
+        let sigma = c.sigma_m.max(0.01);
+        // The heading: the bearing between the two points against the bearing walked.
+        let mut heading_rad = None;
+        if let Some(prev) = self.last_check_in {
+            let (dm, de) = (at - prev.at, est - prev.est);
+            if dm.norm() >= HEADING_FROM_M && de.norm() >= HEADING_FROM_M {
+                let dpsi = wrap_pi(dm.y.atan2(dm.x) - de.y.atan2(de.x));
+                let var = (prev.sigma_m.powi(2) + sigma * sigma) / dm.norm_squared();
+                if let Some(dx) = nav.kf.cov.update_scalar(TH, 2, dpsi, var) {
+                    inject(nav, &dx);
+                    heading_rad = Some(dx[TH].z);
+                }
+            }
+        }
+        // The position, each axis with half the point's DRMS squared.
+        let r = sigma * sigma / 2.0;
+        for k in 0..2 {
+            let y = at[k] - nav.sd.p_n[k];
+            if let Some(dx) = nav.kf.cov.update_scalar(P, k, y, r) {
+                inject(nav, &dx);
+            }
+        }
+        let shift = nav.sd.p_n.xy() - est;
+        let shift_m = shift.norm();
+        // What the filter does not know of starts again from here.
+        nav.integrity_var_m2 = 0.0;
+        let hv = nav.kf.cov.b[TH][TH][(2, 2)];
+        let p = nav.sd.p_n;
+        nav.budget.restart(&p, hv, heading_rad.is_some());
+        nav.last_fall_p.x = p.x;
+        nav.last_fall_p.y = p.y;
+        self.last_check_in = Some(LastCheckIn {
+            est,
+            at,
+            sigma_m: sigma,
+        });
+        Some(CheckedIn {
+            shift_m,
+            shift_xy_m: [shift.x, shift.y],
+            heading_rad,
+        })
+    }
+}

@@ -1,0 +1,98 @@
+//! Check-ins in a session: the walker (a key on the screen, a line on standard input)
+//! says they are at a known point; the session's thread checks the navigation in there
+//! at the next publication, writes it to the events file beside the recording, and a
+//! replay checks in again at the same moment of the walk.
+
+use super::{LiveState, Outbox, lock};
+use crate::imu::events_log::{EventKind, WalkerEvent};
+
+/// A check-in asked for: the point's name and where it is (local frame), m.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CheckInAsk {
+    pub name: String,
+    pub x_m: f64,
+    pub y_m: f64,
+    /// How well the point is known, m.
+    pub sigma_m: f64,
+}
+
+/// A check-in made: when (the samples' clock), where, and how far it moved the walk.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CheckedInAt {
+    pub t_s: f64,
+    pub name: String,
+    pub shift_m: f64,
+    pub heading_deg: Option<f64>,
+}
+
+/// The check-ins a recording's events file holds, at their times.
+pub fn recorded_check_ins(events: &[WalkerEvent]) -> Vec<(f64, CheckInAsk)> {
+    events
+        .iter()
+        .filter_map(|e| {
+            let (x_m, y_m, sigma_m) = e.check_in_at()?;
+            Some((
+                e.t_s,
+                CheckInAsk {
+                    name: e.what.clone(),
+                    x_m,
+                    y_m,
+                    sigma_m,
+                },
+            ))
+        })
+        .collect()
+}
+
+/// Hands a check-in to a session's thread (taken within 50 ms).
+pub(crate) fn push_check_in(shared: &std::sync::Mutex<LiveState>, a: CheckInAsk) {
+    lock(shared).check_ins.push(a);
+}
+
+impl Outbox {
+    /// A check-in now (a replay's recorded one, due).
+    pub(crate) fn check_in(&mut self, a: CheckInAsk) {
+        push_check_in(&self.shared, a);
+    }
+
+    /// The check-ins asked for, into the navigation (at the last sample's time), the
+    /// events file and the state.
+    pub(super) fn take_check_ins(&mut self, g: &mut LiveState) {
+        for a in std::mem::take(&mut g.check_ins) {
+            let t_s = self.alarm.state().t_s;
+            let done = self.nav.as_mut().and_then(|n| {
+                n.check_in(&crate::nav::CheckIn {
+                    t_s,
+                    x_m: a.x_m,
+                    y_m: a.y_m,
+                    sigma_m: a.sigma_m,
+                })
+            });
+            let Some(done) = done else {
+                tracing::warn!("check-in at {}: navigation has not started", a.name);
+                continue;
+            };
+            tracing::info!(
+                "{t_s:.1} s: checked in at {} ({:.1}, {:.1}): moved {:.2} m",
+                a.name,
+                a.x_m,
+                a.y_m,
+                done.shift_m
+            );
+            if let Some(w) = self.events.as_mut() {
+                w.write(&WalkerEvent {
+                    t_s,
+                    kind: EventKind::CheckIn,
+                    what: a.name.clone(),
+                    detail: format!("{:.4} {:.4} {:.4}", a.x_m, a.y_m, a.sigma_m),
+                });
+            }
+            g.checked_in.push(CheckedInAt {
+                t_s,
+                name: a.name,
+                shift_m: done.shift_m,
+                heading_deg: done.heading_rad.map(f64::to_degrees),
+            });
+        }
+    }
+}
