@@ -326,7 +326,11 @@ fn a_walker_down_is_a_mayday_at_the_post_and_on_tak_within_a_second() {
         tak_late <= 1.0,
         "TAK had the 911 alert {tak_late:.2} s after the alarm"
     );
-    assert!(tak_text.contains("uid=\"pdr-t-w1-9-1-1\""), "{tak_text}");
+    // (A replay's own uid: never the live unit's.)
+    assert!(
+        tak_text.contains("uid=\"pdr-t-w1-replay-9-1-1\""),
+        "{tak_text}"
+    );
     assert!(post_text.contains("(no motion)"), "{post_text}");
     // The debrief has the MAYDAY at its time and place.
     let gpx = d.join("team.gpx");

@@ -320,6 +320,10 @@ fn a_replay_puts_the_walker_on_a_plain_tcp_listener() {
     let status = w.wait().unwrap();
     done.store(true, std::sync::atomic::Ordering::Relaxed);
     let text = reader.join().unwrap();
+    let received_at = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_secs_f64();
     let mut err = String::new();
     w.stderr.take().unwrap().read_to_string(&mut err).unwrap();
     assert!(status.success(), "{err}");
@@ -335,10 +339,23 @@ fn a_replay_puts_the_walker_on_a_plain_tcp_listener() {
         assert_eq!(attr(e, "event", "type"), Some("a-f-G-U-C"));
         assert!(attr(e, "event", "how").unwrap().starts_with("m-"));
         assert!(attr(e, "point", "ce").unwrap().parse::<f64>().unwrap() > 0.0);
-        assert_eq!(attr(e, "contact", "callsign"), Some("w1"));
+        // A replay is never the live unit: a uid and a callsign of its own, and the
+        // remarks say so; ATAK lists it as a contact (an endpoint).
+        assert_eq!(attr(e, "contact", "callsign"), Some("w1 (replay)"));
+        assert_eq!(attr(e, "contact", "endpoint"), Some("*:-1:stcp"));
+        assert!(e.contains("<remarks>REPLAY of a recorded walk"), "{e}");
         assert!(e.contains("<remarks>") && e.contains("steps"), "{e}");
+        // Wall-clock times: none in the future (the 20x replay's walk clock ran 107 s
+        // ahead before).
+        let t = pdr::walk::time::parse_iso(attr(e, "event", "time").unwrap()).unwrap();
+        assert!(
+            t <= received_at + 2.0,
+            "an event {:.1} s in the future",
+            t - received_at
+        );
     }
     let uid = attr(&events[0], "event", "uid").unwrap();
+    assert_eq!(uid, "pdr--w1-replay");
     assert!(events.iter().all(|e| attr(e, "event", "uid") == Some(uid)));
     let last = events.last().unwrap();
     let p = (
@@ -419,7 +436,7 @@ fn a_restarted_server_gets_the_latest_position_again_and_udp_and_no_origin() {
     while let Ok(n) = u.recv(&mut buf) {
         let e = String::from_utf8_lossy(&buf[..n]).to_string();
         assert_eq!(split_events(&e).len(), 1, "{e}");
-        assert_eq!(attr(&e, "contact", "callsign"), Some("w2"));
+        assert_eq!(attr(&e, "contact", "callsign"), Some("w2 (replay)"));
         n_events += 1;
     }
     assert!(n_events >= 62, "{n_events} datagrams");
@@ -470,16 +487,26 @@ fn the_post_puts_the_team_on_tak_and_never_forgets_a_walker() {
     }
     let _ = wait_out(p);
     let events = split_events(&reader.join().unwrap());
+    // The walkers are replays: the post's gateway relays them as replays too (their
+    // messages say so), never under the live units' uids.
     for w in ["w1", "w2"] {
         let mine: Vec<&String> = events
             .iter()
-            .filter(|e| attr(e, "contact", "callsign") == Some(w))
+            .filter(|e| attr(e, "contact", "callsign") == Some(&format!("{w} (replay)")))
             .collect();
         assert!(mine.len() >= 62, "{w}: {} events", mine.len());
         assert!(
             mine.iter()
-                .all(|e| attr(e, "event", "uid") == Some(&format!("pdr-t-{w}")))
+                .all(|e| attr(e, "event", "uid") == Some(&format!("pdr-t-{w}-replay")))
         );
+        // The walker signed off at the end: its last event is stale at once and says so.
+        let last = mine.last().unwrap();
+        let (t, stale) = (
+            attr(last, "event", "time").unwrap(),
+            attr(last, "event", "stale").unwrap(),
+        );
+        assert!(stale <= t, "{w}: stale {stale} after time {t}");
+        assert!(last.contains("SIGNED OFF"), "{last}");
     }
     validate(&d, &events);
     // A post that starts after the walks ended: both walkers at once, from the
@@ -753,7 +780,7 @@ fn a_real_tak_server_relays_the_walker_to_another_client() {
             Err(_) => {}
         }
     }
-    let relayed = text.matches("callsign=\"w1\"").count();
+    let relayed = text.matches("callsign=\"w1 (replay)\"").count();
     eprintln!("FreeTAKServer relayed {relayed} of the walker's events to the second client");
     assert!(
         relayed >= 62,
@@ -769,7 +796,7 @@ fn a_real_tak_server_relays_the_walker_to_another_client() {
     // takes the cancelled one off the map, link to it: those are not ours.)
     let ours: Vec<&str> = text
         .split("<event")
-        .filter(|e| e[..e.find('>').unwrap_or(e.len())].contains("uid=\"pdr--w1-9-1-1\""))
+        .filter(|e| e[..e.find('>').unwrap_or(e.len())].contains("uid=\"pdr--w1-replay-9-1-1\""))
         .collect();
     let (cancels, alerts): (Vec<&str>, Vec<&str>) =
         ours.iter().partition(|e| e.contains("cancel=\"true\""));
@@ -783,7 +810,7 @@ fn a_real_tak_server_relays_the_walker_to_another_client() {
         .filter(|e| {
             !(e.contains("type=\"911 Alert\"")
                 && e.contains("relation=\"p-p\"")
-                && e.contains("uid=\"pdr--w1\""))
+                && e.contains("uid=\"pdr--w1-replay\""))
         })
         .collect();
     assert!(alerts.len() >= 5 && odd.is_empty(), "{odd:?}");
@@ -865,7 +892,7 @@ fn tls_reaches_a_server_with_a_trusted_certificate_only() {
     assert!(
         events
             .iter()
-            .all(|e| attr(e, "contact", "callsign") == Some("w1"))
+            .all(|e| attr(e, "contact", "callsign") == Some("w1 (replay)"))
     );
     // Without the CA: the system's roots do not know this server.
     std::fs::write(&cfg, format!("[export]\norigin = \"{ORIGIN}\"\n")).unwrap();

@@ -26,9 +26,12 @@ pub(crate) fn replay(a: ReplayArgs) -> Result<()> {
         uplink,
     } = a;
     let mut cfg = load_config_building(config.as_ref(), building)?;
+    // On the TAK map a replay is a replay: never the live unit, at wall-clock times.
+    let on_screen = screen(no_tui);
+    cfg.cot.replay_speed = Some(speed.unwrap_or(if on_screen { 1.0 } else { 0.0 }));
     let mut tx = super::transmit::transmitter(&mut cfg, &uplink)?;
     let feed = tx.as_mut().and_then(|t| t.feed());
-    let r = if screen(no_tui) {
+    let r = if on_screen {
         // The whole file is checked before the screen opens (a bad row is an error
         // here, not a replay that stops half way), then streamed through the screen.
         let (header, reader) = pdr::imu::open_any(&file)?;

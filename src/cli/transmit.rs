@@ -152,6 +152,7 @@ pub(crate) fn transmitter(cfg: &mut AppConfig, a: &UplinkArgs) -> Result<Option<
     let origin = cfg.export.origin();
     let mut composer = Composer::new(u, &cfg.tui.drift(), origin, &session_id(started), started);
     let un = &cfg.nav.uncertainty;
+    composer.replay = cfg.cot.replay_speed.is_some();
     composer.typed_origin_error = (
         un.typed_origin_sigma_m,
         un.typed_origin_heading_sigma_deg.to_radians(),

@@ -30,6 +30,8 @@ pub struct Composer {
     answers: Vec<String>,
     /// How well a typed origin is known: its position (m, DRMS) and heading (rad).
     pub typed_origin_error: (f64, f64),
+    /// The session is a replay of a recorded walk (every message says so).
+    pub replay: bool,
 }
 
 impl Composer {
@@ -55,6 +57,7 @@ impl Composer {
             alarm: None,
             alert_due: false,
             answers: Vec::new(),
+            replay: false,
             typed_origin_error: {
                 let u = crate::nav::UncertaintyConfig::default();
                 (
@@ -223,6 +226,7 @@ impl Composer {
             z_sigma_m: Some(sn.drift.vertical_sigma_m),
             ce95_m: Some(u.ce95_m()),
             le95_m: Some(u.le95_m()),
+            replay: self.replay,
             drift: word,
             motion: sn.motion.to_string(),
             link: self.link_label.clone(),

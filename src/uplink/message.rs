@@ -199,6 +199,9 @@ pub struct StateMessage {
     /// The honest vertical 95 % half interval, m.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub le95_m: Option<f64>,
+    /// A replay of a recorded walk, not a live position (absent: live).
+    #[serde(skip_serializing_if = "std::ops::Not::not", default)]
+    pub replay: bool,
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub lat: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none", default)]

@@ -63,11 +63,12 @@ impl CotEmitter {
             };
             let _ = write!(
                 s,
-                "<detail><link uid=\"{}\" type=\"{}\" relation=\"p-p\"/><contact callsign=\"{}-Alert\"/><emergency type=\"911 Alert\">{}</emergency><remarks>pdr: {why}{}</remarks></detail></event>",
+                "<detail><link uid=\"{}\" type=\"{}\" relation=\"p-p\"/><contact callsign=\"{}-Alert\"/><emergency type=\"911 Alert\">{}</emergency><remarks>{}pdr: {why}{}</remarks></detail></event>",
                 esc(&unit),
                 esc(&self.cfg.cot_type),
                 esc(&callsign),
                 esc(&callsign),
+                self.remarks_head(m),
                 m.floor.map_or(String::new(), |f| format!(", floor {f}")),
             );
         }
@@ -122,5 +123,48 @@ mod tests {
         );
         assert_eq!(can.uid, "pdr-t-w1-9-1-1");
         assert!(e.on_alarm(&msg(9.0, None), false).is_none());
+    }
+
+    #[test]
+    fn a_live_unit_is_a_contact_and_a_replay_is_never_the_live_unit() {
+        let cfg = CotConfig {
+            url: "tcp://127.0.0.1:8087".into(),
+            ..CotConfig::default()
+        };
+        let mut live = CotEmitter::new(&cfg);
+        let ev = live.on_state(&msg(0.0, None), false).unwrap();
+        assert_eq!(ev.uid, "pdr-t-w1");
+        assert!(
+            ev.xml
+                .contains("<contact callsign=\"w1\" endpoint=\"*:-1:stcp\"/>")
+        );
+        assert!(!ev.xml.contains("REPLAY"));
+        // A replay at 10x: its own uid and callsign, it says so, and its times are the
+        // wall clock's: the walk's 100 s are 10 s after the first event.
+        let mut replay = CotEmitter::new(&CotConfig {
+            replay_speed: Some(10.0),
+            ..cfg
+        });
+        let first = replay.on_state(&msg(0.0, None), true).unwrap();
+        assert_eq!(first.uid, "pdr-t-w1-replay");
+        assert!(
+            first.xml.contains("callsign=\"w1 (replay)\""),
+            "{}",
+            first.xml
+        );
+        assert!(first.xml.contains("<remarks>REPLAY of a recorded walk"));
+        assert!(first.xml.contains("time=\"2026-12-16T12:00:00.000Z\""));
+        let mut later = msg(100.0, None);
+        later.t_utc = "2026-12-16T12:01:40.000Z".into();
+        let ev = replay.on_state(&later, true).unwrap();
+        assert!(
+            ev.xml.contains("time=\"2026-12-16T12:00:10.000Z\""),
+            "{}",
+            ev.xml
+        );
+        // A walker's replay relayed by the post says so too.
+        let mut m = msg(0.0, None);
+        m.replay = true;
+        assert_eq!(live.on_state(&m, false).unwrap().uid, "pdr-t-w1-replay");
     }
 }

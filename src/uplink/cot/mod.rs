@@ -53,7 +53,18 @@ pub struct CotConfig {
     pub ca_file: String,
     pub client_cert: String,
     pub client_key: String,
+    /// Set by `pdr replay` (its speed; 0 as fast as it goes): the events are a
+    /// replay's, never a live unit's (a uid and a callsign of their own, the remarks
+    /// say so) and carry wall-clock times (the walk's clock over the speed from the
+    /// first event, so none lies in the future). Not a config key.
+    #[serde(skip)]
+    pub replay_speed: Option<f64>,
 }
+
+/// The contact endpoint of a unit reached through the TAK server (ATAK lists a unit as
+/// a contact only with an endpoint; `*:-1:stcp` is the server-routed one its own
+/// clients send through a server).
+pub const ENDPOINT: &str = "*:-1:stcp";
 
 impl Default for CotConfig {
     fn default() -> Self {
@@ -69,6 +80,7 @@ impl Default for CotConfig {
             ca_file: String::new(),
             client_cert: String::new(),
             client_key: String::new(),
+            replay_speed: None,
         }
     }
 }
@@ -155,6 +167,8 @@ struct Last {
 pub struct CotEmitter {
     cfg: CotConfig,
     last: BTreeMap<String, Last>,
+    /// A replay's first message: its UTC time (s since 1970) and walk time.
+    replay_anchor: Option<(f64, f64)>,
 }
 
 /// One event, with the uid it is for.
@@ -169,17 +183,41 @@ impl CotEmitter {
         Self {
             cfg: cfg.clone(),
             last: BTreeMap::new(),
+            replay_anchor: None,
         }
     }
 
     /// The uid of a walker: the configured one for the walker that sends itself, else
     /// `pdr-TEAM-WALKER` (the same whoever sends it: walker or command post).
     pub fn uid(&self, m: &StateMessage, own: bool) -> String {
-        if own && !self.cfg.uid.is_empty() {
+        let base = if own && !self.cfg.uid.is_empty() {
             self.cfg.uid.clone()
         } else {
             format!("pdr-{}-{}", m.team, m.walker)
+        };
+        if self.cfg.replay_speed.is_some() || m.replay {
+            format!("{base}-replay")
+        } else {
+            base
         }
+    }
+
+    /// An event's time: the message's own; a replay's, the wall clock's (the first
+    /// message's time, then the walk's clock over the replay's speed).
+    fn event_time(&mut self, m: &StateMessage) -> String {
+        let Some(speed) = self.cfg.replay_speed else {
+            return m.t_utc.clone();
+        };
+        let Some(utc) = crate::walk::time::parse_iso(&m.t_utc) else {
+            return m.t_utc.clone();
+        };
+        let (u0, t0) = *self.replay_anchor.get_or_insert((utc, m.t_s));
+        let since = if speed > 0.0 {
+            ((m.t_s - t0) / speed).max(0.0)
+        } else {
+            0.0
+        };
+        crate::walk::time::iso_ms(u0 + since)
     }
 
     /// The event a state message calls for, if any. `own`: the walker sending its own
@@ -218,8 +256,26 @@ impl CotEmitter {
         }
         let course = last.course_deg;
         last.at = Some((m.t_s, lat, lon));
+        let stale_s = self.cfg.stale_s;
         Some(CotEvent {
-            xml: self.xml(m, &uid, own, lat, lon, course, speed),
+            xml: self.xml(m, &uid, own, (lat, lon), (course, speed), stale_s),
+            uid,
+        })
+    }
+
+    /// The walker signed off: its last position, stale at once (`stale` = `time`), so
+    /// the map shows it as old, not live (ATAK times a marker from its arrival); the
+    /// remarks say so. None without latitude and longitude.
+    pub fn signed_off(&mut self, m: &StateMessage, own: bool) -> Option<CotEvent> {
+        let (Some(lat), Some(lon)) = (m.lat, m.lon) else {
+            return None;
+        };
+        let uid = self.uid(m, own);
+        let course = self.last.get(&uid).map_or(0.0, |l| l.course_deg);
+        let mut ended = m.clone();
+        ended.drift = format!("SIGNED OFF (last known position) {}", m.drift);
+        Some(CotEvent {
+            xml: self.xml(&ended, &uid, own, (lat, lon), (course, 0.0), 0.0),
             uid,
         })
     }
@@ -227,24 +283,40 @@ impl CotEmitter {
     /// The walker's name on the map: the configured callsign for the walker that sends
     /// itself, else its walker name.
     fn callsign(&self, m: &StateMessage, own: bool) -> String {
-        if own && !self.cfg.callsign.is_empty() {
+        let name = if own && !self.cfg.callsign.is_empty() {
             self.cfg.callsign.clone()
         } else {
             m.walker.clone()
+        };
+        if self.cfg.replay_speed.is_some() || m.replay {
+            format!("{name} (replay)")
+        } else {
+            name
+        }
+    }
+
+    /// What the remarks say first: a replay (this one, or a walker's the post relays)
+    /// says it is one.
+    fn remarks_head(&self, m: &StateMessage) -> &'static str {
+        if self.cfg.replay_speed.is_some() || m.replay {
+            "REPLAY of a recorded walk, not a live position: "
+        } else {
+            ""
         }
     }
 
     /// An event's start, through its point: the XML header, `<event>` (its time the
     /// message's, stale `stale_s` after it) and `<point>`. The caller adds the detail.
     fn envelope(
-        &self,
+        &mut self,
         m: &StateMessage,
         uid: &str,
         cot_type: &str,
         stale_s: f64,
         (lat, lon): (f64, f64),
     ) -> String {
-        let t = m.t_utc.as_str();
+        let time = self.event_time(m);
+        let t = time.as_str();
         let stale = crate::walk::time::parse_iso(t)
             .map(|e| crate::walk::time::iso_ms(e + stale_s))
             .unwrap_or_else(|| t.to_string());
@@ -279,25 +351,25 @@ impl CotEmitter {
         s
     }
 
-    #[allow(clippy::too_many_arguments)]
     fn xml(
-        &self,
+        &mut self,
         m: &StateMessage,
         uid: &str,
         own: bool,
-        lat: f64,
-        lon: f64,
-        course: f64,
-        speed: f64,
+        (lat, lon): (f64, f64),
+        (course, speed): (f64, f64),
+        stale_s: f64,
     ) -> String {
         let callsign = self.callsign(m, own);
-        let mut s = self.envelope(m, uid, &self.cfg.cot_type, self.cfg.stale_s, (lat, lon));
+        let cot_type = self.cfg.cot_type.clone();
+        let mut s = self.envelope(m, uid, &cot_type, stale_s, (lat, lon));
         let _ = write!(
             s,
-            "<detail><contact callsign=\"{}\"/><__group name=\"{}\" role=\"{}\"/><track course=\"{course:.1}\" speed=\"{speed:.2}\"/><precisionlocation geopointsrc=\"DR\" altsrc=\"DR\"/><remarks>pdr dead reckoning: steps {}, {:.1} m walked, {}, {}{}</remarks></detail></event>",
+            "<detail><contact callsign=\"{}\" endpoint=\"{ENDPOINT}\"/><__group name=\"{}\" role=\"{}\"/><track course=\"{course:.1}\" speed=\"{speed:.2}\"/><precisionlocation geopointsrc=\"DR\" altsrc=\"DR\"/><remarks>{}pdr dead reckoning: steps {}, {:.1} m walked, {}, {}{}</remarks></detail></event>",
             esc(&callsign),
             esc(&self.cfg.group),
             esc(&self.cfg.role),
+            self.remarks_head(m),
             m.steps,
             m.distance_m,
             esc(&m.drift),

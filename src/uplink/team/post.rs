@@ -352,12 +352,22 @@ impl CommandPost {
                                         g.board.on_message_at(&p.topic, &p.payload, now, retained);
                                     if let (
                                         Some((em, snd)),
-                                        super::Received::State(w) | super::Received::Alert(w),
+                                        super::Received::State(w)
+                                        | super::Received::Alert(w)
+                                        | super::Received::Status(w),
                                     ) = (gateway.as_mut(), &got)
                                         && let Some(b) = g.board.walkers.get(w)
                                     {
                                         let m = b.last.clone();
-                                        if let Some(ev) = em.on_state(&m, false) {
+                                        let status = matches!(got, super::Received::Status(_));
+                                        // A walker who signed off is on the map as old: its
+                                        // last position stale at once (and so in any resend).
+                                        let ev = match (b.signed_off, status) {
+                                            (true, _) => em.signed_off(&m, false),
+                                            (false, false) => em.on_state(&m, false),
+                                            (false, true) => None,
+                                        };
+                                        if let Some(ev) = ev {
                                             snd.send(ev);
                                         }
                                         // The distress on the TAK map: while a state says it,

@@ -19,6 +19,7 @@ fn msg(walker: &str, seq: u64, steps: u64) -> StateMessage {
         z_sigma_m: None,
         ce95_m: None,
         le95_m: None,
+        replay: false,
         drift: "DRIFT OK".into(),
         motion: "walk".into(),
         link: "ok".into(),
