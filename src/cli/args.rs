@@ -215,8 +215,9 @@ pub struct UplinkArgs {
     /// unless `cot.callsign` says otherwise)
     #[arg(long, value_name = "NAME")]
     pub walker: Option<String>,
-    /// Put this walker on the TAK map: tcp://HOST:PORT (a TAK server, usually 8087),
-    /// tls://HOST:PORT (8089), udp://HOST:PORT (mesh SA; overrides `cot.url`)
+    /// Put this walker on the TAK map: tls://HOST:PORT (a TAK Server: 8089, the one
+    /// input a stock one enables), tcp://HOST:PORT (FreeTAKServer 8087, OpenTAKServer
+    /// 8088), udp://HOST:PORT (mesh SA; overrides `cot.url`)
     #[arg(long, value_name = "URL")]
     pub cot: Option<String>,
     /// LAT,LON,ALT_M,HEADING_DEG of the start: places the walk on the earth for the

@@ -29,8 +29,10 @@ pub use sender::{CotSender, CotState, CotView};
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct CotConfig {
-    /// `tcp://HOST:PORT` (a TAK server's streaming input, usually 8087), `tls://HOST:PORT`
-    /// (usually 8089: `ca_file`, `client_cert`, `client_key`), or `udp://HOST:PORT`
+    /// `tcp://HOST:PORT` (a server's plain streaming input: FreeTAKServer 8087,
+    /// OpenTAKServer 8088; a stock TAK Server has none), `tls://HOST:PORT` (8089, a
+    /// stock TAK Server's one input: `ca_file`, `client_cert`, `client_key`), or
+    /// `udp://HOST:PORT`
     /// (mesh SA, usually the multicast group 239.2.3.1:6969). Empty: nothing is sent.
     pub url: String,
     /// The name on the map; empty: the walker's name.
