@@ -8,42 +8,12 @@
 
 mod common;
 
-use std::io::{BufRead, Write};
+use std::io::Write;
 use std::process::Stdio;
-use std::sync::mpsc::Receiver;
 use std::time::{Duration, Instant};
 
 use common::broker::{Broker, mosquitto, pdr, tmp};
-use common::live::{demo_lines, recording_in};
-
-/// The lines of a child's output, as they come.
-fn lines_of(r: impl std::io::Read + Send + 'static) -> Receiver<String> {
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        for l in std::io::BufReader::new(r).lines().map_while(Result::ok) {
-            if tx.send(l).is_err() {
-                return;
-            }
-        }
-    });
-    rx
-}
-
-/// Waits up to `secs` for a line of `rx` containing `what`, keeping every line in
-/// `all`.
-fn wait_for(rx: &Receiver<String>, what: &str, secs: f64, all: &mut String) -> Option<String> {
-    let until = Instant::now() + Duration::from_secs_f64(secs);
-    while Instant::now() < until {
-        if let Ok(l) = rx.recv_timeout(Duration::from_millis(50)) {
-            all.push_str(&l);
-            all.push('\n');
-            if l.contains(what) {
-                return Some(l);
-            }
-        }
-    }
-    None
-}
+use common::live::{demo_lines, lines_of, live_on, recording_in, wait_for};
 
 /// The time (the first word) of the first line of `text` containing `what`.
 fn time_of(text: &str, what: &str) -> f64 {
@@ -80,12 +50,7 @@ fn a_walkers_mayday_orders_and_answers_are_recorded_exported_and_replayed() {
     let lines = demo_lines(6000);
     let (mut master, pty) = common::live::pty();
     let rec_dir = d.join("walker");
-    let mut live = pdr(&d)
-        .args(["live", "--no-tui", "--protocol", "csv", "--duration", "34"])
-        .arg("--port")
-        .arg(&pty)
-        .arg("--record")
-        .arg(&rec_dir)
+    let mut live = live_on(&d, &pty, &rec_dir, 34)
         .args(["--publish", &b.url(false), "--team", "t", "--walker", "w1"])
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())

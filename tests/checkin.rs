@@ -5,12 +5,12 @@
 
 mod common;
 
-use std::io::{BufRead, Write};
+use std::io::Write;
 use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 use common::broker::{pdr, tmp};
-use common::live::{demo_lines, position_after, recording_in};
+use common::live::{demo_lines, lines_of, live_on, position_after, recording_in};
 
 #[test]
 fn two_check_ins_are_recorded_and_replay_to_the_live_position() {
@@ -26,25 +26,14 @@ fn two_check_ins_are_recorded_and_replay_to_the_live_position() {
     let lines = demo_lines(5000);
     let (mut master, pty) = common::live::pty();
     let rec_dir = d.join("rec");
-    let mut live = pdr(&d)
-        .args(["live", "--no-tui", "--protocol", "csv", "--duration", "31"])
-        .arg("--port")
-        .arg(&pty)
-        .arg("--record")
-        .arg(&rec_dir)
+    let mut live = live_on(&d, &pty, &rec_dir, 31)
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
     let mut live_in = live.stdin.take().unwrap();
-    let (tx, rx) = std::sync::mpsc::channel::<String>();
-    let o = live.stdout.take().unwrap();
-    std::thread::spawn(move || {
-        for l in std::io::BufReader::new(o).lines().map_while(Result::ok) {
-            let _ = tx.send(l);
-        }
-    });
+    let rx = lines_of(live.stdout.take().unwrap());
     std::thread::sleep(Duration::from_millis(800));
     let start = Instant::now();
     let mut said = [false; 2];

@@ -96,13 +96,9 @@ pub(crate) fn checked_in_line(c: &pdr::live::CheckedInAt) -> String {
 
 /// How well a typed origin is known (position m, heading rad), when one is in use.
 pub(crate) fn typed_origin_error(cfg: &pdr::config::AppConfig) -> Option<(f64, f64)> {
-    let u = &cfg.nav.uncertainty;
-    cfg.export.origin().map(|_| {
-        (
-            u.typed_origin_sigma_m,
-            u.typed_origin_heading_sigma_deg.to_radians(),
-        )
-    })
+    cfg.export
+        .origin()
+        .map(|_| cfg.nav.uncertainty.typed_origin_error())
 }
 
 /// What a status line says of the honest uncertainty: the 95 % radius (on the earth

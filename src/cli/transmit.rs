@@ -151,12 +151,8 @@ pub(crate) fn transmitter(cfg: &mut AppConfig, a: &UplinkArgs) -> Result<Option<
     let started = now_epoch_s();
     let origin = cfg.export.origin();
     let mut composer = Composer::new(u, &cfg.tui.drift(), origin, &session_id(started), started);
-    let un = &cfg.nav.uncertainty;
     composer.replay = cfg.cot.replay_speed.is_some();
-    composer.typed_origin_error = (
-        un.typed_origin_sigma_m,
-        un.typed_origin_heading_sigma_deg.to_radians(),
-    );
+    composer.typed_origin_error = cfg.nav.uncertainty.typed_origin_error();
     let uplink = if u.enabled() {
         let status = composer.status("online");
         Some(Arc::new(Uplink::start(u, &status, &cfg.live.data_dir())?))

@@ -23,13 +23,7 @@ pub(crate) fn export(a: ExportArgs) -> Result<()> {
         origin,
         track_rate_hz: cfg.export.track_rate_hz,
         samples,
-        origin_error: (
-            cfg.nav.uncertainty.typed_origin_sigma_m,
-            cfg.nav
-                .uncertainty
-                .typed_origin_heading_sigma_deg
-                .to_radians(),
-        ),
+        origin_error: cfg.nav.uncertainty.typed_origin_error(),
     };
     // The walk is streamed: the track kept at the export's rate (the per-sample CSV is
     // written as the walk is navigated).

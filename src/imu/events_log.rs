@@ -122,14 +122,11 @@ pub fn check_ins(events: &[WalkerEvent]) -> Vec<crate::nav::CheckIn> {
 }
 
 /// An events file that cannot be read: the place and what is wrong there.
-pub use crate::files::CompanionError as EventsLogError;
+pub use super::companion::CompanionError as EventsLogError;
 
 /// The events file of a recording: `walk.csv` -> `walk-events.csv`.
 pub fn events_path_for(recording: &Path) -> PathBuf {
-    let stem = recording
-        .file_stem()
-        .map_or_else(|| "recording".into(), |s| s.to_string_lossy().into_owned());
-    recording.with_file_name(format!("{stem}-events.csv"))
+    super::companion::beside(recording, "events")
 }
 
 /// The events beside `recording` (none when it has no events file). A bad line is
@@ -172,7 +169,7 @@ pub fn parse_events(
         line,
         message,
     };
-    let rows = crate::files::companion_lines(text, EVENTS_MAGIC, EVENTS_COLUMNS, "events")
+    let rows = super::companion::companion_lines(text, EVENTS_MAGIC, EVENTS_COLUMNS, "events")
         .map_err(|(n, m)| bad(n, m))?;
     let (mut events, mut skipped) = (Vec::new(), Vec::new());
     for (n, line, cut) in rows {

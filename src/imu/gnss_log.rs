@@ -21,14 +21,11 @@ pub const GNSS_MAGIC: &str = "# pdr gnss v1";
 pub const GNSS_COLUMNS: &str = "t_s,utc_s,lat_deg,lon_deg,height_m,eph_m,epv_m,hdop,mode,sats";
 
 /// A fixes file that cannot be read: the place and what is wrong there.
-pub use crate::files::CompanionError as GnssLogError;
+pub use super::companion::CompanionError as GnssLogError;
 
 /// The fixes file of a recording: `walk.csv` -> `walk-gnss.csv`.
 pub fn gnss_path_for(recording: &Path) -> PathBuf {
-    let stem = recording
-        .file_stem()
-        .map_or_else(|| "recording".into(), |s| s.to_string_lossy().into_owned());
-    recording.with_file_name(format!("{stem}-gnss.csv"))
+    super::companion::beside(recording, "gnss")
 }
 
 /// The fixes beside `recording`, if it has a fixes file (`None` when it has none). Bad
@@ -87,7 +84,7 @@ pub fn parse_fixes(text: &str, path: &Path) -> Result<FixesFile, GnssLogError> {
         line,
         message,
     };
-    let rows = crate::files::companion_lines(text, GNSS_MAGIC, GNSS_COLUMNS, "GNSS")
+    let rows = super::companion::companion_lines(text, GNSS_MAGIC, GNSS_COLUMNS, "GNSS")
         .map_err(|(n, m)| bad(n, m))?;
     let mut out = FixesFile::default();
     for (n, line, cut) in rows {

@@ -2,6 +2,7 @@
 //! recording format.
 
 pub mod axes;
+pub mod companion;
 pub mod convert;
 pub mod events_log;
 pub mod gnss_log;

@@ -72,6 +72,14 @@ impl Default for UncertaintyConfig {
 }
 
 impl UncertaintyConfig {
+    /// How well a typed origin is known: its position (m, DRMS) and heading (rad).
+    pub fn typed_origin_error(&self) -> (f64, f64) {
+        (
+            self.typed_origin_sigma_m,
+            self.typed_origin_heading_sigma_deg.to_radians(),
+        )
+    }
+
     pub fn validate(&self) -> Result<(), Invalid> {
         let c = |e: Invalid| e;
         check_range("gyro_scale_sigma", self.gyro_scale_sigma, 0.0..=0.2).map_err(c)?;

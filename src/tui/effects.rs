@@ -55,10 +55,7 @@ impl Action {
                     origin: export.origin(),
                     track_rate_hz: export.track_rate_hz,
                     samples: false,
-                    origin_error: (
-                        nav.uncertainty.typed_origin_sigma_m,
-                        nav.uncertainty.typed_origin_heading_sigma_deg.to_radians(),
-                    ),
+                    origin_error: nav.uncertainty.typed_origin_error(),
                 };
                 let result = crate::walk::Walk::load(&recording, &nav, Some(export.track_rate_hz))
                     .and_then(|w| crate::walk::export::export(&w, Format::Local, &options, &out));

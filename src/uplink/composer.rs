@@ -58,13 +58,7 @@ impl Composer {
             alert_due: false,
             answers: Vec::new(),
             replay: false,
-            typed_origin_error: {
-                let u = crate::nav::UncertaintyConfig::default();
-                (
-                    u.typed_origin_sigma_m,
-                    u.typed_origin_heading_sigma_deg.to_radians(),
-                )
-            },
+            typed_origin_error: crate::nav::UncertaintyConfig::default().typed_origin_error(),
         }
     }
 

@@ -37,7 +37,7 @@ pub enum WalkError {
     File { path: PathBuf, message: String },
     /// A companion file (the fixes, the events) that cannot be read.
     #[error(transparent)]
-    Companion(#[from] crate::files::CompanionError),
+    Companion(#[from] crate::imu::companion::CompanionError),
     #[error("{path}: cannot write: {err}")]
     Write { path: PathBuf, err: std::io::Error },
 }
@@ -109,19 +109,12 @@ pub fn describe_compensation(nav: &NavConfig) -> String {
 
 /// The marks file beside a recording: `walk.csv` -> `walk-marks.csv`.
 pub fn marks_path(recording: &Path) -> PathBuf {
-    sibling(recording, "marks")
+    crate::imu::companion::beside(recording, "marks")
 }
 
 /// The loop table beside a recording: `walk.csv` -> `walk-loops.csv`.
 pub fn loops_path(recording: &Path) -> PathBuf {
-    sibling(recording, "loops")
-}
-
-fn sibling(recording: &Path, what: &str) -> PathBuf {
-    let stem = recording
-        .file_stem()
-        .map_or_else(|| "walk".to_string(), |s| s.to_string_lossy().into_owned());
-    recording.with_file_name(format!("{stem}-{what}.csv"))
+    crate::imu::companion::beside(recording, "loops")
 }
 
 /// Reads a marks file (`t_s,label`, a header line allowed); a missing file is no marks.

@@ -1,9 +1,13 @@
 //! Live sessions in tests: the demo walk as a CSV board sends it, the recording a
 //! session left, and the positions its output says.
 
+use std::io::BufRead;
 use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::mpsc::Receiver;
+use std::time::{Duration, Instant};
 
-use super::broker::repo;
+use super::broker::{pdr, repo};
 
 /// The bundled demo walk's samples.
 pub fn demo_samples() -> Vec<pdr::nav::ImuSample> {
@@ -63,4 +67,46 @@ pub fn recording_in(dir: &Path) -> PathBuf {
         .collect();
     assert_eq!(recs.len(), 1, "{recs:?}");
     recs[0].clone()
+}
+
+/// `pdr live --no-tui --protocol csv` (run in `dir`) on the pty `port`, recording into
+/// `rec_dir`, for `secs`; the caller adds its options and streams.
+pub fn live_on(dir: &Path, port: &str, rec_dir: &Path, secs: u32) -> Command {
+    let mut c = pdr(dir);
+    c.args(["live", "--no-tui", "--protocol", "csv", "--duration"])
+        .arg(secs.to_string())
+        .arg("--port")
+        .arg(port)
+        .arg("--record")
+        .arg(rec_dir);
+    c
+}
+
+/// The lines of a child's output, as they come.
+pub fn lines_of(r: impl std::io::Read + Send + 'static) -> Receiver<String> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for l in std::io::BufReader::new(r).lines().map_while(Result::ok) {
+            if tx.send(l).is_err() {
+                return;
+            }
+        }
+    });
+    rx
+}
+
+/// Waits up to `secs` for a line of `rx` containing `what`, keeping every line in
+/// `all`.
+pub fn wait_for(rx: &Receiver<String>, what: &str, secs: f64, all: &mut String) -> Option<String> {
+    let until = Instant::now() + Duration::from_secs_f64(secs);
+    while Instant::now() < until {
+        if let Ok(l) = rx.recv_timeout(Duration::from_millis(50)) {
+            all.push_str(&l);
+            all.push('\n');
+            if l.contains(what) {
+                return Some(l);
+            }
+        }
+    }
+    None
 }

@@ -221,15 +221,11 @@ pub(super) fn draw_panel(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
     ]));
     // The honest confidence: the 95 % radius (on the earth with an origin, as the
     // team and the TAK map get it) and its level.
-    let un = &app.nav.uncertainty;
     let u = crate::nav::uncertainty::on_earth(
         &sn.drift.uncertainty,
-        app.export.origin().map(|_| {
-            (
-                un.typed_origin_sigma_m,
-                un.typed_origin_heading_sigma_deg.to_radians(),
-            )
-        }),
+        app.export
+            .origin()
+            .map(|_| app.nav.uncertainty.typed_origin_error()),
         sn.gnss.georef.as_ref(),
     );
     let conf = crate::nav::uncertainty::Confidence::of(u.ce95_m());

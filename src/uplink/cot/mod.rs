@@ -197,7 +197,7 @@ impl CotEmitter {
         } else {
             format!("pdr-{}-{}", m.team, m.walker)
         };
-        if self.cfg.replay_speed.is_some() || m.replay {
+        if self.is_replay(m) {
             format!("{base}-replay")
         } else {
             base
@@ -290,17 +290,22 @@ impl CotEmitter {
         } else {
             m.walker.clone()
         };
-        if self.cfg.replay_speed.is_some() || m.replay {
+        if self.is_replay(m) {
             format!("{name} (replay)")
         } else {
             name
         }
     }
 
+    /// This session is a replay, or `m` is a replayed walker's (the post relays it).
+    fn is_replay(&self, m: &StateMessage) -> bool {
+        self.cfg.replay_speed.is_some() || m.replay
+    }
+
     /// What the remarks say first: a replay (this one, or a walker's the post relays)
     /// says it is one.
     fn remarks_head(&self, m: &StateMessage) -> &'static str {
-        if self.cfg.replay_speed.is_some() || m.replay {
+        if self.is_replay(m) {
             "REPLAY of a recorded walk, not a live position: "
         } else {
             ""
