@@ -113,6 +113,7 @@ fn main() {
         uplink: None,
         gnss: None,
         alarm: Default::default(),
+        points: None,
     })
     .expect("session");
     std::thread::sleep(Duration::from_millis(300));

@@ -743,10 +743,37 @@ fn a_real_tak_server_relays_the_walker_to_another_client() {
     reader
         .set_read_timeout(Some(Duration::from_millis(300)))
         .unwrap();
+    // What the second client gets, read as it comes.
+    let got = std::sync::Arc::new(std::sync::Mutex::new(String::new()));
+    let reading = {
+        let got = std::sync::Arc::clone(&got);
+        std::thread::spawn(move || {
+            let mut buf = vec![0u8; 65536];
+            let mut quiet = Instant::now();
+            while quiet.elapsed() < Duration::from_secs(8) {
+                match reader.read(&mut buf) {
+                    Ok(0) => break,
+                    Ok(n) => {
+                        got.lock()
+                            .unwrap()
+                            .push_str(&String::from_utf8_lossy(&buf[..n]));
+                        quiet = Instant::now();
+                    }
+                    Err(_) => {}
+                }
+            }
+        })
+    };
+    let alerts_seen = || {
+        got.lock()
+            .unwrap()
+            .matches("uid=\"pdr--w1-replay-9-1-1\"")
+            .count()
+    };
     // The walker calls a mayday at once (a line on its standard input): ATAK's 911
     // alert goes out with its positions, every 5 s of the walk.
     let mut walker = pdr(&d)
-        .args(["replay", DEMO, "--no-tui", "--speed", "20", "--config"])
+        .args(["replay", DEMO, "--no-tui", "--speed", "10", "--config"])
         .arg(config(&d))
         .args([
             "--cot",
@@ -763,28 +790,42 @@ fn a_real_tak_server_relays_the_walker_to_another_client() {
         use std::io::Write;
         let mut stdin = walker.stdin.take().unwrap();
         writeln!(stdin, "mayday").unwrap();
-        // ... and cancels it half way through the walk.
-        std::thread::sleep(Duration::from_secs(3));
+        // ... and cancels it once the second client has had five alerts (or 8 s on).
+        let t = Instant::now();
+        while alerts_seen() < 5 && t.elapsed() < Duration::from_secs(8) {
+            std::thread::sleep(Duration::from_millis(100));
+        }
         writeln!(stdin, "cancel").unwrap();
     }
     let o = walker.wait_with_output().unwrap();
     assert!(o.status.success(), "{}", out(&o));
     assert!(out(&o).contains("MAYDAY called"), "{}", out(&o));
-    let mut text = String::new();
-    let mut buf = vec![0u8; 65536];
-    let t = Instant::now();
-    while t.elapsed() < Duration::from_secs(8) {
-        match reader.read(&mut buf) {
-            Ok(0) => break,
-            Ok(n) => text.push_str(&String::from_utf8_lossy(&buf[..n])),
-            Err(_) => {}
-        }
-    }
+    let _ = reading.join();
+    let text = got.lock().unwrap().clone();
     let relayed = text.matches("callsign=\"w1 (replay)\"").count();
-    eprintln!("FreeTAKServer relayed {relayed} of the walker's events to the second client");
+    // The steps of the unit events relayed (the remarks say them). FreeTAKServer 2.2.1
+    // relays a new client's events only once it has taken the connection in, which
+    // takes it seconds on a busy machine (the first 2.7 s of a 20x replay, on one):
+    // what is held is that from the first event relayed on, the walk's every step is.
+    let steps: std::collections::BTreeSet<u64> = text
+        .split("<event")
+        .filter(|e| e.contains("callsign=\"w1 (replay)\""))
+        .filter_map(|e| {
+            let at = e.find("steps ")? + 6;
+            e[at..].split(',').next()?.parse().ok()
+        })
+        .collect();
+    let first = steps.first().copied().unwrap_or(u64::MAX);
+    eprintln!(
+        "FreeTAKServer relayed {relayed} of the walker's events to the second client: \
+         steps {first} to {:?}",
+        steps.last()
+    );
     assert!(
-        relayed >= 62,
-        "{relayed} relayed: {}",
+        first <= common::broker::DEMO_STEPS / 2
+            && steps.last() == Some(&common::broker::DEMO_STEPS)
+            && steps.len() as f64 >= 0.95 * (common::broker::DEMO_STEPS - first + 1) as f64,
+        "{relayed} relayed, steps {steps:?}: {}",
         &text[..text.len().min(2000)]
     );
     // The mayday reached the second client as ATAK's emergency: its uid, the link to

@@ -88,6 +88,7 @@ fn session_with(live: LiveConfig, record: Option<PathBuf>) -> LiveSession {
         uplink: None,
         gnss: None,
         alarm: Default::default(),
+        points: None,
     })
     .unwrap();
     let st = wait_for(&s, |st| st.link.state != LinkState::Connecting, 5.0);

@@ -75,6 +75,19 @@ fn the_tak_ce_is_the_screens_95_percent_radius_as_atak_reads_it_and_grows() {
     let _ = std::fs::remove_dir_all(&d);
 }
 
+/// `pdr eval MANIFEST --json ARGS...`, parsed.
+fn eval_json(manifest: &std::path::Path, args: &[&str]) -> serde_json::Value {
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_pdr"))
+        .arg("eval")
+        .arg(manifest)
+        .arg("--json")
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
 #[test]
 fn eval_reports_the_coverage_of_the_stated_circle() {
     let Some(m) = common::shared_dataset(
@@ -83,12 +96,7 @@ fn eval_reports_the_coverage_of_the_stated_circle() {
     ) else {
         return;
     };
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_pdr"))
-        .args(["eval", m.to_str().unwrap(), "--json"])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let v = eval_json(&m, &[]);
     for r in v["recordings"].as_array().unwrap() {
         let c = r["ce95_coverage"].as_f64().unwrap();
         let med = r["ce95_median_m"].as_f64().unwrap();
@@ -104,13 +112,54 @@ fn eval_reports_the_coverage_of_the_stated_circle() {
     let s = &v["summary"];
     let pooled = s["ce95_coverage"].as_f64().unwrap();
     let by = s["ce95_coverage_by_motion"].as_object().unwrap();
-    eprintln!(
-        "pooled {pooled:.3}, by motion {by:?}, median radius {} m, median error {} m",
-        s["ce95_median_m"], s["error_median_m"]
+    let (radius, error) = (
+        s["ce95_median_m"].as_f64().unwrap(),
+        s["error_median_m"].as_f64().unwrap(),
     );
-    // Issue 42's bars (pooled 0.90..0.99, each class >= 0.80, the median radius within
-    // three times the median error) are not met yet: what is asserted is the report
-    // and that the stated circle is no fig leaf (most waypoints inside it).
-    assert!(pooled > 0.75 && pooled <= 1.0, "pooled coverage {pooled}");
-    assert!(by.contains_key("walk") && by.contains_key("run"), "{by:?}");
+    eprintln!(
+        "pooled {pooled:.3}, by motion {by:?}, median radius {radius:.3} m, median error \
+         {error:.3} m ({:.1}x)",
+        radius / error
+    );
+    // Issue 42's bars: pooled 0.90..0.99, each gait class at least 0.80.
+    assert!((0.90..=0.99).contains(&pooled), "pooled coverage {pooled}");
+    for class in ["walk", "run", "shuffle", "crawl"] {
+        let c = by.get(class).and_then(|c| c.as_f64());
+        assert!(c.is_some_and(|c| c >= 0.80), "{class}: {c:?} ({by:?})");
+    }
+    // The third (the median radius within three times the median error) is not met
+    // (3.5x): what is held is that the circle is no wider than that.
+    assert!(
+        radius <= 4.0 * error,
+        "median radius {radius} m, error {error} m"
+    );
+}
+
+#[test]
+fn check_ins_every_25_m_halve_the_error_and_keep_the_circle_honest() {
+    let Some(m) = common::shared_dataset(
+        "gaits/manifest.toml",
+        "check-ins every 25 m on ../shared/datasets/gaits",
+    ) else {
+        return;
+    };
+    let (plain, checked) = (eval_json(&m, &[]), eval_json(&m, &["--check-ins", "25"]));
+    let rmse = |v: &serde_json::Value, name: &str| {
+        v["recordings"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["name"] == name)
+            .and_then(|r| r["waypoint_rmse_m"].as_f64())
+            .unwrap()
+    };
+    // The gait-driven walks, every footprint surveyed: at least halved.
+    for name in ["gait-driven-exp40", "gait-driven-exp44"] {
+        let (a, b) = (rmse(&plain, name), rmse(&checked, name));
+        eprintln!("{name}: waypoint RMSE {a:.3} m, with check-ins every 25 m {b:.3} m");
+        assert!(b <= a / 2.0, "{name}: {a} -> {b}");
+    }
+    let pooled = checked["summary"]["ce95_coverage"].as_f64().unwrap();
+    eprintln!("coverage with check-ins {pooled:.3}");
+    assert!((0.90..=0.99).contains(&pooled), "pooled coverage {pooled}");
 }

@@ -50,6 +50,16 @@ pub(crate) fn known_points(
     }
 }
 
+/// The walker's known points by name, for the post's check-in orders (as `checkin
+/// NAME` on standard input finds them).
+pub(crate) fn point_resolver(
+    points: &[pdr::walk::points::KnownPoint],
+    cfg: &pdr::config::AppConfig,
+) -> pdr::live::PointResolver {
+    let (points, origin) = (points.to_vec(), cfg.export.origin());
+    Box::new(move |name| check_in_ask(&points, name, origin.as_ref()))
+}
+
 /// A check-in at the point `name` (as the walker typed it), or why not.
 pub(crate) fn check_in_ask(
     points: &[pdr::walk::points::KnownPoint],

@@ -254,6 +254,7 @@ pub(crate) fn run_live(
         uplink,
         gnss: cfg.gnss.url(),
         alarm: cfg.alarm.clone(),
+        points: Some(super::report::point_resolver(&points, &cfg)),
     })
     .with_context(|| match &record_dir {
         Some(d) => format!("cannot start the session (recording into {})", d.display()),

@@ -252,8 +252,9 @@ fn post_commands_from_stdin() -> std::sync::mpsc::Receiver<String> {
     rx
 }
 
-/// One command of the post: `evacuate [WALKER...]`, `roll-call` (or `par`) and `ack
-/// WALKER` (the post has that walker's distress). What it did, in words.
+/// One command of the post: `evacuate [WALKER...]`, `roll-call` (or `par`), `ack
+/// WALKER` (the post has that walker's distress) and `checkin WALKER POINT` (the walker
+/// is at that known point of their points file). What it did, in words.
 pub(crate) fn post_command(post: &CommandPost, line: &str) -> Result<String, String> {
     let mut words = line.split_whitespace();
     let Some(cmd) = words.next() else {
@@ -276,8 +277,16 @@ pub(crate) fn post_command(post: &CommandPost, line: &str) -> Result<String, Str
             post.acknowledge(Some(w))?;
             Ok(format!("acknowledged {w}'s MAYDAY (the walker is told)"))
         }
+        "checkin" | "check-in" => {
+            let Some((w, point)) = to.split_first().filter(|(_, p)| !p.is_empty()) else {
+                return Err("checkin takes the walker and the known point's name".into());
+            };
+            let point = point.join(" ");
+            let o = post.order("check-in", vec![w.clone()], &point)?;
+            Ok(format!("told {w} they are at {point} ({})", o.id))
+        }
         other => Err(format!(
-            "{:?} is not evacuate [WALKER...], roll-call or ack WALKER",
+            "{:?} is not evacuate [WALKER...], roll-call, ack WALKER or checkin WALKER POINT",
             pdr::files::printable(other)
         )),
     }

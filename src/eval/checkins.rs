@@ -22,7 +22,25 @@ pub struct Plan {
     pub used: Vec<usize>,
 }
 
-/// The waypoint nearest each `every_m` metres along the truth's path (not the first).
+/// A walker checks in standing on the mark: a waypoint is one to check in at when the
+/// foot is at rest there, by the truth: its neighbours are at least `FOOTPRINT_S` apart
+/// (a survey of footprints: every waypoint is one) or the truth moves through it slower
+/// than `REST_MPS` (a motion capture's 5 Hz samples, the foot on the floor).
+fn at_rest(wps: &[(f64, Vector2<f64>)], i: usize) -> bool {
+    const FOOTPRINT_S: f64 = 0.5;
+    const REST_MPS: f64 = 0.3;
+    let a = wps[i.saturating_sub(1)];
+    let b = wps[(i + 1).min(wps.len() - 1)];
+    let dt = b.0 - a.0;
+    if dt <= 0.0 {
+        return false;
+    }
+    let gap = (wps[i].0 - a.0).min(b.0 - wps[i].0);
+    gap >= FOOTPRINT_S || (b.1 - a.1).norm() / dt < REST_MPS
+}
+
+/// The waypoint at rest nearest each `every_m` metres along the truth's path (not the
+/// first; none where no waypoint at rest is within half of `every_m`).
 pub fn plan(walk: &Walk, wps: &[(f64, Vector2<f64>)], every_m: f64) -> Plan {
     let mut out = Plan::default();
     if wps.len() < 2 || !(every_m.is_finite() && every_m > 0.0) {
@@ -40,16 +58,21 @@ pub fn plan(walk: &Walk, wps: &[(f64, Vector2<f64>)], every_m: f64) -> Plan {
         }
         along.push(d);
     }
+    let rest: Vec<usize> = (1..wps.len()).filter(|&i| at_rest(wps, i)).collect();
     let mut k = 1.0;
     while k * every_m <= d {
         let target = k * every_m;
-        let i = along.partition_point(|a| *a < target).min(wps.len() - 1);
-        let i = if i > 0 && (along[i - 1] - target).abs() < (along[i] - target).abs() {
-            i - 1
-        } else {
-            i
-        };
-        if i > 0 && !out.used.contains(&i) {
+        // The waypoint at rest nearest the target, within half the spacing of it.
+        let i = rest
+            .iter()
+            .copied()
+            .min_by(|&a, &b| {
+                (along[a] - target)
+                    .abs()
+                    .total_cmp(&(along[b] - target).abs())
+            })
+            .filter(|&i| (along[i] - target).abs() <= every_m / 2.0);
+        if let Some(i) = i.filter(|i| !out.used.contains(i)) {
             let t = pairs[i].1;
             let p = e0 + Vector2::new(c * t.x - s * t.y, s * t.x + c * t.y);
             out.check_ins.push(CheckIn {

@@ -1,7 +1,8 @@
 //! How honest the stated uncertainty is: the share of truth waypoints whose horizontal
 //! error (after the same alignment as the RMSE) lies inside the stated 95 % circle, and
 //! how large that circle is. Both tracks are taken relative to the first waypoint, so
-//! the uncertainty is too: the variance at a waypoint less the variance at the first.
+//! the uncertainty is too: the variance at a waypoint less the variance at the first,
+//! and the point's own error (white: see `UncertaintyConfig::point_sigma_m`) at both.
 
 use nalgebra::Vector2;
 
@@ -39,11 +40,10 @@ pub fn coverage(walk: &Walk, times: &[f64], errors_m: &[f64]) -> Coverage {
         return Coverage::default();
     };
     let v0 = walk.uncertainty_at(t0).h_drms_m.powi(2);
+    let point = walk.start_uncertainty.h_drms_m.powi(2);
     let mut c = Coverage::default();
     for (t, e) in times.iter().zip(errors_m).skip(1) {
-        let drms = (walk.uncertainty_at(*t).h_drms_m.powi(2) - v0)
-            .max(0.0)
-            .sqrt();
+        let drms = ((walk.uncertainty_at(*t).h_drms_m.powi(2) - v0).max(0.0) + 2.0 * point).sqrt();
         let r = crate::nav::uncertainty::CE95_PER_DRMS * drms;
         c.scored += 1;
         if *e <= r {

@@ -16,7 +16,8 @@
 //!   turned): `s_g^2 * |sum theta_k * dp_k|^2`;
 //! - stride length scale `s_l`: the track stretched about its start: `s_l^2 *
 //!   |p - p0|^2`;
-//! - each stride's own error, `s_s` of its length `l_k`: `sum (s_s * l_k)^2`.
+//! - each stride's own error, `s_s` of its length `l_k`: `sum (s_s * l_k)^2`;
+//! - where on the boot the position is (`point_sigma_m`): the same at every moment.
 //!
 //! With an origin (typed or fitted from GNSS) its own position and heading errors add:
 //! `o_p^2 + o_h^2 * |p - p0|^2` ([`Uncertainty::with_origin`]). A 2-D error with equal
@@ -36,8 +37,11 @@ pub const LE95_PER_SIGMA: f64 = 1.959_964;
 
 /// `[nav.uncertainty]`: the errors the filter does not model, 1 sigma. Defaults are
 /// the sensor's and the gait's, not any walk's: a MEMS gyro's scale factor is known to
-/// about 0.5 % uncalibrated; a foot-mounted INS's odometry is good to about 1 % (Ojeda
-/// and Borenstein report under 2 %); a stride's own error is a few centimetres.
+/// about 0.5 % uncalibrated; a foot-mounted INS's odometry error is mostly systematic
+/// (the same stance detector, gait and sensor scale in every stride: Ojeda and
+/// Borenstein report under 2 % for a walk, and a faster gait's shorter stance makes it
+/// larger), 2 % as one figure for every gait; a stride's own, independent error is a
+/// couple of centimetres (1.5 % of it: the residual velocity of a ZUPT over a swing).
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct UncertaintyConfig {
@@ -56,6 +60,11 @@ pub struct UncertaintyConfig {
     pub typed_origin_sigma_m: f64,
     /// A typed origin's heading error (a compass, a wall's direction), deg.
     pub typed_origin_heading_sigma_deg: f64,
+    /// Where on the boot the position is, m (DRMS): the track is the sensor's, and the
+    /// boot's point on the floor (heel, toe, the sole's middle) is centimetres from it;
+    /// a foot at rest is still only to about a centimetre (heel-toe roll). Its own
+    /// error, the same at every moment, not grown: never zero, not even at the start.
+    pub point_sigma_m: f64,
 }
 
 impl Default for UncertaintyConfig {
@@ -63,10 +72,11 @@ impl Default for UncertaintyConfig {
         Self {
             gyro_scale_sigma: 0.005,
             turn_sigma: 0.01,
-            stride_scale_sigma: 0.01,
-            stride_sigma: 0.03,
+            stride_scale_sigma: 0.02,
+            stride_sigma: 0.015,
             typed_origin_sigma_m: 3.0,
             typed_origin_heading_sigma_deg: 5.0,
+            point_sigma_m: 0.02,
         }
     }
 }
@@ -97,7 +107,16 @@ impl UncertaintyConfig {
             self.typed_origin_heading_sigma_deg,
             0.0..=180.0,
         )
-        .map_err(c)
+        .map_err(c)?;
+        check_range("point_sigma_m", self.point_sigma_m, 0.0..=1.0).map_err(c)
+    }
+
+    /// The uncertainty at the start (the local frame's origin): the point's own.
+    pub fn at_start(&self) -> Uncertainty {
+        Uncertainty {
+            h_drms_m: self.point_sigma_m,
+            ..Uncertainty::default()
+        }
     }
 }
 
@@ -302,7 +321,8 @@ impl ErrorBudget {
         let r = (q - p0).norm();
         let stretch = (cfg.stride_scale_sigma * r).powi(2);
         let own = self.own_var;
-        let h = filter_h_var.max(0.0) + lever + scale + stretch + own;
+        let point = cfg.point_sigma_m.powi(2);
+        let h = filter_h_var.max(0.0) + lever + scale + stretch + own + point;
         let v = filter_v_var.max(0.0) + (cfg.stride_scale_sigma * self.climbed_m).powi(2);
         let heading =
             heading_var.max(0.0) + (cfg.gyro_scale_sigma * self.theta).powi(2) + self.turn_var;
@@ -312,6 +332,11 @@ impl ErrorBudget {
             heading_sigma_rad: heading.sqrt(),
             from_start_m: r,
         }
+    }
+
+    /// The strides' own errors since the start (or the last check-in), summed, m^2.
+    pub fn strides_var(&self) -> f64 {
+        self.own_var
     }
 
     pub fn config(&self) -> &UncertaintyConfig {
@@ -340,16 +365,22 @@ mod tests {
 
     #[test]
     fn a_straight_walk_grows_with_the_lever_arm_and_the_stretch() {
-        let cfg = UncertaintyConfig::default();
+        let cfg = UncertaintyConfig {
+            stride_scale_sigma: 0.01,
+            stride_sigma: 0.03,
+            point_sigma_m: 0.02,
+            ..UncertaintyConfig::default()
+        };
         let mut b = ErrorBudget::new(cfg);
         b.start(&Vector3::zeros(), 0.0);
         let pts: Vec<_> = (1..=100).map(|k| (k as f64, 0.0, 0.0)).collect();
         let dv = 1e-6;
         walk(&mut b, &pts, dv);
         let u = b.at(&Vector3::new(100.0, 0.0, 0.0), 0.0, 0.0, 100.0 * dv);
-        // Lever arm: sum dv (100 - (k-1))^2 over k; the stretch 1 m; 100 strides' own.
+        // Lever arm: sum dv (100 - (k-1))^2 over k; the stretch 1 m; 100 strides' own;
+        // the point's.
         let lever: f64 = (1..=100).map(|k| dv * (101.0 - k as f64).powi(2)).sum();
-        let want = lever + 1.0 + 100.0 * 0.03f64.powi(2);
+        let want = lever + 1.0 + 100.0 * 0.03f64.powi(2) + 0.02f64.powi(2);
         assert!(
             (u.h_drms_m - want.sqrt()).abs() < 1e-9,
             "{u:?} {}",

@@ -44,12 +44,60 @@ pub fn recorded_check_ins(events: &[WalkerEvent]) -> Vec<(f64, CheckInAsk)> {
         .collect()
 }
 
+/// Where a known point is, by its name, as a check-in (the walker's points file, read
+/// by whoever starts the session), or why not.
+pub type PointResolver = Box<dyn Fn(&str) -> Result<CheckInAsk, String> + Send>;
+
+/// A check-in order the post sent more than this before the session started is an old
+/// one the broker kept (orders are retained): not applied, s.
+const STALE_ORDER_S: f64 = 60.0;
+
 /// Hands a check-in to a session's thread (taken within 50 ms).
 pub(crate) fn push_check_in(shared: &std::sync::Mutex<LiveState>, a: CheckInAsk) {
     lock(shared).check_ins.push(a);
 }
 
 impl Outbox {
+    /// The walker's known points, for the post's check-in orders.
+    pub(crate) fn set_points(&mut self, points: Option<PointResolver>) {
+        self.points = points;
+    }
+
+    /// The post's check-in order, new and for this walker: a check-in at the point it
+    /// names, at the next publication (written to the events file then, so a replay
+    /// checks in at the same moment), answered to the post. An order sent before the
+    /// session, or naming a point the walker does not know, is not applied (said).
+    pub(super) fn check_in_order(
+        &mut self,
+        g: &mut LiveState,
+        o: &crate::uplink::message::OrderMessage,
+    ) {
+        g.orders_done.push(o.id.clone());
+        let sent = crate::walk::time::parse_iso(&o.t_utc).unwrap_or(f64::NEG_INFINITY);
+        let taken = if sent < self.started_epoch_s - STALE_ORDER_S {
+            Err(format!("sent {} before this session began", o.t_utc))
+        } else {
+            match &self.points {
+                Some(resolve) => resolve(&o.note),
+                None => Err("this session has no known points".into()),
+            }
+        };
+        match taken {
+            Ok(a) => {
+                tracing::info!("the post checks the walker in at {} ({})", a.name, o.id);
+                g.check_ins.push(a);
+                if let Some(u) = self.uplink.as_mut() {
+                    u.composer.answer(&o.id);
+                }
+            }
+            Err(m) => tracing::warn!(
+                "the post's check-in at {} ({}) is not applied: {m}",
+                crate::files::printable(&o.note),
+                o.id
+            ),
+        }
+    }
+
     /// A check-in now (a replay's recorded one, due).
     pub(crate) fn check_in(&mut self, a: CheckInAsk) {
         push_check_in(&self.shared, a);

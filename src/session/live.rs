@@ -83,6 +83,8 @@ pub struct SessionSetup {
     pub gnss: Option<super::gnss::GnssUrl>,
     /// The no-motion alarm (`[alarm]`).
     pub alarm: crate::alarm::AlarmConfig,
+    /// The walker's known points, for the post's check-in orders (None: not taken).
+    pub points: Option<super::checkin::PointResolver>,
 }
 
 /// Samples whose timestamps tell the stream's rate before navigation starts.
@@ -182,6 +184,7 @@ impl LiveSession {
             uplink,
             gnss,
             alarm,
+            points,
         } = setup;
         let axes = live
             .axes
@@ -235,6 +238,7 @@ impl LiveSession {
                 let mut link = link;
                 let mut out = Outbox::new(sh, alarm);
                 out.set_uplink(uplink);
+                out.set_points(points);
                 if let Some(e) = events_log {
                     out.set_events_log(e);
                 }

@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 
 pub use crate::imu::protocol::Protocol;
 use crate::nav::{Footfall, ImuSample, NavSnapshot, Navigator};
-pub use checkin::{CheckInAsk, CheckedInAt, recorded_check_ins};
+pub use checkin::{CheckInAsk, CheckedInAt, PointResolver, recorded_check_ins};
 pub use config::LiveConfig;
 pub use link::{DEGRADED_SHARE, LinkAlert, LinkState, LinkStatus};
 pub use live::{ByteSource, LiveSession, Opener, SessionSetup, serial_opener};
@@ -262,6 +262,10 @@ pub(crate) struct Outbox {
     events: Option<crate::imu::events_log::EventsLogWriter>,
     /// The post's orders already written there (their ids).
     orders_logged: Vec<String>,
+    /// The walker's known points, for the post's check-in orders.
+    points: Option<checkin::PointResolver>,
+    /// When the session started (UTC, s): an order sent long before is an old one.
+    started_epoch_s: f64,
     last_publish: Instant,
     rate_window: (Instant, u64),
 }
@@ -275,6 +279,8 @@ impl Outbox {
             uplink: None,
             events: None,
             orders_logged: Vec::new(),
+            points: None,
+            started_epoch_s: crate::uplink::now_epoch_s(),
             last_publish: Instant::now(),
             rate_window: (Instant::now(), 0),
         }
@@ -429,18 +435,22 @@ impl Outbox {
             g.link.cot = cot;
         }
         // The post's orders, as they arrive.
-        let new: Vec<(String, String, String)> = g
+        let new: Vec<crate::uplink::message::OrderMessage> = g
             .orders()
             .iter()
             .filter(|o| !self.orders_logged.contains(&o.id))
-            .map(|o| {
-                let detail = format!("{} {}", o.id, o.words());
-                (o.id.clone(), o.order.clone(), detail)
-            })
+            .cloned()
             .collect();
-        for (id, order, detail) in new {
-            self.orders_logged.push(id);
-            self.log_event(EventKind::Order, &order, &detail);
+        for o in new {
+            self.orders_logged.push(o.id.clone());
+            self.log_event(
+                EventKind::Order,
+                &o.order,
+                &format!("{} {}", o.id, o.words()),
+            );
+            if o.order == "check-in" {
+                self.check_in_order(&mut g, &o);
+            }
         }
         self.last_publish = Instant::now();
     }

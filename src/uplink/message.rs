@@ -423,7 +423,7 @@ impl StatusMessage {
 pub const POST_LEVEL: &str = ".post";
 
 /// The orders a post gives.
-pub const ORDERS: [&str; 3] = ["evacuate", "roll-call", "ack-mayday"];
+pub const ORDERS: [&str; 4] = ["evacuate", "roll-call", "ack-mayday", "check-in"];
 
 /// An order from the command post, retained on `pdr/v1/TEAM/.post/order/ORDER`: the
 /// latest of each kind stays for a walker who joins later.
@@ -432,7 +432,9 @@ pub struct OrderMessage {
     pub team: String,
     /// Unique among the post's orders (its session and a count).
     pub id: String,
-    /// `evacuate`, `roll-call` or `ack-mayday` (the post has the walker's distress).
+    /// `evacuate`, `roll-call`, `ack-mayday` (the post has the walker's distress) or
+    /// `check-in` (the post says where one walker is: the known point named in `note`,
+    /// from the walker's own points file).
     pub order: String,
     /// The walkers it is for; empty: all of the team.
     #[serde(default)]
@@ -544,6 +546,11 @@ impl OrderMessage {
         if crate::walk::time::parse_iso(&o.t_utc).is_none() {
             return Err(Refusal::Invalid("t_utc is not a UTC time".into()));
         }
+        if o.order == "check-in" && (o.to.len() != 1 || o.note.trim().is_empty()) {
+            return Err(Refusal::Invalid(
+                "a check-in order is for one walker and names the point".into(),
+            ));
+        }
         Ok(o)
     }
 
@@ -557,6 +564,7 @@ impl OrderMessage {
         let what = match self.order.as_str() {
             "evacuate" => "EVACUATE",
             "roll-call" => "ROLL CALL (PAR): answer",
+            "check-in" => "CHECK-IN: the post says you are at",
             _ => "the post has your MAYDAY",
         };
         if self.note.is_empty() {

@@ -77,6 +77,9 @@ pub struct Walk {
     pub gaps: usize,
     /// Why the walk never aligned, when it did not.
     pub unaligned_reason: Option<String>,
+    /// The honest uncertainty at the start (the point's own: see
+    /// [`crate::nav::UncertaintyConfig::point_sigma_m`]).
+    pub start_uncertainty: crate::nav::Uncertainty,
 }
 
 /// A one-line description of the configured sensor compensation.
@@ -241,13 +244,37 @@ impl Walk {
         self.events.iter().filter_map(|e| e.label().map(|l| (e, l)))
     }
 
-    /// The honest uncertainty at `t` (local frame): the last footfall's at or before
-    /// it (none before the first: the start is known exactly).
+    /// The honest uncertainty at `t` (local frame). A stride's error is made while the
+    /// foot is in the air, so between two footfalls it grows from the one before to the
+    /// one after (in variance, with the time); before the first stride it is the
+    /// start's, and the first grows over one stride's time before its footfall.
     pub fn uncertainty_at(&self, t: f64) -> crate::nav::Uncertainty {
         let i = self.footfalls.partition_point(|f| f.t_s <= t);
-        match i {
-            0 => crate::nav::Uncertainty::default(),
-            _ => self.footfalls[i - 1].uncertainty,
+        let before = i
+            .checked_sub(1)
+            .map(|k| (self.footfalls[k].t_s, self.footfalls[k].uncertainty));
+        let Some(next) = self.footfalls.get(i) else {
+            return before.map_or(self.start_uncertainty, |b| b.1);
+        };
+        let stride_s = std::iter::once(next)
+            .chain(self.footfalls.get(i + 1))
+            .map(|f| f.stride_time_s)
+            .find(|s| *s > 0.0)
+            .unwrap_or(1.0);
+        let (t_a, a) = before.unwrap_or((f64::NEG_INFINITY, self.start_uncertainty));
+        let from = t_a.max(next.t_s - stride_s);
+        let f = if next.t_s > from {
+            ((t - from) / (next.t_s - from)).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+        let b = next.uncertainty;
+        let mix = |x: f64, y: f64| (x * x + f * (y * y - x * x)).max(0.0).sqrt();
+        crate::nav::Uncertainty {
+            h_drms_m: mix(a.h_drms_m, b.h_drms_m),
+            v_sigma_m: mix(a.v_sigma_m, b.v_sigma_m),
+            heading_sigma_rad: mix(a.heading_sigma_rad, b.heading_sigma_rad),
+            from_start_m: a.from_start_m + f * (b.from_start_m - a.from_start_m),
         }
     }
 
@@ -331,5 +358,36 @@ mod tests {
         std::fs::write(&p, "t_s,label\nabc,x\n").unwrap();
         assert!(load_marks(&p).unwrap_err().to_string().contains("line 2"));
         std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn the_uncertainty_grows_over_the_stride_in_the_air() {
+        let cfg = NavConfig::default();
+        let mut w = navigate::navigate(&[], &cfg, 100.0);
+        let fall = |t_s: f64, stride_time_s: f64, h: f64| crate::nav::Footfall {
+            step: 1,
+            t_s,
+            position_n: Vector3::zeros(),
+            stride_n: Vector3::zeros(),
+            stride_length_m: 1.0,
+            stride_time_s,
+            motion: crate::nav::MotionClass::Walk,
+            floor: 0,
+            uncertainty: crate::nav::Uncertainty {
+                h_drms_m: h,
+                ..Default::default()
+            },
+        };
+        w.footfalls = vec![fall(10.0, 0.0, 0.3), fall(11.0, 1.0, 0.5)];
+        let h = |t: f64| w.uncertainty_at(t).h_drms_m;
+        // Standing before the first stride: the start's (the point's own, never zero).
+        assert_eq!(h(2.0), cfg.uncertainty.point_sigma_m);
+        assert!(h(2.0) > 0.0);
+        // The first stride takes its successor's time; variance grows with the time.
+        let mid: f64 = (0.02f64.powi(2) + 0.5 * (0.09 - 0.02f64.powi(2))).sqrt();
+        assert!((h(9.5) - mid).abs() < 1e-12, "{}", h(9.5));
+        assert!((h(10.5) - (0.5f64 * (0.09 + 0.25)).sqrt()).abs() < 1e-12);
+        assert_eq!(h(11.0), 0.5);
+        assert_eq!(h(30.0), 0.5);
     }
 }

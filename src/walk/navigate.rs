@@ -237,6 +237,7 @@ pub fn navigate_checked(
         gaps: nav.gaps as usize,
         footfalls: nav.take_footfalls(),
         unaligned_reason,
+        start_uncertainty: cfg.uncertainty.at_start(),
     };
     w.smooth(&shifts);
     w

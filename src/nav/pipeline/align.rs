@@ -227,6 +227,12 @@ impl Pipeline {
         let mut nav = nav;
         let (p0, hv) = (nav.sd.p_n, nav.kf.cov.b[TH][TH][(2, 2)]);
         nav.budget.start(&p0, hv);
+        // The start is the first known point (the local frame's origin is where the
+        // walk began): a check-in far enough from it measures the heading walked.
+        self.last_check_in = Some(super::checkin::LastCheckIn::start(
+            &p0,
+            self.cfg.uncertainty.point_sigma_m,
+        ));
         ev.push(NavEvent::Aligned {
             t_s: s.t_s,
             roll_rad: roll,

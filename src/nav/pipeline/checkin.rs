@@ -1,7 +1,8 @@
 //! Check-ins: the walker says they are at a known point (a pin on a door, a stairwell,
 //! a surveyed mark). The point is a position update in the filter with the point's
 //! own uncertainty; two check-ins far enough apart also measure the heading (the
-//! bearing between the points against the bearing walked between them). The honest
+//! bearing between the points against the bearing walked between them), and so does
+//! the first, against the walk's start (the local frame's origin). The honest
 //! uncertainty starts again from the point's.
 
 use nalgebra::Vector2;
@@ -42,6 +43,17 @@ pub(super) struct LastCheckIn {
     sigma_m: f64,
 }
 
+impl LastCheckIn {
+    /// The start of the walk, known to `sigma_m` (the local frame's origin).
+    pub(super) fn start(p: &nalgebra::Vector3<f64>, sigma_m: f64) -> Self {
+        Self {
+            est: p.xy(),
+            at: p.xy(),
+            sigma_m: sigma_m.max(0.01),
+        }
+    }
+}
+
 impl Pipeline {
     /// The walker is at `c` now (before navigation has started: nothing, `None`).
     pub fn check_in(&mut self, c: &CheckIn) -> Option<CheckedIn> {
@@ -52,13 +64,36 @@ impl Pipeline {
         let at = Vector2::new(c.x_m, c.y_m);
         let est = nav.sd.p_n.xy();
         let sigma = c.sigma_m.max(0.01);
+        // The filter knows its sensor's noise, not what the honest uncertainty adds to
+        // it (the turns, the stride's scale, the lever arms): it is told first, so the
+        // point moves the position (and the heading) as far as they are really in doubt,
+        // not as far as the filter alone would believe.
+        let cov = &nav.kf.cov.b;
+        let (pp, hv) = (cov[P][P], cov[TH][TH][(2, 2)]);
+        let filter_h = pp[(0, 0)] + pp[(1, 1)] + nav.integrity_var_m2;
+        let honest = nav.budget.at(&nav.sd.p_n, filter_h, pp[(2, 2)], hv);
+        let point = nav.budget.config().point_sigma_m.powi(2);
+        let extra_h = (honest.h_drms_m.powi(2) - point - filter_h).max(0.0) / 2.0;
+        let extra_th = (honest.heading_sigma_rad.powi(2) - hv).max(0.0);
+        for k in 0..2 {
+            nav.kf.cov.b[P][P][(k, k)] += extra_h;
+        }
+        nav.kf.cov.b[TH][TH][(2, 2)] += extra_th;
         // The heading: the bearing between the two points against the bearing walked.
         let mut heading_rad = None;
         if let Some(prev) = self.last_check_in {
             let (dm, de) = (at - prev.at, est - prev.est);
             if dm.norm() >= HEADING_FROM_M && de.norm() >= HEADING_FROM_M {
                 let dpsi = wrap_pi(dm.y.atan2(dm.x) - de.y.atan2(de.x));
-                let var = (prev.sigma_m.powi(2) + sigma * sigma) / dm.norm_squared();
+                // The bearing walked is only as good as the track since the last
+                // point: the strides' own errors are in the measurement's, with both
+                // points' (a stretched track keeps its bearings; a turned one is
+                // what is measured). And the bearing gives the mean heading error
+                // over the way, not the one at its end: a drifting heading's differs
+                // by about half its growth (bounded by half the honest heading's).
+                let var = (prev.sigma_m.powi(2) + sigma * sigma + nav.budget.strides_var())
+                    / dm.norm_squared()
+                    + honest.heading_sigma_rad.powi(2) / 4.0;
                 if let Some(dx) = nav.kf.cov.update_scalar(TH, 2, dpsi, var) {
                     inject(nav, &dx);
                     heading_rad = Some(dx[TH].z);
