@@ -23,5 +23,6 @@ pub mod sim;
 pub mod tui;
 pub mod uplink;
 pub mod walk;
+pub mod way;
 
 pub use session as live;

@@ -19,7 +19,7 @@ const LAYERS: &[&[&str]] = &[
     &["error", "alarm"],
     &["imu"],
     &["walk"],
-    &["calib", "sim", "eval"],
+    &["calib", "sim", "eval", "way"],
     &["uplink"],
     &["session"],
     &["tui"],

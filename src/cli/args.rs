@@ -75,6 +75,12 @@ pdr export walk.csv -f gpx -o walk.gpx --origin 45.07,7.68,240,0\n  pdr export w
         after_help = "Examples:\n  pdr plot walk.csv -o walk.png\n  pdr plot walk.csv -o walk.svg --origin 45.07,7.68,240,0"
     )]
     Plot(PlotArgs),
+    /// The way back from a recorded walker's position to its entry: directions, or the
+    /// legs of a `pdr simulate` scenario.
+    #[command(
+        after_help = "Examples:\n  pdr way walk.csv\n  pdr way walk.csv --at 120 --legs --building"
+    )]
+    Way(WayArgs),
     /// Characterise an IMU from a static recording: Allan deviation per axis, angle and
     /// velocity random walk, bias instability, and a config snippet.
     #[command(
@@ -392,6 +398,28 @@ pub struct PlotArgs {
     pub origin: Option<String>,
     #[arg(long, help = CONFIG_HELP)]
     pub config: Option<PathBuf>,
+}
+
+#[derive(Args)]
+pub struct WayArgs {
+    /// The recording: the project's format, or MANIFEST#NAME for one a manifest
+    /// describes.
+    pub recording: PathBuf,
+    /// From the walker's position this long into the recording, s (default: its end).
+    #[arg(long, value_name = "T_S")]
+    pub at: Option<f64>,
+    /// The entry to go back to: a mark's label or a check-in's point name (the last one
+    /// before the time), or `start` (the default).
+    #[arg(long, value_name = "NAME")]
+    pub from: Option<String>,
+    /// The legs of a `pdr simulate` scenario instead of directions.
+    #[arg(long)]
+    pub legs: bool,
+    #[arg(long, help = CONFIG_HELP)]
+    pub config: Option<PathBuf>,
+    /// Heading aid for buildings (HDE): `[nav.heading] mode = "building"`.
+    #[arg(long)]
+    pub building: bool,
 }
 
 #[derive(Args)]

@@ -52,6 +52,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Some(Command::Export(a)) => walks::export(a),
         Some(Command::Loops(a)) => walks::loops(a),
         Some(Command::Plot(a)) => walks::plot(a),
+        Some(Command::Way(a)) => walks::way(a),
         Some(Command::Allan(a)) => analysis::allan(a),
         Some(Command::Calibrate(a)) => analysis::calibrate(a),
         Some(Command::Feed(a)) => session::feed(a),

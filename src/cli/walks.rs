@@ -1,4 +1,4 @@
-//! Commands on a recorded walk: export, loops, plot.
+//! Commands on a recorded walk: export, loops, plot, way.
 
 use anyhow::Result;
 
@@ -162,4 +162,69 @@ fn origin_or_config(
         )),
         None => Ok(cfg.export.origin()),
     }
+}
+
+/// `pdr way`.
+pub(crate) fn way(a: WayArgs) -> Result<()> {
+    let WayArgs {
+        recording,
+        at,
+        from,
+        legs,
+        config,
+        building,
+    } = a;
+    let cfg = load_config_building(config.as_ref(), building)?;
+    let walk = pdr::walk::Walk::load(&recording, &cfg.nav, Some(1.0))?;
+    if walk.footfalls.is_empty() {
+        anyhow::bail!(
+            "{}: no footfall: the walker never walked, there is no way back",
+            recording.display()
+        );
+    }
+    let start = walk
+        .track
+        .first()
+        .map_or(walk.first_sample_t_s, |(t, _)| *t);
+    let end = walk.track.last().map_or(start, |(t, _)| *t);
+    let at_t = match at {
+        Some(t) if t.is_finite() && (start..=end).contains(&t) => t,
+        Some(t) => anyhow::bail!(
+            "--at {t}: the walk runs from {start:.1} s to {end:.1} s of {}",
+            recording.display()
+        ),
+        None => end,
+    };
+    let Some(entry) = pdr::way::entry_named(&walk, from.as_deref(), at_t) else {
+        anyhow::bail!(
+            "--from {}: no mark or check-in of that name before {at_t:.1} s in {}",
+            pdr::files::printable(from.as_deref().unwrap_or_default()),
+            recording.display()
+        );
+    };
+    let way = pdr::way::way_back(&walk, entry, at_t);
+    let what = from.as_deref().map_or("the start".to_string(), |n| {
+        pdr::files::printable(n).into_owned()
+    });
+    let head = format!(
+        "the way back from {at_t:.1} s (floor {}, known to +-{:.1} m, 95 %) to the entry \
+         ({what}, floor {}): {:.0} m",
+        way.here.floor, way.here.ce95_m, way.entry.floor, way.length_m
+    );
+    if legs {
+        say!(
+            "# pdr way {}: {head}; from the walker's heading then, turns to the left positive\nlegs = [",
+            recording.display()
+        );
+        for l in &way.legs {
+            say!("  {},", l.scenario());
+        }
+        say!("]");
+    } else {
+        say!("pdr way: {head}");
+        for (k, line) in way.directions().iter().enumerate() {
+            say!("  {:2}. {line}", k + 1);
+        }
+    }
+    Ok(())
 }

@@ -149,6 +149,9 @@ pub struct App {
     pub points: Vec<crate::walk::points::KnownPoint>,
     /// The check-in menu while it is open: the nearest points, numbered from 1.
     pub check_in_menu: Option<Vec<crate::live::CheckInAsk>>,
+    /// The way back while it is on (`w`): the footfalls of the trail it follows (those
+    /// walked before it was asked for).
+    pub way_from: Option<usize>,
 }
 
 impl App {
@@ -173,7 +176,32 @@ impl App {
             export: crate::walk::export::ExportConfig::default(),
             points: Vec::new(),
             check_in_menu: None,
+            way_from: None,
         }
+    }
+
+    /// The way back from where the walker is now to the start, along the trail walked
+    /// before it was asked for (re-planned from here at every frame), when it is on.
+    pub fn way_back(&self, st: &LiveState) -> Option<crate::way::Way> {
+        let n = self.way_from?.min(st.footfalls.len());
+        let sn = &st.snapshot;
+        if !sn.aligned {
+            return None;
+        }
+        let trail_ff = &st.footfalls[..n];
+        let entry = crate::way::TrailPoint {
+            t_s: f64::NEG_INFINITY,
+            p: nalgebra::Vector3::zeros(),
+            floor: trail_ff.first().map_or(0, |f| f.floor),
+        };
+        let trail = crate::way::trail(trail_ff, entry, f64::INFINITY);
+        let here = crate::way::here_from(
+            &st.footfalls,
+            sn.t_s,
+            sn.position_n,
+            sn.drift.uncertainty.ce95_m(),
+        );
+        Some(crate::way::way_to_entry(&trail, here))
     }
 
     /// Colour unless NO_COLOR is set (https://no-color.org).
@@ -292,6 +320,20 @@ impl App {
             KeyCode::Char('i') => self.open_check_in(st),
             KeyCode::Char('m') => return self.mark(st),
             KeyCode::Char('l') => self.show_loops = !self.show_loops,
+            KeyCode::Char('w') => {
+                self.way_from = match self.way_from {
+                    Some(_) => None,
+                    None => Some(st.footfalls.len()),
+                };
+                self.message = Some(
+                    if self.way_from.is_some() {
+                        "WAY BACK on: the trail so far, to the start (w: off)"
+                    } else {
+                        "way back off"
+                    }
+                    .into(),
+                );
+            }
             KeyCode::Char('e') => return self.export().into_iter().collect(),
             KeyCode::Char('r') => self.confirm = Some(Confirm::ResetOrigin),
             _ => {}

@@ -35,6 +35,10 @@ pub(super) fn draw_help(f: &mut Frame, area: Rect) {
         ("p", "answer the post's roll call (PAR)"),
         ("k", "acknowledge the post's orders"),
         ("i", "check in at a known point (then its number)"),
+        (
+            "w",
+            "the way back to the start: the next turn, stairs, the distance",
+        ),
         ("any", "in a pre-alarm: you are fine"),
         ("?", "this help; any key closes it"),
     ];

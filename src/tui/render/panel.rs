@@ -243,6 +243,12 @@ pub(super) fn draw_panel(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
             ),
         ]));
     }
+    if let Some(way) = app.way_back(st) {
+        lines.push(Line::from(vec![
+            Span::styled("WAY BACK ", bold().add_modifier(Modifier::REVERSED)),
+            Span::styled(way.line(), bold()),
+        ]));
+    }
     let b = sn.drift.gyro_bias_rps;
     lines.push(Line::from(format!(
         "bias {:+.3} {:+.3} {:+.3}°/s",

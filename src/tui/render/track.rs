@@ -111,6 +111,21 @@ pub(super) fn draw_track(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
         .map(|m| (m.position_n - app.origin).xy())
         .collect();
     let start = -app.origin.xy();
+    // The way back, when it is on (`w`): the way's points, drawn over the track.
+    let way: Vec<Vector2<f64>> = app
+        .way_back(st)
+        .map(|w| {
+            w.points
+                .iter()
+                .map(|p| p.p.xy() - app.origin.xy())
+                .collect()
+        })
+        .unwrap_or_default();
+    let way_c = if app.color {
+        Color::Yellow
+    } else {
+        Color::Reset
+    };
     let canvas = Canvas::default()
         .block(Block::default().borders(Borders::ALL).title(title))
         .marker(Marker::Braille)
@@ -146,6 +161,7 @@ pub(super) fn draw_track(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
             for w in pts.windows(2) {
                 ctx.draw(&CLine::new(w[0].x, w[0].y, w[1].x, w[1].y, track_c));
             }
+
             if aligned {
                 if sigma > 0.0 {
                     ctx.draw(&Circle::new(here.x, here.y, sigma, sigma_c));
@@ -157,6 +173,12 @@ pub(super) fn draw_track(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
                     here.y + arrow * heading.sin(),
                     Color::Reset,
                 ));
+            }
+            if !way.is_empty() {
+                ctx.layer();
+                for w in way.windows(2) {
+                    ctx.draw(&CLine::new(w[0].x, w[0].y, w[1].x, w[1].y, way_c));
+                }
             }
             ctx.layer();
             // Scale bar, bottom left.

@@ -1,0 +1,147 @@
+use super::*;
+
+fn pt(t: f64, x: f64, y: f64, z: f64, floor: i32) -> TrailPoint {
+    TrailPoint {
+        t_s: t,
+        p: Vector3::new(x, y, z),
+        floor,
+    }
+}
+
+/// Walks the legs from `here` as the simulator does: where they end (x, y, z).
+fn follow(here: &Here, legs: &[Leg]) -> Vector3<f64> {
+    let (mut p, mut psi, mut z) = (here.p.xy(), here.heading_rad, here.p.z);
+    for l in legs {
+        match *l {
+            Leg::Straight {
+                length_m, rise_m, ..
+            } => {
+                p += length_m * Vector2::new(psi.cos(), psi.sin());
+                z += rise_m;
+            }
+            Leg::Turn { deg, radius_m } => {
+                let (th, sg) = (deg.to_radians(), deg.signum());
+                let c = p + sg * radius_m * Vector2::new(-psi.sin(), psi.cos());
+                let h = psi + th;
+                p = c + sg * radius_m * Vector2::new(h.sin(), -h.cos());
+                psi = h;
+            }
+            Leg::Lift { rise_m, .. } => z += rise_m,
+        }
+    }
+    Vector3::new(p.x, p.y, z)
+}
+
+/// Along x for 10 m, a 4 m square loop to the left and back onto the line, then 10 m
+/// more: a footfall every metre.
+fn loop_walk() -> Vec<TrailPoint> {
+    let mut pts = Vec::new();
+    let mut t = 0.0;
+    let mut push = |x: f64, y: f64| {
+        pts.push(pt(t, x, y, 0.0, 0));
+        t += 1.0;
+    };
+    for k in 0..=10 {
+        push(k as f64, 0.0);
+    }
+    for k in 1..=4 {
+        push(10.0, k as f64);
+    }
+    for k in 1..=4 {
+        push(10.0 - k as f64, 4.0);
+    }
+    for k in 1..=4 {
+        push(6.0, 4.0 - k as f64);
+    }
+    for k in 1..=14 {
+        push(6.0 + k as f64, 0.0);
+    }
+    pts
+}
+
+#[test]
+fn the_way_back_leaves_the_loop_out() {
+    let trail = loop_walk();
+    let back = without_loops(&trail);
+    // From (20, 0) straight back along the line: no point of the loop (y > 1).
+    assert!(back.iter().all(|p| p.p.y.abs() < 1e-9), "{back:?}");
+    assert_eq!(back.first().unwrap().p, Vector3::new(20.0, 0.0, 0.0));
+    assert_eq!(back.last().unwrap().p, Vector3::zeros());
+    let here = Here {
+        t_s: 40.0,
+        p: Vector3::new(20.0, 0.0, 0.0),
+        heading_rad: 0.0,
+        floor: 0,
+        ce95_m: 1.0,
+    };
+    let way = way_along(here, &back, 0.0);
+    // One turn around and one run of 20 m (less the turn's own offset).
+    assert_eq!(way.points.len(), 2, "{:?}", way.points);
+    assert!(matches!(way.legs[0], Leg::Turn { deg, .. } if deg.abs() > 170.0));
+    let end = follow(&here, &way.legs);
+    assert!(end.norm() < 1e-6, "{end:?} {:?}", way.legs);
+    let words = way.directions();
+    assert_eq!(words.len(), 1, "{words:?}");
+    assert!(words[0].starts_with("turn around"), "{words:?}");
+    assert!(words[0].contains("m straight"), "{words:?}");
+}
+
+#[test]
+fn the_legs_lead_to_the_entry_up_stairs_and_by_lift() {
+    // Back from the second floor: a corridor, a switchback stair down (two flights
+    // and a landing), a corridor, a lift down a floor, a corridor to the entry.
+    let back = vec![
+        pt(9.0, 30.0, 10.0, 6.0, 2),
+        pt(8.0, 20.0, 10.0, 6.0, 2),
+        pt(7.0, 17.5, 10.0, 4.5, 2),
+        pt(6.0, 17.5, 11.2, 4.5, 2),
+        pt(5.0, 20.0, 11.2, 3.0, 1),
+        pt(4.0, 20.0, 20.0, 3.0, 1),
+        pt(3.0, 20.0, 20.1, 0.0, 0),
+        pt(2.0, 0.0, 20.0, 0.0, 0),
+        pt(1.0, 0.0, 0.0, 0.0, 0),
+    ];
+    let here = Here {
+        t_s: 9.0,
+        p: back[0].p,
+        heading_rad: 0.3,
+        floor: 2,
+        ce95_m: 2.0,
+    };
+    let way = way_along(here, &back, 0.0);
+    let end = follow(&here, &way.legs);
+    assert!((end - back[8].p).norm() < 1e-6, "{end:?} {:?}", way.legs);
+    let stairs = way
+        .legs
+        .iter()
+        .filter(|l| matches!(l, Leg::Straight { stairs: true, .. }))
+        .count();
+    assert_eq!(stairs, 2, "{:?}", way.legs);
+    assert!(
+        way.legs
+            .iter()
+            .any(|l| matches!(l, Leg::Lift { rise_m, floor: 0 } if (*rise_m + 3.0).abs() < 1e-9))
+    );
+    let words = way.directions().join("\n");
+    assert!(
+        words.contains("stairs down 1 floor, to floor 1 (2 flights"),
+        "{words}"
+    );
+    assert!(
+        words.contains("the lift down 1 floor, to floor 0"),
+        "{words}"
+    );
+    // Every leg as the simulator reads it.
+    for l in &way.legs {
+        let s = l.scenario();
+        assert!(s.starts_with("{ ") && s.ends_with(" }"), "{s}");
+    }
+    // Off the way and what is left: beside the first corridor, 2 m off it.
+    let (off, left) = way.from_here(&Vector3::new(25.0, 12.0, 6.0));
+    assert!((off - 2.0).abs() < 1e-9, "{off}");
+    assert!(
+        left > 5.0 && left < way.length_m,
+        "{left} of {}",
+        way.length_m
+    );
+}
