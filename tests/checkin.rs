@@ -21,7 +21,7 @@ fn two_check_ins_are_recorded_and_replay_to_the_live_position() {
     std::fs::write(
         d.join("config/pdr/points.toml"),
         "[[point]]\nname = \"Entry door\"\nx_m = 0.3\ny_m = -0.2\nsigma_m = 0.3\n\
-         [[point]]\nname = \"Stairwell B\"\nx_m = 12.0\ny_m = 3.0\nsigma_m = 0.5\n",
+         [[point]]\nname = \"Stairwell B\"\nx_m = 12.0\ny_m = 3.0\nfloor = 2\nsigma_m = 0.5\n",
     )
     .unwrap();
     let lines = demo_lines(5000);
@@ -82,6 +82,10 @@ fn two_check_ins_are_recorded_and_replay_to_the_live_position() {
     let replayed = String::from_utf8_lossy(&o.stdout).into_owned();
     assert!(o.status.success(), "{replayed}");
     assert_eq!(replayed.matches("checked in (").count(), 2, "{replayed}");
+    // Stairwell B is on floor 2: the floor count is set to it, live and replayed.
+    assert!(ins[1].floor == Some(2), "{ins:?}");
+    assert!(live_text.contains(", floor 2, "), "{live_text}");
+    assert!(replayed.contains("floor 2 at the end"), "{replayed}");
     let a = position_after(&live_text, "position (");
     let b = position_after(&replayed, "ended at (");
     for k in 0..3 {

@@ -89,6 +89,7 @@ pub(crate) fn check_in_ask(
         x_m: at.x,
         y_m: at.y,
         sigma_m: p.sigma_m,
+        floor: p.floor,
     })
 }
 

@@ -80,6 +80,7 @@ pub fn plan(walk: &Walk, wps: &[(f64, Vector2<f64>)], every_m: f64) -> Plan {
                 x_m: p.x,
                 y_m: p.y,
                 sigma_m: MARK_SIGMA_M,
+                floor: None,
             });
             out.used.push(i);
         }

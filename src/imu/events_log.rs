@@ -88,7 +88,7 @@ impl WalkerEvent {
     }
 
     /// A check-in's point: (x, y, sigma) in the local frame, m.
-    pub fn check_in_at(&self) -> Option<(f64, f64, f64)> {
+    pub fn check_in_at(&self) -> Option<crate::nav::CheckIn> {
         if self.kind != EventKind::CheckIn {
             return None;
         }
@@ -98,27 +98,27 @@ impl WalkerEvent {
             .filter_map(|x| x.parse().ok())
             .filter(|x: &f64| x.is_finite())
             .collect();
-        match v[..] {
-            [x, y, s] if s >= 0.0 => Some((x, y, s)),
-            _ => None,
-        }
+        let (x_m, y_m, sigma_m, floor) = match v[..] {
+            [x, y, s] if s >= 0.0 => (x, y, s, None),
+            // The point's floor after its place (a whole number of floors).
+            [x, y, s, f] if s >= 0.0 && f.fract() == 0.0 && f.abs() <= 1000.0 => {
+                (x, y, s, Some(f as i32))
+            }
+            _ => return None,
+        };
+        Some(crate::nav::CheckIn {
+            t_s: self.t_s,
+            x_m,
+            y_m,
+            sigma_m,
+            floor,
+        })
     }
 }
 
 /// The check-ins of a walk's events, as the navigation takes them.
 pub fn check_ins(events: &[WalkerEvent]) -> Vec<crate::nav::CheckIn> {
-    events
-        .iter()
-        .filter_map(|e| {
-            let (x_m, y_m, sigma_m) = e.check_in_at()?;
-            Some(crate::nav::CheckIn {
-                t_s: e.t_s,
-                x_m,
-                y_m,
-                sigma_m,
-            })
-        })
-        .collect()
+    events.iter().filter_map(WalkerEvent::check_in_at).collect()
 }
 
 /// An events file that cannot be read: the place and what is wrong there.

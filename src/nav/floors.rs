@@ -141,6 +141,16 @@ impl FloorTracker {
         self.floor
     }
 
+    /// The walker is on floor `f` (a check-in at a point of that floor): the count is
+    /// moved to it, every level walked so far with it (their order and storeys kept).
+    pub fn set_floor(&mut self, f: i32) {
+        let d = f - self.floor;
+        for l in &mut self.levels {
+            l.floor += d;
+        }
+        self.floor = f;
+    }
+
     /// The start: the walker stands on the start floor at height `z`.
     fn start_at(&mut self, z: f64) {
         if self.levels.is_empty() {
@@ -311,6 +321,29 @@ impl FloorTracker {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_check_in_sets_the_floor_count_and_the_levels_keep_their_order() {
+        let mut t = FloorTracker::new(&FloorConfig::default());
+        let mut z = 0.0;
+        let go = |t: &mut FloorTracker, z: &mut f64, rise: f64, len: f64, n: usize| {
+            for _ in 0..n {
+                *z += rise;
+                t.on_footfall(*z, 0.01, rise, len);
+            }
+        };
+        go(&mut t, &mut z, 0.0, 1.3, 6);
+        go(&mut t, &mut z, 0.33, 0.56, 9);
+        go(&mut t, &mut z, 0.0, 1.3, 6);
+        assert_eq!(t.floor(), 1);
+        // The point says this is floor 3 (the walk began on floor 2, not 0).
+        t.set_floor(3);
+        go(&mut t, &mut z, 0.0, 1.3, 3);
+        assert_eq!(t.floor(), 3);
+        go(&mut t, &mut z, -0.33, 0.56, 9);
+        go(&mut t, &mut z, 0.0, 1.3, 6);
+        assert_eq!(t.floor(), 2, "the start's level is floor 2 now");
+    }
 
     #[test]
     fn stairs_up_and_a_ramp() {

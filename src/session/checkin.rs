@@ -14,6 +14,8 @@ pub struct CheckInAsk {
     pub y_m: f64,
     /// How well the point is known, m.
     pub sigma_m: f64,
+    /// The point's floor, when it has one.
+    pub floor: Option<i32>,
 }
 
 /// A check-in made: when (the samples' clock), where, and how far it moved the walk.
@@ -30,14 +32,15 @@ pub fn recorded_check_ins(events: &[WalkerEvent]) -> Vec<(f64, CheckInAsk)> {
     events
         .iter()
         .filter_map(|e| {
-            let (x_m, y_m, sigma_m) = e.check_in_at()?;
+            let c = e.check_in_at()?;
             Some((
                 e.t_s,
                 CheckInAsk {
                     name: e.what.clone(),
-                    x_m,
-                    y_m,
-                    sigma_m,
+                    x_m: c.x_m,
+                    y_m: c.y_m,
+                    sigma_m: c.sigma_m,
+                    floor: c.floor,
                 },
             ))
         })
@@ -114,6 +117,7 @@ impl Outbox {
                     x_m: a.x_m,
                     y_m: a.y_m,
                     sigma_m: a.sigma_m,
+                    floor: a.floor,
                 })
             });
             let Some(done) = done else {
@@ -132,7 +136,10 @@ impl Outbox {
                     t_s,
                     kind: EventKind::CheckIn,
                     what: a.name.clone(),
-                    detail: format!("{:.4} {:.4} {:.4}", a.x_m, a.y_m, a.sigma_m),
+                    detail: match a.floor {
+                        Some(f) => format!("{:.4} {:.4} {:.4} {f}", a.x_m, a.y_m, a.sigma_m),
+                        None => format!("{:.4} {:.4} {:.4}", a.x_m, a.y_m, a.sigma_m),
+                    },
                 });
             }
             g.checked_in.push(CheckedInAt {

@@ -377,6 +377,7 @@ impl App {
                     x_m: at.x,
                     y_m: at.y,
                     sigma_m: p.sigma_m,
+                    floor: p.floor,
                 })
                 .collect(),
         );

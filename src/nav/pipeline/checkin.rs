@@ -20,6 +20,9 @@ pub struct CheckIn {
     pub x_m: f64,
     pub y_m: f64,
     pub sigma_m: f64,
+    /// The point's floor, when it has one: the floor count is set to it (every level
+    /// walked so far keeps its place relative to it).
+    pub floor: Option<i32>,
 }
 
 /// What a check-in did.
@@ -107,6 +110,9 @@ impl Pipeline {
             if let Some(dx) = nav.kf.cov.update_scalar(P, k, y, r) {
                 inject(nav, &dx);
             }
+        }
+        if let Some(f) = c.floor {
+            self.floors.set_floor(f);
         }
         let shift = nav.sd.p_n.xy() - est;
         let shift_m = shift.norm();
