@@ -66,7 +66,11 @@ pub fn write_kml(
     out: &mut dyn std::io::Write,
 ) -> std::io::Result<()> {
     let c = Ctx::new(w);
-    let name = w.recording.display().to_string();
+    // Named as a user names the walk: the recording's file name, not its whole path.
+    let name = w.recording.file_stem().map_or_else(
+        || "pdr walk".to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    );
     let desc = format!(
         "pdr dead reckoning from {}, placed at {:.7},{:.7} facing {:.1} deg; {} steps, {:.1} m{}",
         w.header.sensor,

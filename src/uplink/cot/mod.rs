@@ -269,13 +269,25 @@ impl CotEmitter {
     /// the map shows it as old, not live (ATAK times a marker from its arrival); the
     /// remarks say so. None without latitude and longitude.
     pub fn signed_off(&mut self, m: &StateMessage, own: bool) -> Option<CotEvent> {
+        self.stale_now(m, own, "SIGNED OFF")
+    }
+
+    /// The walker went silent (nothing heard for `for_s`, or its link dropped: the
+    /// broker's last will): its last position stale at once, the remarks saying so,
+    /// until it is heard again.
+    pub fn went_silent(&mut self, m: &StateMessage, for_s: f64, own: bool) -> Option<CotEvent> {
+        self.stale_now(m, own, &format!("SILENT for {for_s:.0} s"))
+    }
+
+    /// The last position, stale at once, its remarks led by `why`.
+    fn stale_now(&mut self, m: &StateMessage, own: bool, why: &str) -> Option<CotEvent> {
         let (Some(lat), Some(lon)) = (m.lat, m.lon) else {
             return None;
         };
         let uid = self.uid(m, own);
         let course = self.last.get(&uid).map_or(0.0, |l| l.course_deg);
         let mut ended = m.clone();
-        ended.drift = format!("SIGNED OFF (last known position) {}", m.drift);
+        ended.drift = format!("{why} (last known position) {}", m.drift);
         Some(CotEvent {
             xml: self.xml(&ended, &uid, own, (lat, lon), (course, 0.0), 0.0),
             uid,

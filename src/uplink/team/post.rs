@@ -270,6 +270,7 @@ impl CommandPost {
         let (st, sp) = (Arc::clone(&state), Arc::clone(&stop));
         let started = std::time::Instant::now();
         let team = cfg.team.clone();
+        let silent_after_s = setup.team.silent_after_s;
         let client_id = id;
         let (orders_tx, orders_rx) =
             std::sync::mpsc::channel::<crate::uplink::message::OrderMessage>();
@@ -287,6 +288,8 @@ impl CommandPost {
                     let _id_lock = id_lock;
                     let mut last_orders: std::collections::BTreeMap<String, crate::uplink::message::OrderMessage> = Default::default();
                     let mut resend_orders = false;
+                    // The walkers the TAK map has been told are silent (until heard).
+                    let mut told_silent: std::collections::BTreeSet<String> = Default::default();
                     let mut backoff = 0.25f64;
                     // Connections the broker closed soon after they were made.
                     let mut quick_drops = 0u32;
@@ -329,6 +332,24 @@ impl CommandPost {
                                     }
                                 }
                             }
+                            // A walker gone silent (or whose link dropped) is old on
+                            // the TAK map: its last position stale at once, said.
+                            if let Some((em, snd)) = gateway.as_mut() {
+                                let now = started.elapsed().as_secs_f64();
+                                let g = lock(&st);
+                                for (name, w) in &g.board.walkers {
+                                    let quiet = now - w.last_rx_s;
+                                    let silent = !w.signed_off
+                                        && (quiet > silent_after_s || w.online == Some(false));
+                                    if silent
+                                        && !told_silent.contains(name)
+                                        && let Some(ev) = em.went_silent(&w.last, quiet, false)
+                                    {
+                                        snd.send(ev);
+                                        told_silent.insert(name.clone());
+                                    }
+                                }
+                            }
                             let ev =
                                 tokio::time::timeout(Duration::from_millis(200), events.next())
                                     .await;
@@ -358,6 +379,9 @@ impl CommandPost {
                                     ) = (gateway.as_mut(), &got)
                                         && let Some(b) = g.board.walkers.get(w)
                                     {
+                                        if matches!(got, super::Received::State(_)) {
+                                            told_silent.remove(w);
+                                        }
                                         let m = b.last.clone();
                                         let status = matches!(got, super::Received::Status(_));
                                         // A walker who signed off is on the map as old: its
