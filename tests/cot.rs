@@ -830,10 +830,11 @@ fn a_real_tak_server_relays_the_walker_to_another_client() {
             .matches("uid=\"pdr--w1-replay-9-1-1\"")
             .count()
     };
-    // The walker calls a mayday at once (a line on its standard input): ATAK's 911
-    // alert goes out with its positions, every 5 s of the walk.
+    let unit_seen = || got.lock().unwrap().contains("callsign=\"w1 (replay)\"");
+    // The walker calls a mayday (a line on its standard input) once the server relays
+    // it: ATAK's 911 alert goes out with its positions, every 5 s of the walk.
     let mut walker = pdr(&d)
-        .args(["replay", DEMO, "--no-tui", "--speed", "5", "--config"])
+        .args(["replay", DEMO, "--no-tui", "--speed", "2", "--config"])
         .arg(config(&d))
         .args([
             "--cot",
@@ -849,11 +850,15 @@ fn a_real_tak_server_relays_the_walker_to_another_client() {
     {
         use std::io::Write;
         let mut stdin = walker.stdin.take().unwrap();
-        writeln!(stdin, "mayday").unwrap();
-        // ... and cancels it once the second client has had five alerts (or 15 s on,
-        // of the 22 s the walk takes at 5x).
         let t = Instant::now();
-        while alerts_seen() < 5 && t.elapsed() < Duration::from_secs(15) {
+        while !unit_seen() && t.elapsed() < Duration::from_secs(30) {
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        writeln!(stdin, "mayday").unwrap();
+        // ... and cancels it once the second client has had five alerts (or 20 s on,
+        // of the 62 s the walk takes at 2x).
+        let t = Instant::now();
+        while alerts_seen() < 5 && t.elapsed() < Duration::from_secs(20) {
             std::thread::sleep(Duration::from_millis(100));
         }
         writeln!(stdin, "cancel").unwrap();
@@ -866,8 +871,10 @@ fn a_real_tak_server_relays_the_walker_to_another_client() {
     let text = got.lock().unwrap().clone();
     let relayed = text.matches("callsign=\"w1 (replay)\"").count();
     // The steps of the unit events relayed (the remarks say them). FreeTAKServer 2.2.1
-    // drops what comes faster than it can take: at 20x (16 events a second) under the
-    // other tests' load it relayed only the walk's second half; at 5x all but one.
+    // under the other tests' load relays a new client's events only after a while: at
+    // 20x it relayed only the walk's second half, at 5x in CI only from step 53 (15 s
+    // on); idle, at 5x all but one. The walker waits for it (the mayday once the
+    // server relays the unit), at 2x.
     // What is held is that from the first event relayed on, the walk's every step is,
     // for at least the last quarter of the walk.
     let steps: std::collections::BTreeSet<u64> = text
