@@ -9,21 +9,7 @@ use std::path::Path;
 use std::process::Command;
 
 use common::broker::{repo, tmp};
-
-fn pdr() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_pdr"))
-}
-
-fn run(cmd: &mut Command) -> String {
-    let out = cmd.output().unwrap();
-    assert!(
-        out.status.success(),
-        "{:?}: {}",
-        cmd,
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
-}
+use common::{pdr_bin as pdr, run};
 
 /// Simulates `scenario` into `dir` (with `seed`, else the scenario's).
 fn simulate(scenario: &Path, dir: &Path, seed: Option<u64>) {

@@ -5,24 +5,9 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use common::broker::{repo, tmp};
-
-fn pdr() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_pdr"))
-}
-
-fn run(cmd: &mut Command) -> String {
-    let out = cmd.output().unwrap();
-    assert!(
-        out.status.success(),
-        "{:?}: {}",
-        cmd,
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
-}
+use common::{pdr_bin as pdr, run};
 
 /// The scenario `text` with `more` (the lines inside a `legs = [...]`) after its legs.
 fn with_legs(text: &str, more: &str) -> String {

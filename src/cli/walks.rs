@@ -182,10 +182,7 @@ pub(crate) fn way(a: WayArgs) -> Result<()> {
             recording.display()
         );
     }
-    let start = walk
-        .track
-        .first()
-        .map_or(walk.first_sample_t_s, |(t, _)| *t);
+    let start = pdr::way::start_of(&walk).t_s;
     let end = walk.track.last().map_or(start, |(t, _)| *t);
     let at_t = match at {
         Some(t) if t.is_finite() && (start..=end).contains(&t) => t,

@@ -116,6 +116,22 @@ impl WalkerEvent {
     }
 }
 
+/// A check-in at the point `name` as a line of the events file: its place, its
+/// uncertainty and, when it has one, its floor (`X Y SIGMA [FLOOR]`, as
+/// [`WalkerEvent::check_in_at`] reads it).
+pub fn check_in_event(name: &str, c: &crate::nav::CheckIn) -> WalkerEvent {
+    let mut detail = format!("{:.4} {:.4} {:.4}", c.x_m, c.y_m, c.sigma_m);
+    if let Some(f) = c.floor {
+        detail.push_str(&format!(" {f}"));
+    }
+    WalkerEvent {
+        t_s: c.t_s,
+        kind: EventKind::CheckIn,
+        what: name.to_string(),
+        detail,
+    }
+}
+
 /// The check-ins of a walk's events, as the navigation takes them.
 pub fn check_ins(events: &[WalkerEvent]) -> Vec<crate::nav::CheckIn> {
     events.iter().filter_map(WalkerEvent::check_in_at).collect()

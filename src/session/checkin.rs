@@ -4,7 +4,7 @@
 //! replay checks in again at the same moment of the walk.
 
 use super::{LiveState, Outbox, lock};
-use crate::imu::events_log::{EventKind, WalkerEvent};
+use crate::imu::events_log::WalkerEvent;
 
 /// A check-in asked for: the point's name and where it is (local frame), m.
 #[derive(Debug, Clone, PartialEq)]
@@ -111,15 +111,14 @@ impl Outbox {
     pub(super) fn take_check_ins(&mut self, g: &mut LiveState) {
         for a in std::mem::take(&mut g.check_ins) {
             let t_s = self.alarm.state().t_s;
-            let done = self.nav.as_mut().and_then(|n| {
-                n.check_in(&crate::nav::CheckIn {
-                    t_s,
-                    x_m: a.x_m,
-                    y_m: a.y_m,
-                    sigma_m: a.sigma_m,
-                    floor: a.floor,
-                })
-            });
+            let c = crate::nav::CheckIn {
+                t_s,
+                x_m: a.x_m,
+                y_m: a.y_m,
+                sigma_m: a.sigma_m,
+                floor: a.floor,
+            };
+            let done = self.nav.as_mut().and_then(|n| n.check_in(&c));
             let Some(done) = done else {
                 tracing::warn!("check-in at {}: navigation has not started", a.name);
                 continue;
@@ -132,15 +131,7 @@ impl Outbox {
                 done.shift_m
             );
             if let Some(w) = self.events.as_mut() {
-                w.write(&WalkerEvent {
-                    t_s,
-                    kind: EventKind::CheckIn,
-                    what: a.name.clone(),
-                    detail: match a.floor {
-                        Some(f) => format!("{:.4} {:.4} {:.4} {f}", a.x_m, a.y_m, a.sigma_m),
-                        None => format!("{:.4} {:.4} {:.4}", a.x_m, a.y_m, a.sigma_m),
-                    },
-                });
+                w.write(&crate::imu::events_log::check_in_event(&a.name, &c));
             }
             g.checked_in.push(CheckedInAt {
                 t_s,

@@ -122,9 +122,7 @@ pub fn plan_legs(here: &Here, points: &[TrailPoint]) -> Vec<Leg> {
         if k + 1 < points.len() && (to.p.xy() - p).norm() < MIN_RUN_M && dz.abs() < RISE_M {
             continue;
         }
-        let from_here = from;
         from = *to;
-        let _ = from_here;
         if dz.abs() >= LIFT_RISE_M && dz.abs() > LIFT_GRADE * run {
             legs.push(Leg::Lift {
                 rise_m: dz,
@@ -200,7 +198,7 @@ fn floors_words(from: i32, to: i32) -> String {
 /// The legs in words: a line an instruction, each with the distance walked by its end
 /// and what is left after it. A turn joins the run after it; a stair's flights with
 /// the landings between them are one instruction naming the floors.
-pub fn directions(legs: &[Leg], _points: &[TrailPoint], start_floor: i32) -> Vec<String> {
+pub fn directions(legs: &[Leg], start_floor: i32) -> Vec<String> {
     let total: f64 = legs.iter().map(Leg::length_m).sum();
     let mut out = Vec::new();
     let (mut done, mut floor) = (0.0, start_floor);

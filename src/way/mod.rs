@@ -10,7 +10,7 @@
 
 mod legs;
 
-use nalgebra::{Vector2, Vector3};
+use nalgebra::Vector3;
 
 pub use legs::{Leg, next_words, plan_legs};
 
@@ -41,6 +41,23 @@ pub struct Here {
     pub heading_rad: f64,
     pub floor: i32,
     pub ce95_m: f64,
+}
+
+impl Here {
+    /// Where the walker stands, as a point of a trail.
+    pub fn point(&self) -> TrailPoint {
+        TrailPoint {
+            t_s: self.t_s,
+            p: self.p,
+            floor: self.floor,
+        }
+    }
+}
+
+/// The floor of the last footfall at or before `t_s` (0 before the first).
+fn floor_at(footfalls: &[Footfall], t_s: f64) -> i32 {
+    let i = footfalls.partition_point(|f| f.t_s <= t_s);
+    i.checked_sub(1).map_or(0, |k| footfalls[k].floor)
 }
 
 /// A way: from `here` to the entry, as the points it passes (the first is here, the
@@ -187,7 +204,7 @@ pub fn here_from(footfalls: &[Footfall], t_s: f64, p: Vector3<f64>, ce95_m: f64)
         t_s,
         p,
         heading_rad,
-        floor: i.checked_sub(1).map_or(0, |k| footfalls[k].floor),
+        floor: floor_at(footfalls, t_s),
         ce95_m,
     }
 }
@@ -210,14 +227,10 @@ pub fn entry_named(walk: &Walk, name: Option<&str>, before_t_s: f64) -> Option<T
         .filter(|(t, n)| *t <= before_t_s && n.eq_ignore_ascii_case(name))
         .map(|(t, _)| t)
         .max_by(f64::total_cmp)?;
-    let i = walk.footfalls.partition_point(|f| f.t_s <= t_s);
     Some(TrailPoint {
         t_s,
         p: walk.position_at(t_s),
-        floor: walk
-            .footfalls
-            .get(i.saturating_sub(1))
-            .map_or(0, |f| f.floor),
+        floor: floor_at(&walk.footfalls, t_s),
     })
 }
 
@@ -254,11 +267,7 @@ pub fn way_to_entry(trail: &[TrailPoint], here: Here) -> Way {
         return way_along(here, &[], 0.0);
     };
     let off = dist(&trail[k]);
-    let mut back = vec![TrailPoint {
-        t_s: here.t_s,
-        p: here.p,
-        floor: here.floor,
-    }];
+    let mut back = vec![here.point()];
     back.extend(without_loops(&trail[..=k]));
     way_along(here, &back, off)
 }
@@ -268,11 +277,7 @@ pub fn way_to_entry(trail: &[TrailPoint], here: Here) -> Way {
 pub fn way_along(here: Here, back: &[TrailPoint], off_trail_m: f64) -> Way {
     let mut points = simplify(back, TOLERANCE_M);
     if points.is_empty() {
-        points.push(TrailPoint {
-            t_s: here.t_s,
-            p: here.p,
-            floor: here.floor,
-        });
+        points.push(here.point());
     }
     let entry = *points.last().unwrap_or(&points[0]);
     let legs = plan_legs(&here, &points);
@@ -291,7 +296,7 @@ impl Way {
     /// The way in words, a line a leg (turns joined to the run after them; a stair's
     /// flights and landings one instruction with its floors), and what is known of it.
     pub fn directions(&self) -> Vec<String> {
-        legs::directions(&self.legs, &self.points, self.here.floor)
+        legs::directions(&self.legs, self.here.floor)
     }
 
     /// The next instruction, and the state of the way, in one line for the screen:
@@ -309,34 +314,6 @@ impl Way {
             self.length_m,
             self.here.ce95_m
         )
-    }
-
-    /// From the walker's position now (`p`, facing `heading_rad`): how far off the way
-    /// (m, horizontally, to its nearest point) and the distance left along it from
-    /// there to the entry.
-    pub fn from_here(&self, p: &Vector3<f64>) -> (f64, f64) {
-        let q = p.xy();
-        let mut best = (f64::INFINITY, self.length_m);
-        let mut left: f64 = self
-            .points
-            .windows(2)
-            .map(|w| (w[1].p.xy() - w[0].p.xy()).norm())
-            .sum();
-        for w in self.points.windows(2) {
-            let (a, b): (Vector2<f64>, Vector2<f64>) = (w[0].p.xy(), w[1].p.xy());
-            let ab = b - a;
-            let s = if ab.norm_squared() > 0.0 {
-                ((q - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            let d = (q - (a + ab * s)).norm();
-            if d < best.0 {
-                best = (d, left - s * ab.norm());
-            }
-            left -= ab.norm();
-        }
-        best
     }
 }
 

@@ -1,4 +1,5 @@
 use super::*;
+use nalgebra::Vector2;
 
 fn pt(t: f64, x: f64, y: f64, z: f64, floor: i32) -> TrailPoint {
     TrailPoint {
@@ -136,9 +137,19 @@ fn the_legs_lead_to_the_entry_up_stairs_and_by_lift() {
         let s = l.scenario();
         assert!(s.starts_with("{ ") && s.ends_with(" }"), "{s}");
     }
-    // Off the way and what is left: beside the first corridor, 2 m off it.
-    let (off, left) = way.from_here(&Vector3::new(25.0, 12.0, 6.0));
-    assert!((off - 2.0).abs() < 1e-9, "{off}");
+    // Off the trail and what is left: beside the first corridor's end, 2 m off it;
+    // the way goes there first, and is shorter than the whole way back.
+    let beside = Here {
+        p: Vector3::new(20.0, 12.0, 6.0),
+        ..here
+    };
+    let rescue = way_to_entry(&back.iter().rev().copied().collect::<Vec<_>>(), beside);
+    assert!(
+        (rescue.off_trail_m - 2.0).abs() < 1e-9,
+        "{}",
+        rescue.off_trail_m
+    );
+    let left = rescue.length_m;
     assert!(
         left > 5.0 && left < way.length_m,
         "{left} of {}",

@@ -67,3 +67,21 @@ pub fn still_vendor_recording(
     }
     std::fs::write(dir.join(file), &csv).unwrap();
 }
+
+/// The pdr binary under test, as a command (no arguments yet).
+pub fn pdr_bin() -> std::process::Command {
+    std::process::Command::new(env!("CARGO_BIN_EXE_pdr"))
+}
+
+/// Runs `cmd`, which must succeed (else its standard error is shown): its standard
+/// output.
+pub fn run(cmd: &mut std::process::Command) -> String {
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{:?}: {}",
+        cmd,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}

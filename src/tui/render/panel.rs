@@ -44,7 +44,13 @@ pub(super) fn short_name(p: &str) -> String {
         .map_or_else(|| p.to_string(), |n| n.to_string_lossy().into_owned())
 }
 
-pub(super) fn draw_panel(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
+pub(super) fn draw_panel(
+    f: &mut Frame,
+    app: &App,
+    st: &LiveState,
+    way: Option<&crate::way::Way>,
+    r: Rect,
+) {
     let sn = &st.snapshot;
     let c = &app.cfg;
     let inner_w = r.width.saturating_sub(2) as usize;
@@ -243,7 +249,7 @@ pub(super) fn draw_panel(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
             ),
         ]));
     }
-    if let Some(way) = app.way_back(st) {
+    if let Some(way) = way {
         lines.push(Line::from(vec![
             Span::styled("WAY BACK ", bold().add_modifier(Modifier::REVERSED)),
             Span::styled(way.line(), bold()),

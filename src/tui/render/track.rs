@@ -69,7 +69,13 @@ pub fn view_bounds(app: &App, st: &LiveState, cols: u16, rows: u16) -> ([f64; 2]
     ([c.x - hx, c.x + hx], [c.y - hy, c.y + hy])
 }
 
-pub(super) fn draw_track(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
+pub(super) fn draw_track(
+    f: &mut Frame,
+    app: &App,
+    st: &LiveState,
+    way: Option<&crate::way::Way>,
+    r: Rect,
+) {
     let inner = (r.width.saturating_sub(2), r.height.saturating_sub(2));
     let (xb, yb) = view_bounds(app, st, inner.0, inner.1);
     let step = grid_step(xb[1] - xb[0]);
@@ -112,8 +118,7 @@ pub(super) fn draw_track(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
         .collect();
     let start = -app.origin.xy();
     // The way back, when it is on (`w`): the way's points, drawn over the track.
-    let way: Vec<Vector2<f64>> = app
-        .way_back(st)
+    let way: Vec<Vector2<f64>> = way
         .map(|w| {
             w.points
                 .iter()
@@ -161,7 +166,6 @@ pub(super) fn draw_track(f: &mut Frame, app: &App, st: &LiveState, r: Rect) {
             for w in pts.windows(2) {
                 ctx.draw(&CLine::new(w[0].x, w[0].y, w[1].x, w[1].y, track_c));
             }
-
             if aligned {
                 if sigma > 0.0 {
                     ctx.draw(&Circle::new(here.x, here.y, sigma, sigma_c));
