@@ -341,11 +341,12 @@ fn live_with_gpsd_records_the_fixes_beside_the_samples() {
 fn parse_log(name: &str) -> (Vec<pdr::nav::GnssFix>, pdr::session::gnss::LineCounters) {
     let text = std::fs::read_to_string(repo().join("tests/gnss").join(name)).unwrap();
     let mut p = pdr::session::gnss::NmeaParser::default();
-    let fixes = text
+    let mut fixes: Vec<pdr::nav::GnssFix> = text
         .lines()
         .filter(|l| !l.starts_with('#'))
-        .filter_map(|l| p.line(l))
+        .flat_map(|l| p.line(l))
         .collect();
+    fixes.extend(p.flush());
     (fixes, p.counters)
 }
 
@@ -381,8 +382,8 @@ fn bad_nmea_is_counted_and_harmless() {
             5 => l[..l.len() / 2].to_string(),
             _ => l.to_string(),
         };
-        fixes += usize::from(p.line(&l).is_some());
-        assert!(p.line("\u{0}\u{ff}$GP,,,*ZZ garbage").is_none());
+        fixes += p.line(&l).len();
+        assert!(p.line("\u{0}\u{ff}$GP,,,*ZZ garbage").is_empty());
     }
     assert!(fixes > 10 && fixes < 25, "{fixes}");
     assert!(p.counters.bad_checksums > 5, "{:?}", p.counters);

@@ -84,6 +84,7 @@ pub(crate) fn live(a: LiveArgs) -> Result<()> {
     }
     if let Some(g) = gnss {
         pdr::session::gnss::GnssUrl::parse(&g, cfg.gnss.baud)
+            .and_then(|u| u.check())
             .map_err(|m| anyhow::anyhow!("--gnss {m}"))?;
         cfg.gnss.source = g;
     }

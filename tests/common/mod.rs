@@ -3,6 +3,7 @@
 
 pub mod broker;
 pub mod gait;
+pub mod gnss_chk;
 pub mod live;
 pub mod peak;
 pub mod slow_link;

@@ -12,8 +12,11 @@ use std::time::Duration;
 
 use crate::nav::GnssFix;
 
+pub mod epoch;
 pub mod parse;
-pub use parse::{GpsdParser, LineCounters, NmeaParser};
+pub mod sentence;
+pub use epoch::NmeaParser;
+pub use parse::{GpsdParser, LineCounters};
 
 /// gpsd's own port.
 pub const GPSD_PORT: u16 = 2947;
@@ -31,6 +34,9 @@ pub struct GnssSourceConfig {
     pub source: String,
     /// The NMEA serial port's baud rate.
     pub baud: u32,
+    /// gpsd with several receivers: the one to read (its `device`, the path gpsd
+    /// names it by). Empty: the first that gives a fix; the others are counted.
+    pub device: String,
 }
 
 impl Default for GnssSourceConfig {
@@ -38,6 +44,7 @@ impl Default for GnssSourceConfig {
         Self {
             source: String::new(),
             baud: 9600,
+            device: String::new(),
         }
     }
 }
@@ -52,22 +59,37 @@ impl GnssSourceConfig {
             ));
         }
         if !self.source.is_empty() {
-            GnssUrl::parse(&self.source, self.baud).map_err(|m| Invalid::new("gnss.source", m))?;
+            GnssUrl::parse(&self.source, self.baud)
+                .and_then(|u| u.check())
+                .map_err(|m| Invalid::new("gnss.source", m))?;
         }
         Ok(())
     }
 
     /// The receiver, when one is set.
     pub fn url(&self) -> Option<GnssUrl> {
-        GnssUrl::parse(&self.source, self.baud).ok()
+        match GnssUrl::parse(&self.source, self.baud).ok()? {
+            GnssUrl::Gpsd { addr, .. } if !self.device.is_empty() => Some(GnssUrl::Gpsd {
+                addr,
+                device: Some(self.device.clone()),
+            }),
+            u => Some(u),
+        }
     }
 }
 
 /// Where fixes come from.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum GnssUrl {
-    Gpsd { addr: String },
-    Nmea { path: String, baud: u32 },
+    /// gpsd, and the one receiver of its to read (`None`: the first with a fix).
+    Gpsd {
+        addr: String,
+        device: Option<String>,
+    },
+    Nmea {
+        path: String,
+        baud: u32,
+    },
 }
 
 impl GnssUrl {
@@ -80,7 +102,7 @@ impl GnssUrl {
                 r if r.contains(':') => r.to_string(),
                 r => format!("{r}:{GPSD_PORT}"),
             };
-            Ok(Self::Gpsd { addr })
+            Ok(Self::Gpsd { addr, device: None })
         } else if let Some(path) = s.strip_prefix("nmea:") {
             if path.is_empty() {
                 return Err(format!(
@@ -98,9 +120,25 @@ impl GnssUrl {
         }
     }
 
+    /// What is wrong with the receiver named, that no retry mends: an `nmea:` path that
+    /// is a file (a receiver's log), not a serial port.
+    pub fn check(self) -> Result<Self, String> {
+        if let Self::Nmea { path, .. } = &self
+            && std::path::Path::new(path).is_file()
+        {
+            return Err(format!(
+                "nmea:{path} is a file, not a serial port: replay a receiver's log through gpsd (gpsfake -P 2947 {path}, then --gnss gpsd://127.0.0.1:2947)"
+            ));
+        }
+        Ok(self)
+    }
+
     pub fn describe(&self) -> String {
         match self {
-            Self::Gpsd { addr } => format!("gpsd {addr}"),
+            Self::Gpsd { addr, device } => match device {
+                Some(d) => format!("gpsd {addr} ({d})"),
+                None => format!("gpsd {addr}"),
+            },
             Self::Nmea { path, baud } => format!("NMEA {path} at {baud} baud"),
         }
     }
@@ -172,12 +210,18 @@ impl GnssView {
         } else {
             String::new()
         };
+        let c = &self.counters;
+        let epochs = if c.epochs > 0 {
+            format!("; epochs {} (no fix {})", c.epochs, c.no_fix)
+        } else {
+            String::new()
+        };
         format!(
-            "GNSS {}: {link}; {}; lines {} ({}{burst}); GEO {}",
+            "GNSS {}: {link}; {}; lines {} ({}{burst}){epochs}; GEO {}",
             self.source,
             fixes_word(g),
-            self.counters.lines,
-            self.counters.describe_bad(),
+            c.lines,
+            c.describe_bad(),
             g.geo_word()
         )
     }
@@ -217,10 +261,17 @@ enum Parser {
 }
 
 impl Parser {
-    fn line(&mut self, l: &str) -> Option<GnssFix> {
+    fn line(&mut self, l: &str) -> Vec<GnssFix> {
         match self {
-            Self::Gpsd(p) => p.line(l),
+            Self::Gpsd(p) => p.line(l).into_iter().collect(),
             Self::Nmea(p) => p.line(l),
+        }
+    }
+    /// The receiver went quiet: an epoch it was sending is complete.
+    fn flush(&mut self) -> Option<GnssFix> {
+        match self {
+            Self::Gpsd(_) => None,
+            Self::Nmea(p) => p.flush(),
         }
     }
     fn counters(&self) -> LineCounters {
@@ -233,7 +284,7 @@ impl Parser {
 
 fn open(url: &GnssUrl) -> std::io::Result<Box<dyn Read + Send>> {
     match url {
-        GnssUrl::Gpsd { addr } => {
+        GnssUrl::Gpsd { addr, .. } => {
             let sa: SocketAddr = addr.to_socket_addrs()?.next().ok_or_else(|| {
                 std::io::Error::new(std::io::ErrorKind::NotFound, format!("{addr}: no address"))
             })?;
@@ -297,7 +348,7 @@ impl Drop for GnssReceiver {
 
 fn run(url: &GnssUrl, tx: &mpsc::Sender<GnssFix>, view: &Mutex<GnssView>, stop: &AtomicBool) {
     let mut parser = match url {
-        GnssUrl::Gpsd { .. } => Parser::Gpsd(GpsdParser::default()),
+        GnssUrl::Gpsd { device, .. } => Parser::Gpsd(GpsdParser::reading(device.clone())),
         GnssUrl::Nmea { .. } => Parser::Nmea(NmeaParser::default()),
     };
     let mut backoff = 0.25f64;
@@ -335,17 +386,24 @@ fn run(url: &GnssUrl, tx: &mpsc::Sender<GnssFix>, view: &Mutex<GnssView>, stop: 
         while !stop.load(Ordering::Relaxed) {
             match src.read(&mut buf) {
                 Ok(0) => {
+                    if let Some(f) = parser.flush() {
+                        let _ = tx.send(f);
+                    }
                     lock(view).last_error = Some(format!("{}: end of stream", url.describe()));
                     break;
                 }
                 Ok(n) => {
                     for &b in &buf[..n] {
-                        if b == b'\n' {
-                            let text = String::from_utf8_lossy(&line);
-                            if let Some(f) = parser.line(&text) {
-                                // The session is gone: nothing to hand fixes to.
-                                if tx.send(f).is_err() {
-                                    return;
+                        // A line ends at LF or CR (receivers end with CR LF, a few
+                        // with CR alone).
+                        if b == b'\n' || b == b'\r' {
+                            if !line.is_empty() {
+                                let text = String::from_utf8_lossy(&line);
+                                for f in parser.line(&text) {
+                                    // The session is gone: nothing to hand fixes to.
+                                    if tx.send(f).is_err() {
+                                        return;
+                                    }
                                 }
                             }
                             line.clear();
@@ -361,7 +419,16 @@ fn run(url: &GnssUrl, tx: &mpsc::Sender<GnssFix>, view: &Mutex<GnssView>, stop: 
                         std::io::ErrorKind::TimedOut
                             | std::io::ErrorKind::WouldBlock
                             | std::io::ErrorKind::Interrupted
-                    ) => {}
+                    ) =>
+                {
+                    // Quiet for a read timeout: the burst of the epoch is over.
+                    if let Some(f) = parser.flush()
+                        && tx.send(f).is_err()
+                    {
+                        return;
+                    }
+                    lock(view).counters = parser.counters();
+                }
                 Err(e) => {
                     lock(view).last_error = Some(format!("{}: {e}", url.describe()));
                     break;
@@ -381,13 +448,15 @@ mod tests {
         assert_eq!(
             GnssUrl::parse("gpsd://", 9600).unwrap(),
             GnssUrl::Gpsd {
-                addr: "127.0.0.1:2947".into()
+                addr: "127.0.0.1:2947".into(),
+                device: None
             }
         );
         assert_eq!(
             GnssUrl::parse("gpsd://127.0.0.1:3000", 9600).unwrap(),
             GnssUrl::Gpsd {
-                addr: "127.0.0.1:3000".into()
+                addr: "127.0.0.1:3000".into(),
+                device: None
             }
         );
         assert_eq!(
@@ -398,6 +467,18 @@ mod tests {
             }
         );
         assert!(GnssUrl::parse("http://x", 9600).is_err() && GnssUrl::parse("nmea:", 1).is_err());
+        // A receiver's log is no serial port: said once, at the start.
+        let log = std::env::temp_dir().join(format!("pdr-gnss-url-{}.log", std::process::id()));
+        std::fs::write(&log, "$GPGGA\n").unwrap();
+        let e = GnssUrl::parse(&format!("nmea:{}", log.display()), 9600)
+            .unwrap()
+            .check()
+            .unwrap_err();
+        assert!(
+            e.contains("is a file, not a serial port") && e.contains("gpsfake"),
+            "{e}"
+        );
+        let _ = std::fs::remove_file(&log);
     }
 
     #[test]

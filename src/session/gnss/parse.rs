@@ -1,8 +1,6 @@
-//! Receiver output to fixes: gpsd's JSON reports (TPV, SKY) and NMEA 0183 sentences
-//! (GGA, GSA, GST, RMC, through the `nmea` crate). Each parser is fed one line at a
-//! time and gives a fix when a line completes one; bad lines are counted, never fatal.
-
-use chrono::{Datelike, Timelike};
+//! Receiver output to fixes: gpsd's JSON reports (TPV, SKY) here, NMEA 0183 in
+//! [`super::epoch`]. Each parser is fed one line at a time and gives a fix when a line
+//! completes one; bad lines are counted, never fatal.
 
 use crate::nav::{FixMode, GnssFix};
 
@@ -18,11 +16,20 @@ pub struct LineCounters {
     /// satellites): counted here, never used or recorded.
     pub invalid: u64,
     pub fixes: u64,
+    /// NMEA: sentences read (any type), epochs decided, epochs without a fix, and
+    /// epochs that were simulator output or dead reckoning (no satellite position;
+    /// on gpsd, TPVs of such a status).
+    pub sentences: u64,
+    pub epochs: u64,
+    pub no_fix: u64,
+    pub not_satellite: u64,
+    /// gpsd: reports of another receiver than the one read.
+    pub other_device: u64,
 }
 
 impl LineCounters {
     /// A fix as read: kept when its values can be meant, else counted as invalid.
-    fn take(&mut self, f: GnssFix) -> Option<GnssFix> {
+    pub(super) fn take(&mut self, f: GnssFix) -> Option<GnssFix> {
         match f.check() {
             Ok(()) => {
                 self.fixes += 1;
@@ -42,6 +49,8 @@ impl LineCounters {
             ("garbled", self.garbled),
             ("bad checksum", self.bad_checksums),
             ("invalid", self.invalid),
+            ("simulated or dead reckoning", self.not_satellite),
+            ("another receiver's", self.other_device),
         ]
         .iter()
         .filter(|(_, n)| *n > 0)
@@ -84,9 +93,20 @@ pub struct GpsdParser {
     sky: (Option<u32>, Option<f64>),
     /// gpsd's version, from its VERSION report.
     pub version: Option<String>,
+    /// The receiver to read (`gnss.device`); `None`: the first that gives a fix.
+    pub device: Option<String>,
+    locked: Option<String>,
 }
 
 impl GpsdParser {
+    /// A parser reading the receiver `device` of a gpsd (`None`: the first with a fix).
+    pub fn reading(device: Option<String>) -> Self {
+        Self {
+            device,
+            ..Self::default()
+        }
+    }
+
     pub fn line(&mut self, line: &str) -> Option<GnssFix> {
         self.counters.lines += 1;
         let Ok(v) = serde_json::from_str::<serde_json::Value>(line.trim()) else {
@@ -125,6 +145,27 @@ impl GpsdParser {
                 None
             }
             Some("TPV") => {
+                // Two receivers on one gpsd: one is read (the one named, else the
+                // first with a fix), never a mix of both.
+                if let Some(d) = v.get("device").and_then(|d| d.as_str()) {
+                    let want = self.device.as_ref().or(self.locked.as_ref());
+                    match want {
+                        Some(w) if w != d => {
+                            self.counters.other_device += 1;
+                            return None;
+                        }
+                        None if num("mode").is_some_and(|m| m >= 2.0) => {
+                            self.locked = Some(d.to_string());
+                        }
+                        _ => {}
+                    }
+                }
+                // gpsd's status 5, 6 (dead reckoning) and 8 (simulator): no position
+                // from satellites.
+                if matches!(num("status").map(|s| s as i64), Some(5 | 6 | 8)) {
+                    self.counters.not_satellite += 1;
+                    return None;
+                }
                 let (lat, lon) = (num("lat")?, num("lon")?);
                 let mut f = fix(lat, lon);
                 f.mode = FixMode::from_number(num("mode").map_or(0, |m| m as i64));
@@ -145,149 +186,12 @@ impl GpsdParser {
     }
 }
 
-/// NMEA 0183: a fix on each GGA, with the mode of the last GSA, the accuracy of the
-/// last GST of the same second and the date of the last RMC.
-#[derive(Debug, Default)]
-pub struct NmeaParser {
-    pub counters: LineCounters,
-    mode: Option<FixMode>,
-    /// (UTC seconds of the day, lat, lon, alt sigma) of the last GST.
-    gst: Option<(f64, f64, f64, Option<f64>)>,
-    /// Days since 1970 of the last RMC.
-    date_days: Option<i64>,
-}
-
-fn seconds_of_day(t: &chrono::NaiveTime) -> f64 {
-    f64::from(t.num_seconds_from_midnight()) + f64::from(t.nanosecond()) * 1e-9
-}
-
-impl NmeaParser {
-    pub fn line(&mut self, line: &str) -> Option<GnssFix> {
-        let line = line.trim();
-        if line.is_empty() {
-            return None;
-        }
-        self.counters.lines += 1;
-        let parsed = match nmea::parse_str(line) {
-            Ok(p) => p,
-            Err(nmea::Error::ChecksumMismatch { .. }) => {
-                self.counters.bad_checksums += 1;
-                return None;
-            }
-            // A sentence this parser does not read (GSV, VTG, ...) is no error.
-            Err(nmea::Error::Unsupported(_)) | Err(nmea::Error::DisabledSentence) => return None,
-            Err(_) => {
-                self.counters.garbled += 1;
-                return None;
-            }
-        };
-        match parsed {
-            nmea::ParseResult::GSA(_) => {
-                // The crate checked the sentence; its fix mode (the third field: 1, 2
-                // or 3) is not public in it.
-                let m = line.split(',').nth(2).and_then(|f| f.parse::<i64>().ok());
-                self.mode = Some(FixMode::from_number(m.unwrap_or(0)));
-                None
-            }
-            nmea::ParseResult::GST(g) => {
-                if let (Some(t), Some(la), Some(lo)) = (g.time, g.lat_sd, g.long_sd) {
-                    self.gst = Some((
-                        seconds_of_day(&t),
-                        f64::from(la),
-                        f64::from(lo),
-                        g.alt_sd.map(f64::from),
-                    ));
-                }
-                None
-            }
-            nmea::ParseResult::RMC(r) => {
-                if let Some(d) = r.fix_date {
-                    let epoch = chrono::NaiveDate::from_ymd_opt(1970, 1, 1)?;
-                    self.date_days = Some((d - epoch).num_days());
-                    let _ = d.year();
-                }
-                None
-            }
-            nmea::ParseResult::GGA(g) => {
-                let (Some(lat), Some(lon)) = (g.latitude, g.longitude) else {
-                    // No position yet: the receiver is searching.
-                    self.mode = Some(FixMode::NoFix);
-                    return None;
-                };
-                let mut f = fix(lat, lon);
-                let valid = !matches!(g.fix_type, None | Some(nmea::sentences::FixType::Invalid));
-                f.sats = g.fix_satellites;
-                f.hdop = g.hdop.map(f64::from);
-                f.height_m = match (g.altitude, g.geoid_separation) {
-                    (Some(a), Some(n)) => Some(f64::from(a) + f64::from(n)),
-                    (Some(a), None) => Some(f64::from(a)),
-                    _ => None,
-                };
-                f.mode = match (valid, self.mode) {
-                    (false, _) => FixMode::NoFix,
-                    (true, Some(m)) => m,
-                    (true, None) if f.height_m.is_some() && f.sats.is_some_and(|n| n >= 4) => {
-                        FixMode::ThreeD
-                    }
-                    (true, None) => FixMode::TwoD,
-                };
-                if let Some(t) = g.fix_time {
-                    let sod = seconds_of_day(&t);
-                    f.utc_s = self.date_days.map(|d| d as f64 * 86_400.0 + sod);
-                    if let Some((gt, la, lo, alt)) = self.gst
-                        && (gt - sod).abs() <= 1.5
-                    {
-                        f.eph_m = Some(la.hypot(lo));
-                        f.epv_m = alt;
-                    }
-                }
-                self.counters.take(f)
-            }
-            _ => None,
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn nmea_epoch_with_gst_and_bad_lines() {
-        let mut p = NmeaParser::default();
-        let lines = [
-            "$GPRMC,030719.000,A,3747.0873,S,17518.8938,E,0.69,181.39,311214,,,A*7D",
-            "$GPGSA,A,3,17,28,06,01,30,20,26,13,,,,,1.8,1.1,1.5*33",
-            "$GPGGA,030719.000,3747.0873,S,17518.8938,E,1,08,1.1,59.9,M,23.7,M,,0000*7D",
-            "$GPGGA,030719.000,3747.0873,S,17518.8938,E,1,08,1.1,59.9,M,23.7,M,,0000*7E",
-            "\u{1}\u{2}garbage$$",
-        ];
-        let fixes: Vec<GnssFix> = lines.iter().filter_map(|l| p.line(l)).collect();
-        assert_eq!(fixes.len(), 1);
-        let f = fixes[0];
-        assert!((f.lat_deg + 37.784_788).abs() < 1e-5 && (f.lon_deg - 175.314_897).abs() < 1e-5);
-        assert_eq!((f.mode, f.sats), (FixMode::ThreeD, Some(8)));
-        assert!((f.height_m.unwrap() - 83.6).abs() < 1e-3);
-        // 2014-12-31T03:07:19Z
-        assert_eq!(f.utc_s, Some(1_419_995_239.0));
-        assert_eq!(p.counters.bad_checksums, 1);
-        assert_eq!(p.counters.garbled, 1);
-    }
-
-    #[test]
     fn fixes_no_receiver_can_mean_are_counted_never_given() {
-        // A GGA whose checksum is right, at 99 deg 59' N, 181 deg 59' W.
-        let mut p = NmeaParser::default();
-        let gga = "$GPGGA,030719.000,9959.0000,N,18159.0000,W,1,08,1.1,59.9,M,23.7,M,,0000*71";
-        assert!(p.line(gga).is_none());
-        assert_eq!(
-            (
-                p.counters.invalid,
-                p.counters.bad_checksums,
-                p.counters.fixes
-            ),
-            (1, 0, 0)
-        );
         // gpsd: a 309-digit latitude, a latitude of 95.5, a SKY of 5000 satellites.
         let mut g = GpsdParser::default();
         let lat309 = format!(
@@ -307,6 +211,26 @@ mod tests {
         // The 309 digits are past what a JSON number can hold here: a garbled line.
         assert_eq!((g.counters.invalid, g.counters.garbled), (2, 1));
         assert_eq!(g.counters.describe_bad(), "garbled 1, invalid 2");
+    }
+
+    #[test]
+    fn gpsd_reads_one_receiver_and_no_simulator() {
+        let mut p = GpsdParser::default();
+        let tpv = |dev: &str, lat: f64, status: u8| {
+            format!(
+                r#"{{"class":"TPV","device":"{dev}","status":{status},"mode":3,"lat":{lat},"lon":11.5}}"#
+            )
+        };
+        // The first receiver with a fix is read; the other is counted, never mixed.
+        assert!(p.line(&tpv("/dev/ttyUSB0", 48.1, 1)).is_some());
+        assert!(p.line(&tpv("/dev/ttyACM0", -33.9, 1)).is_none());
+        assert!(p.line(&tpv("/dev/ttyUSB0", 48.1, 8)).is_none());
+        assert!(p.line(&tpv("/dev/ttyUSB0", 48.1, 6)).is_none());
+        assert_eq!((p.counters.other_device, p.counters.not_satellite), (1, 2));
+        // The one named in the config, whichever comes first.
+        let mut p = GpsdParser::reading(Some("/dev/ttyACM0".into()));
+        assert!(p.line(&tpv("/dev/ttyUSB0", 48.1, 1)).is_none());
+        assert!(p.line(&tpv("/dev/ttyACM0", -33.9, 2)).is_some());
     }
 
     #[test]

@@ -1,0 +1,182 @@
+//! GNSS from every receiver (issue 40): gpsd's own regression logs of real receivers
+//! (the shared set `gnss/`), each read by pdr and held against gpsd's decoding of it.
+
+mod common;
+
+use common::gnss_chk::{Score, log_lines, logs, read_chk, score};
+use pdr::nav::GnssFix;
+
+fn table(rows: &[(String, Score)]) -> String {
+    let mut t = String::from(
+        "log                              gpsd  rec  mode  1m  extra  date unrep rolled\n",
+    );
+    let mut all = Score::default();
+    for (n, s) in rows {
+        all.add(s);
+        t += &format!(
+            "{n:32} {:4} {:4} {:5} {:3} {:6} {:5} {:5} {:5}\n",
+            s.chk_fixes,
+            s.recorded,
+            s.same_mode,
+            s.within_1m,
+            s.extra,
+            s.wrong_date,
+            s.unreported,
+            s.gpsd_rolled
+        );
+    }
+    t += &format!(
+        "{:32} {:4} {:4} {:5} {:3} {:6} {:5} {:5} {:5}\n",
+        "all",
+        all.chk_fixes,
+        all.recorded,
+        all.same_mode,
+        all.within_1m,
+        all.extra,
+        all.wrong_date,
+        all.unreported,
+        all.gpsd_rolled
+    );
+    t
+}
+
+fn parse_all(lines: &[Vec<u8>]) -> Vec<GnssFix> {
+    let mut p = pdr::session::gnss::NmeaParser::default();
+    let mut fixes: Vec<GnssFix> = lines
+        .iter()
+        .flat_map(|l| p.line(&String::from_utf8_lossy(l)))
+        .collect();
+    fixes.extend(p.flush());
+    fixes
+}
+
+#[test]
+fn every_receiver_log_read_as_gpsd_reads_it() {
+    let Some(dir) = common::shared_dataset("gnss", "every_receiver_log_read_as_gpsd_reads_it")
+    else {
+        return;
+    };
+    let mut rows = Vec::new();
+    for (name, log, chk) in logs(&dir) {
+        let lines = log_lines(&std::fs::read(&log).unwrap());
+        let fixes = parse_all(&lines);
+        let c = read_chk(&std::fs::read_to_string(&chk).unwrap());
+        // PDR_GNSS_DEBUG=NAME says each mismatch of the logs named NAME...
+        let debug = std::env::var("PDR_GNSS_DEBUG").is_ok_and(|d| name.starts_with(&d));
+        if debug {
+            eprintln!("{name}:");
+        }
+        rows.push((name.clone(), score(&fixes, &c, debug)));
+    }
+    assert_bars(&rows, "NMEA parser");
+}
+
+/// The bars of issue 40 on one path's scores.
+fn assert_bars(rows: &[(String, Score)], path: &str) {
+    let t = table(rows);
+    let mut all = Score::default();
+    for (_, s) in rows {
+        all.add(s);
+    }
+    let taken = all.recorded as f64 / all.chk_fixes as f64;
+    let moded = all.same_mode as f64 / all.recorded.max(1) as f64;
+    eprintln!(
+        "{path}: {:.1} % of gpsd's fix epochs recorded, {:.1} % with its mode\n{t}",
+        taken * 100.0,
+        moded * 100.0
+    );
+    assert!(
+        taken >= 0.97,
+        "{path}: {:.1} % recorded\n{t}",
+        taken * 100.0
+    );
+    assert!(
+        moded >= 0.97,
+        "{path}: {:.1} % with gpsd's mode\n{t}",
+        moded * 100.0
+    );
+    assert_eq!(
+        all.within_1m, all.recorded,
+        "{path}: positions more than 1 m from gpsd's\n{t}"
+    );
+    assert_eq!(all.extra, 0, "{path}: fixes where gpsd has none\n{t}");
+    assert_eq!(all.wrong_date, 0, "{path}: wrong dates\n{t}");
+    for (n, s) in rows {
+        assert!(
+            s.chk_fixes == 0 || s.recorded > 0,
+            "{path}: {n} gave no fix\n{t}"
+        );
+    }
+}
+
+#[test]
+fn every_receiver_log_through_a_serial_port() {
+    let test = "every_receiver_log_through_a_serial_port";
+    let Some(dir) = common::shared_dataset("gnss", test) else {
+        return;
+    };
+    let logs = logs(&dir);
+    // Four receivers at a time, each on a pty of its own, read by the receiver thread
+    // `pdr live --gnss nmea:PTY` runs.
+    let rows: Vec<(String, Score)> = std::thread::scope(|sc| {
+        let handles: Vec<_> = logs
+            .chunks(logs.len().div_ceil(4))
+            .map(|chunk| {
+                sc.spawn(move || {
+                    chunk
+                        .iter()
+                        .map(|(name, log, chk)| {
+                            let fixes = through_pty(&std::fs::read(log).unwrap());
+                            let c = read_chk(&std::fs::read_to_string(chk).unwrap());
+                            (name.clone(), score(&fixes, &c, false))
+                        })
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().unwrap())
+            .collect()
+    });
+    assert_bars(&rows, "nmea: on a pty");
+}
+
+/// A receiver log written to a pty as the receiver would, read by pdr's receiver
+/// thread: the fixes it hands the session.
+fn through_pty(log: &[u8]) -> Vec<GnssFix> {
+    use std::time::{Duration, Instant};
+    let (mut master, slave) = serialport::TTYPort::pair().unwrap();
+    let path = serialport::SerialPort::name(&slave).unwrap();
+    let rx = pdr::session::gnss::GnssReceiver::start(
+        pdr::session::gnss::GnssUrl::parse(&format!("nmea:{path}"), 9600).unwrap(),
+    )
+    .unwrap();
+    let until = Instant::now() + Duration::from_secs(5);
+    while !rx.view().connected && Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let mut bytes = Vec::new();
+    for l in log_lines(log) {
+        bytes.extend_from_slice(l.strip_suffix(b"\r").unwrap_or(&l));
+        bytes.extend_from_slice(b"\r\n");
+    }
+    std::io::Write::write_all(&mut master, &bytes).unwrap();
+    // All read once the line counter stops for a second.
+    let mut got = Vec::new();
+    let mut last = (0, Instant::now());
+    let until = Instant::now() + Duration::from_secs(30);
+    while Instant::now() < until {
+        got.extend(rx.fixes());
+        let n = rx.view().counters.lines;
+        if n != last.0 {
+            last = (n, Instant::now());
+        } else if last.1.elapsed() > Duration::from_secs(1) {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    drop(slave);
+    got.extend(rx.fixes());
+    got
+}
