@@ -143,6 +143,32 @@ impl GnssFix {
     }
 }
 
+/// Why a fix is refused on its own merits, whatever the walk is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Unfit {
+    NotThreeD,
+    FewSats,
+    Inaccurate,
+}
+
+impl GnssFix {
+    /// Whether the receiver's fix is good enough to use, and its horizontal accuracy
+    /// (1 sigma) if so: a 3-D fix from `min_sats` or more satellites, accurate to
+    /// `max_eph_m` (the receiver's own estimate, else HDOP times `uere_m`). The same
+    /// decision whichever way the receiver is read (NMEA or gpsd).
+    pub fn fitness(&self, cfg: &GnssConfig) -> Result<f64, Unfit> {
+        if self.mode != FixMode::ThreeD {
+            return Err(Unfit::NotThreeD);
+        }
+        if self.sats.is_some_and(|n| n < cfg.min_sats) {
+            return Err(Unfit::FewSats);
+        }
+        self.horizontal_sigma_m(cfg.uere_m)
+            .filter(|s| *s <= cfg.max_eph_m)
+            .ok_or(Unfit::Inaccurate)
+    }
+}
+
 /// The latest UTC a fix can carry: 9999-12-31T23:59:59Z, s since 1970.
 pub const MAX_UTC_S: f64 = 253_402_300_799.0;
 

@@ -4,7 +4,7 @@
 use nalgebra::Matrix2;
 
 use super::*;
-use crate::nav::gnss::{Georeferencer, GnssFix, GnssStatus, Offered};
+use crate::nav::gnss::{Georeferencer, GnssFix, GnssStatus, Offered, Unfit};
 
 /// Fixes waiting for the samples of their time (the detectors' delay); more than this
 /// and the oldest are stale.
@@ -71,7 +71,6 @@ impl Pipeline {
             && fix.lat_deg.abs() <= 90.0
             && fix.lon_deg.abs() <= 180.0
             && fix.height_m.is_none_or(|h| h.is_finite() && h.abs() < 1e5);
-        let sigma = fix.horizontal_sigma_m(cfg.uere_m);
         if !cfg.enabled {
             r.disabled += 1;
             return;
@@ -80,17 +79,16 @@ impl Pipeline {
             r.unusable += 1;
             return;
         }
-        if fix.mode != crate::nav::gnss::FixMode::ThreeD {
-            r.not_3d += 1;
-            return;
-        }
-        if fix.sats.is_some_and(|n| n < cfg.min_sats) {
-            r.few_sats += 1;
-            return;
-        }
-        let Some(sigma) = sigma.filter(|s| *s <= cfg.max_eph_m) else {
-            r.inaccurate += 1;
-            return;
+        let sigma = match fix.fitness(&cfg) {
+            Ok(s) => s,
+            Err(why) => {
+                match why {
+                    Unfit::NotThreeD => r.not_3d += 1,
+                    Unfit::FewSats => r.few_sats += 1,
+                    Unfit::Inaccurate => r.inaccurate += 1,
+                }
+                return;
+            }
         };
         let late = self.t_s - fix.t_s > cfg.max_age_s;
         let backwards =

@@ -39,6 +39,8 @@ struct Epoch {
     date: Option<Days>,
     /// The sentences in the order they came.
     sentences: Vec<(String, Sentence)>,
+    /// The sentences' names, and the last one's with how many of it came before.
+    seen: Vec<SentenceId>,
     last: Option<SentenceId>,
 }
 
@@ -61,6 +63,10 @@ pub struct NmeaParser {
     altitude_known: bool,
     gsa_used: u32,
     last_mode: FixMode,
+    /// The last fix's HDOP and satellites: an epoch of RMC or GLL alone (which give
+    /// neither) has them, as gpsd keeps them, until an epoch without a fix.
+    last_hdop: Option<f64>,
+    last_sats: Option<u32>,
 }
 
 impl NmeaParser {
@@ -130,6 +136,7 @@ impl NmeaParser {
             s,
             Sentence::Zda { date: Some(_), .. } | Sentence::Rmc(_, Some(_))
         );
+        let mut pushed = false;
         match self.open.as_mut() {
             Some(e) => {
                 let same_time = match &s {
@@ -142,8 +149,12 @@ impl NmeaParser {
                     if dated_now && self.date.is_some_and(|(_, t)| Some(t) == e.time) {
                         e.date = self.date.map(|(d, _)| d);
                     }
-                    e.last = Some(id.clone());
+                    // The second GNGSA of an epoch is not its first.
+                    let n = e.seen.iter().filter(|x| **x == id).count();
+                    e.seen.push(id.clone());
+                    e.last = Some(format!("{id}#{n}"));
                     e.sentences.push((frame.talker.to_string(), s));
+                    pushed = true;
                 }
             }
             None => {
@@ -152,7 +163,12 @@ impl NmeaParser {
                 }
             }
         }
-        if self.ender.as_deref() == Some(id.as_str()) && self.open.is_some() {
+        if pushed
+            && self
+                .open
+                .as_ref()
+                .is_some_and(|e| e.last.is_some() && e.last == self.ender)
+        {
             self.close(&mut out, true);
         }
         out
@@ -194,6 +210,7 @@ impl NmeaParser {
         let mut fix: Option<GnssFix> = None;
         let mut have_full = false;
         let mut gsa_this_epoch = false;
+        let mut gsa_prns: Vec<u32> = Vec::new();
         let mut gga_sats: Vec<(&str, u32)> = Vec::new();
         let mut gsa_hdop = None;
         let (mut eph, mut epv) = (None, None);
@@ -255,10 +272,15 @@ impl NmeaParser {
                     not_satellite |= *estimated;
                     // One GSA a constellation: the satellites of all of them.
                     if !gsa_this_epoch {
-                        self.gsa_used = 0;
+                        gsa_prns.clear();
                         gsa_this_epoch = true;
                     }
-                    self.gsa_used += *used;
+                    for p in used {
+                        if !gsa_prns.contains(p) {
+                            gsa_prns.push(*p);
+                        }
+                    }
+                    self.gsa_used = gsa_prns.len() as u32;
                     gsa_hdop = gsa_hdop.or(*hdop);
                 }
                 Sentence::Gst {
@@ -282,19 +304,26 @@ impl NmeaParser {
         }
         let Some(mut f) = fix.filter(|_| matches!(mode, FixMode::TwoD | FixMode::ThreeD)) else {
             self.counters.no_fix += 1;
+            (self.last_hdop, self.last_sats) = (None, None);
             return None;
         };
         f.mode = mode;
         // One GGA a constellation (GPGGA, GLGGA, ...): the satellites of all of them.
         gga_sats.dedup_by(|a, b| a.0 == b.0);
-        if let Some(gn) = gga_sats.iter().find(|(t, _)| *t == "GN") {
+        if gsa_this_epoch && self.gsa_used > 0 {
+            // The satellites the receiver lists as used (every constellation's GSA, each
+            // PRN once), as gpsd counts them.
+            f.sats = Some(self.gsa_used);
+        } else if let Some(gn) = gga_sats.iter().find(|(t, _)| *t == "GN") {
             f.sats = Some(gn.1);
         } else if !gga_sats.is_empty() {
             f.sats = Some(gga_sats.iter().map(|(_, n)| n).sum());
         } else if f.sats.is_none() && self.gsa_used > 0 {
             f.sats = Some(self.gsa_used);
         }
-        f.hdop = f.hdop.or(gsa_hdop);
+        f.hdop = f.hdop.or(gsa_hdop).or(self.last_hdop);
+        f.sats = f.sats.or(self.last_sats);
+        (self.last_hdop, self.last_sats) = (f.hdop, f.sats);
         f.eph_m = eph.filter(|e| *e > 0.0);
         f.epv_m = epv.filter(|e| *e > 0.0);
         if let Some(t) = e.time {
@@ -381,6 +410,48 @@ mod tests {
         // 2014-12-31T03:07:19Z
         assert_eq!(f.utc_s, Some(1_419_995_239.0));
         assert_eq!((p.counters.bad_checksums, p.counters.garbled), (1, 1));
+    }
+
+    fn sentence(body: &str) -> String {
+        format!("${body}*{:02X}", body.bytes().fold(0u8, |a, b| a ^ b))
+    }
+
+    #[test]
+    fn the_first_fix_after_midnight_has_the_new_date_though_its_gga_came_first() {
+        let lines: Vec<String> = [
+            "GPGGA,235959.00,4807.0380,N,01131.0000,E,1,08,0.9,545.4,M,46.9,M,,",
+            "GPRMC,235959.00,A,4807.0380,N,01131.0000,E,0.0,0.0,311226,,,A",
+            "GPGGA,000000.00,4807.0380,N,01131.0000,E,1,08,0.9,545.4,M,46.9,M,,",
+            "GPRMC,000000.00,A,4807.0380,N,01131.0000,E,0.0,0.0,010127,,,A",
+            // No RMC in this epoch: the last date, the same day.
+            "GPGGA,000001.00,4807.0380,N,01131.0000,E,1,08,0.9,545.4,M,46.9,M,,",
+        ]
+        .iter()
+        .map(|b| sentence(b))
+        .collect();
+        let refs: Vec<&str> = lines.iter().map(String::as_str).collect();
+        let (f, _) = run(&refs);
+        let utc: Vec<f64> = f.iter().filter_map(|f| f.utc_s).collect();
+        // 2026-12-31T23:59:59Z, 2027-01-01T00:00:00Z and 00:00:01Z.
+        assert_eq!(utc, vec![1_798_761_599.0, 1_798_761_600.0, 1_798_761_601.0]);
+    }
+
+    #[test]
+    fn receivers_of_one_sentence_and_simulators() {
+        // GLL alone: 2-D, no date (no fix UTC); RMC alone: 2-D, dated.
+        let gll = sentence("GPGLL,5119.881,N,00125.169,E,164326,A,D");
+        let (f, _) = run(&[&gll]);
+        assert_eq!((f.len(), f[0].mode, f[0].utc_s), (1, FixMode::TwoD, None));
+        let rmc = sentence("GPRMC,164326,A,5119.881,N,00125.169,E,0.0,0.0,210322,,,A");
+        let (f, _) = run(&[&rmc]);
+        assert!(f[0].utc_s.is_some() && f[0].mode == FixMode::TwoD);
+        // A simulator (GGA quality 8, RMC mode S): no fix, counted.
+        let (f, p) = run(&[
+            &sentence("GPRMC,214350,V,4023.8600,N,00339.1630,W,10.8,0.0,140605,2.5,W,S"),
+            &sentence("GPGGA,214350,4023.8600,N,00339.1630,W,8,09,2.0,695.7,M,51.6,M,,"),
+        ]);
+        assert!(f.is_empty());
+        assert_eq!(p.counters.not_satellite, 1);
     }
 
     #[test]

@@ -270,7 +270,7 @@ impl Parser {
     /// The receiver went quiet: an epoch it was sending is complete.
     fn flush(&mut self) -> Option<GnssFix> {
         match self {
-            Self::Gpsd(_) => None,
+            Self::Gpsd(p) => p.flush(),
             Self::Nmea(p) => p.flush(),
         }
     }

@@ -201,7 +201,7 @@ pub enum Sentence {
     Gsa {
         mode: Option<u8>,
         estimated: bool,
-        used: u32,
+        used: Vec<u32>,
         hdop: Option<f64>,
     },
     /// GST: the time and the 1-sigma latitude, longitude and altitude errors, m.
@@ -326,9 +326,13 @@ impl Sentence {
             }
             "GSA" => {
                 let m = f.field(1);
-                let used = (2..14.min(f.fields.len().saturating_sub(3)))
-                    .filter(|&k| !f.field(k).is_empty())
-                    .count() as u32;
+                // The PRNs, up to the PDOP (the first field with a point).
+                let used = f.fields[2.min(f.fields.len())..]
+                    .iter()
+                    .take_while(|x| !x.contains('.'))
+                    .filter_map(|x| x.trim().parse::<u32>().ok())
+                    .filter(|p| (1..=600).contains(p))
+                    .collect();
                 Self::Gsa {
                     mode: m.parse::<u8>().ok().filter(|m| (1..=3).contains(m)),
                     estimated: m == "E",
@@ -411,14 +415,15 @@ mod tests {
     fn what_receivers_really_write() {
         let read = |l: &str| Sentence::read(&frame(l).unwrap());
         // A GSA with an empty VDOP.
-        assert!(matches!(
+        assert_eq!(
             read("$GPGSA,A,2,10,13,23,,,,,,,,,,10.5,10.5,*1F"),
             Sentence::Gsa {
                 mode: Some(2),
-                used: 3,
-                ..
+                estimated: false,
+                used: vec![10, 13, 23],
+                hdop: Some(10.5),
             }
-        ));
+        );
         // A GNS with a mode a constellation.
         let gns = "$GNGNS,043539.00,4333.190206,N,00127.618380,E,AAAAN,14,1.3,250.8,50.0,,,V*62";
         // Navigational status V: not valid for navigation, not used.
