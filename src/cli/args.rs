@@ -48,19 +48,22 @@ The manifest format and the metrics are in the README (\"Manifest schema\")."
     )]
     Eval(EvalArgs),
     /// Replay a recording in the project's format: on the screen in a terminal (with
-    /// pause), else status lines and a summary.
+    /// pause), else status lines and a summary; its alarms and keys again, and to the
+    /// team and TAK as a live walker.
     #[command(
         after_help = "Examples:\n  pdr replay walk.csv\n  pdr replay walk.csv --no-tui --speed 0\n  \
 pdr replay walk.csv --no-tui --speed 20 --publish mqtt://127.0.0.1:1883 --team t --walker w1"
     )]
     Replay(ReplayArgs),
-    /// Navigate live from the IMU on a serial port, recording the session.
+    /// Navigate live from the IMU on a serial port, recording the session: the screen,
+    /// the no-motion alarm and mayday, GNSS, check-ins, the team uplink and TAK.
     #[command(
         after_help = "Examples:\n  pdr live --port /dev/ttyUSB0 --protocol memsense\n  \
 pdr live --port /dev/ttyACM0 --protocol csv --no-tui --duration 60"
     )]
     Live(LiveArgs),
-    /// Export a recording's walk: local-frame GPX-like XML, GPX 1.1, CSV or GeoJSON.
+    /// Export a recording's walk: local-frame GPX-like XML, GPX 1.1, CSV, GeoJSON or
+    /// KML, with its alarms, orders and check-ins.
     #[command(
         after_help = "Examples:\n  pdr export walk.csv -f local -o walk.xml\n  \
 pdr export walk.csv -f gpx -o walk.gpx --origin 45.07,7.68,240,0\n  pdr export walk.csv -f csv -o -"
@@ -119,7 +122,8 @@ pdr export logs/manifest.toml#walk-3 -f gpx -o walk.gpx"
     )]
     Paper(PaperArgs),
     /// The command post: every walker of a team on one screen, live, through the MQTT
-    /// broker they publish to (`pdr live --publish`); the recorded walks exported.
+    /// broker they publish to (`pdr live --publish`); maydays, orders (evacuate, roll
+    /// call, check-in), TAK; the recorded walks exported.
     #[command(
         after_help = "Examples:\n  pdr team --broker mqtt://192.168.1.10:1883 --team alpha\n  \
 pdr team --broker mqtts://post.example:8883 --team alpha --no-tui --record debrief\n  \
