@@ -156,13 +156,21 @@ fn through_pty(log: &[u8]) -> Vec<GnssFix> {
     while !rx.view().connected && Instant::now() < until {
         std::thread::sleep(Duration::from_millis(10));
     }
-    let mut bytes = Vec::new();
-    for l in log_lines(log) {
-        bytes.extend_from_slice(l.strip_suffix(b"\r").unwrap_or(&l));
-        bytes.extend_from_slice(b"\r\n");
-    }
+    let bytes: Vec<u8> = log_lines(log).iter().flat_map(|l| as_sent(l)).collect();
     std::io::Write::write_all(&mut master, &bytes).unwrap();
     // All read once the line counter stops for a second.
+    let got = fixes_until_quiet(&rx, Duration::from_secs(1));
+    drop(slave);
+    got
+}
+
+/// The fixes `rx` hands on until its line counter has not moved for `quiet` (at most
+/// 30 s).
+fn fixes_until_quiet(
+    rx: &pdr::session::gnss::GnssReceiver,
+    quiet: std::time::Duration,
+) -> Vec<GnssFix> {
+    use std::time::{Duration, Instant};
     let mut got = Vec::new();
     let mut last = (0, Instant::now());
     let until = Instant::now() + Duration::from_secs(30);
@@ -171,14 +179,20 @@ fn through_pty(log: &[u8]) -> Vec<GnssFix> {
         let n = rx.view().counters.lines;
         if n != last.0 {
             last = (n, Instant::now());
-        } else if last.1.elapsed() > Duration::from_secs(1) {
+        } else if last.1.elapsed() > quiet {
             break;
         }
         std::thread::sleep(Duration::from_millis(20));
     }
-    drop(slave);
     got.extend(rx.fixes());
     got
+}
+
+/// A log line as a receiver sends it: ended by CR LF.
+fn as_sent(l: &[u8]) -> Vec<u8> {
+    let mut b = l.strip_suffix(b"\r").unwrap_or(l).to_vec();
+    b.extend_from_slice(b"\r\n");
+    b
 }
 
 /// A receiver log fed to a real gpsd (Debian's) on a pty, read by pdr's receiver thread
@@ -209,24 +223,10 @@ fn through_gpsd(gpsd: &std::path::Path, log: &[u8]) -> Vec<GnssFix> {
     // sentence (TXT) is sent until gpsd says it reads an NMEA receiver there.
     wait_for_nmea_driver(port, &mut master);
     for l in log_lines(log) {
-        let mut b = l.strip_suffix(b"\r").unwrap_or(&l).to_vec();
-        b.extend_from_slice(b"\r\n");
-        std::io::Write::write_all(&mut master, &b).unwrap();
+        std::io::Write::write_all(&mut master, &as_sent(&l)).unwrap();
         std::thread::sleep(Duration::from_millis(1));
     }
-    let mut got = Vec::new();
-    let mut last = (0, Instant::now());
-    let until = Instant::now() + Duration::from_secs(30);
-    while Instant::now() < until {
-        got.extend(rx.fixes());
-        let n = rx.view().counters.lines;
-        if n != last.0 {
-            last = (n, Instant::now());
-        } else if last.1.elapsed() > Duration::from_millis(1500) {
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let got = fixes_until_quiet(&rx, Duration::from_millis(1500));
     drop(rx);
     let _ = daemon.kill();
     let _ = daemon.wait();

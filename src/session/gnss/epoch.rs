@@ -363,18 +363,7 @@ fn merge(fix: &mut Option<GnssFix>, p: &Position, full: bool, have_full: &mut bo
             (f.lat_deg, f.lon_deg) = (lat, lon);
         }
     }
-    let f = fix.get_or_insert(GnssFix {
-        t_s: f64::NAN,
-        utc_s: None,
-        lat_deg: lat,
-        lon_deg: lon,
-        height_m: None,
-        eph_m: None,
-        epv_m: None,
-        hdop: None,
-        mode: FixMode::Unknown,
-        sats: None,
-    });
+    let f = fix.get_or_insert_with(|| super::parse::fix(lat, lon));
     if f.height_m.is_none() {
         f.height_m = p.alt_msl.map(|a| a + p.geoid_sep.unwrap_or(0.0));
     }
@@ -412,9 +401,7 @@ mod tests {
         assert_eq!((p.counters.bad_checksums, p.counters.garbled), (1, 1));
     }
 
-    fn sentence(body: &str) -> String {
-        format!("${body}*{:02X}", body.bytes().fold(0u8, |a, b| a ^ b))
-    }
+    use super::super::sentence::with_checksum as sentence;
 
     #[test]
     fn the_first_fix_after_midnight_has_the_new_date_though_its_gga_came_first() {

@@ -65,7 +65,7 @@ impl LineCounters {
 }
 
 /// A fix as the receiver gives it: its time on the IMU's clock is set on arrival.
-fn fix(lat: f64, lon: f64) -> GnssFix {
+pub(super) fn fix(lat: f64, lon: f64) -> GnssFix {
     GnssFix {
         t_s: f64::NAN,
         utc_s: None,

@@ -373,13 +373,15 @@ pub fn rmc_days((d, m, yy): (u32, u32, u32)) -> Option<Days> {
     days_from_ymd(i32::try_from(y).ok()?, m, d)
 }
 
+/// `body` as a sentence, with its checksum (for tests).
+#[cfg(test)]
+pub(crate) fn with_checksum(body: &str) -> String {
+    format!("${body}*{:02X}", body.bytes().fold(0u8, |a, b| a ^ b))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    pub fn with_checksum(body: &str) -> String {
-        format!("${body}*{:02X}", body.bytes().fold(0u8, |a, b| a ^ b))
-    }
 
     #[test]
     fn frames_and_fields() {
