@@ -195,35 +195,114 @@ fn the_way_back_of_a_walk_with_a_loop_does_not_repeat_it() {
     let _ = std::fs::remove_dir_all(&d);
 }
 
-/// On the walker's screen, `w` shows the way back: the next instruction, the distance
-/// to the entry and how well the position is known, and draws it on the map.
-#[test]
-fn the_screen_shows_the_way_back_on_w() {
-    use pdr::live::{LiveState, ReplaySession, StateSource};
+/// The demo walk's recording, and the walker's state `t_s` into it.
+fn demo_at(
+    t_s: f64,
+) -> (
+    pdr::imu::recording::RecordingHeader,
+    pdr::imu::Recording,
+    pdr::live::LiveState,
+) {
     use pdr::nav::{NavConfig, NavEvent, Pipeline};
-    use pdr::tui::run::{ScriptedEvents, run};
-    use pdr::tui::{App, TuiConfig};
-    use ratatui::Terminal;
-    use ratatui::backend::TestBackend;
-    use ratatui::crossterm::event::{Event, KeyCode, KeyEvent, KeyModifiers};
-
     let text = std::fs::read_to_string(repo().join("assets/demo/walk.csv")).unwrap();
     let (h, rec) = pdr::imu::recording::parse_pdr_recording(&text, Path::new("demo.csv")).unwrap();
-    // 40 s into the demo walk, 14 m from the start along its curve.
     let mut p = Pipeline::new(NavConfig::default(), h.rate_hz);
     let mut footfalls = Vec::new();
-    for s in rec.samples.iter().filter(|s| s.t_s <= 40.0) {
+    for s in rec.samples.iter().filter(|s| s.t_s <= t_s) {
         for e in p.push(s) {
             if let NavEvent::Footfall(f) = e {
                 footfalls.push(f);
             }
         }
     }
-    let st = LiveState {
+    let st = pdr::live::LiveState {
         snapshot: p.snapshot(),
         footfalls,
-        ..LiveState::default()
+        ..Default::default()
     };
+    (h, rec, st)
+}
+
+/// The post's way to a walker comes on by itself on the rescuer's screen, ends at that
+/// walker, and `w` goes on to the way back, then off, then back to it.
+#[test]
+fn the_screen_shows_the_way_to_a_walker_the_post_sent() {
+    use pdr::tui::{App, TuiConfig};
+    use ratatui::Terminal;
+    use ratatui::backend::TestBackend;
+    use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+
+    // 40 s into the demo; the downed walker went 20 m along y from the start, then 6 m
+    // along x.
+    let (_, _, mut st) = demo_at(40.0);
+    let trail: Vec<pdr::way::TrailPoint> = (0..=26)
+        .map(|k| {
+            let (x, y) = if k <= 20 {
+                (0.0, k as f64)
+            } else {
+                ((k - 20) as f64, 20.0)
+            };
+            pdr::way::TrailPoint {
+                t_s: k as f64,
+                p: nalgebra::Vector3::new(x, y, 0.0),
+                floor: 0,
+            }
+        })
+        .collect();
+    st.way_to = Some(pdr::way::WayTo {
+        order_id: "p-7".into(),
+        walker: "w1".into(),
+        trail,
+        end_ce95_m: 4.0,
+        shared_start: true,
+    });
+    let mut app = App::new(TuiConfig::default(), true);
+    let shown = app.shown_way(&st).unwrap();
+    assert_eq!(shown.title, "WAY TO w1 +-4 m, shared start");
+    assert_eq!(shown.way.entry.p, nalgebra::Vector3::new(6.0, 20.0, 0.0));
+    let draw = |app: &App| {
+        let mut t = Terminal::new(TestBackend::new(140, 40)).unwrap();
+        t.draw(|f| pdr::tui::render::draw(f, app, &st)).unwrap();
+        t.backend().to_string()
+    };
+    let frame = draw(&app);
+    assert!(frame.contains("WAY TO w1 +-4 m, shared start"), "{frame}");
+    assert!(frame.contains("m to w1"), "{frame}");
+    let src = pdr::live::ReplaySession::start(
+        Vec::new(),
+        200.0,
+        pdr::nav::NavConfig::default(),
+        0.0,
+        "none",
+        pdr::live::ReplayWith::default(),
+    )
+    .unwrap();
+    let key = |app: &mut App| {
+        let k = KeyEvent::new(KeyCode::Char('w'), KeyModifiers::NONE);
+        let _ = app.on_key(k, &st, &src);
+        app.shown_way(&st).map(|w| w.title)
+    };
+    assert_eq!(key(&mut app).as_deref(), Some("WAY BACK"));
+    assert_eq!(key(&mut app), None);
+    assert_eq!(
+        key(&mut app).as_deref(),
+        Some("WAY TO w1 +-4 m, shared start")
+    );
+}
+
+/// On the walker's screen, `w` shows the way back: the next instruction, the distance
+/// to the entry and how well the position is known, and draws it on the map.
+#[test]
+fn the_screen_shows_the_way_back_on_w() {
+    use pdr::live::{ReplaySession, StateSource};
+    use pdr::nav::NavConfig;
+    use pdr::tui::run::{ScriptedEvents, run};
+    use pdr::tui::{App, TuiConfig};
+    use ratatui::Terminal;
+    use ratatui::backend::TestBackend;
+    use ratatui::crossterm::event::{Event, KeyCode, KeyEvent, KeyModifiers};
+
+    let (h, rec, st) = demo_at(40.0);
     let mut app = App::new(TuiConfig::default(), true);
     app.way_from = Some(st.footfalls.len());
     let way = app.way_back(&st).unwrap();

@@ -123,7 +123,7 @@ pdr export logs/manifest.toml#walk-3 -f gpx -o walk.gpx"
     Paper(PaperArgs),
     /// The command post: every walker of a team on one screen, live, through the MQTT
     /// broker they publish to (`pdr live --publish`); maydays, orders (evacuate, roll
-    /// call, check-in), TAK; the recorded walks exported.
+    /// call, check-in, a rescuer's way to a downed walker), TAK; the walks exported.
     #[command(
         after_help = "Examples:\n  pdr team --broker mqtt://192.168.1.10:1883 --team alpha\n  \
 pdr team --broker mqtts://post.example:8883 --team alpha --no-tui --record debrief\n  \
@@ -303,7 +303,7 @@ pub struct TeamArgs {
     /// The team to follow (default `uplink.team`)
     #[arg(long, value_name = "NAME")]
     pub team: Option<String>,
-    /// Status lines (a table a second) instead of the screen
+    /// Status lines (a table a second) instead of the screen; orders on standard input
     #[arg(long)]
     pub no_tui: bool,
     /// Store every message received in DIR/team-TEAM.jsonl (for `pdr team export`)
@@ -325,11 +325,11 @@ pub struct TeamArgs {
 #[derive(Subcommand)]
 pub enum TeamCmd {
     /// Write the team's recorded walks (from `pdr team --record DIR`) into one file: a
-    /// track per walker
+    /// track per walker, each way sent to a rescuer a route
     Export {
         /// The folder `pdr team --record` wrote
         dir: PathBuf,
-        /// gpx or geojson
+        /// gpx, geojson or kml
         #[arg(short, long, value_enum)]
         format: TeamFormat,
         /// The file to write (`-`: standard output)

@@ -22,6 +22,7 @@ mod analysis;
 pub mod args;
 pub mod logging;
 mod report;
+mod rescue;
 mod session;
 pub mod signals;
 mod team;

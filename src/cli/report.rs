@@ -182,6 +182,8 @@ pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
     let mut keys = keys.iter().peekable();
     let mut alarm = pdr::alarm::NoMotionAlarm::new(alarm.clone());
     let mut orders = OrdersSaid::default();
+    let mut footfalls: Vec<pdr::nav::Footfall> = Vec::new();
+    let started_epoch_s = pdr::uplink::now_epoch_s();
     super::signals::read_alarm_keys_from_stdin();
     use pdr::nav::NavEvent;
     let mut navigator = pdr::nav::Navigator::new(nav.clone(), rate_hz);
@@ -218,6 +220,27 @@ pub(crate) fn play<I: Iterator<Item = pdr::nav::ImuSample>>(
                     writeln!(out, "{:6.1} s  answered the post's {}", s.t_s, o.order)?;
                     orders.done.push(o.id);
                 }
+            }
+            // A way the post sends is taken (and answered) before the orders are said.
+            for o in orders.open(uplink.as_ref()) {
+                if o.order != "way" {
+                    continue;
+                }
+                footfalls.append(&mut navigator.take_footfalls());
+                let sn = navigator.pipeline().snapshot();
+                let own = uplink.as_ref().and_then(|u| u.composer.origin_now(&sn));
+                match pdr::live::way_to_of(&o, own.as_ref(), started_epoch_s) {
+                    Ok(w) => writeln!(
+                        out,
+                        "{}",
+                        super::rescue::way_to_lines(&w, &footfalls, &sn, own.as_ref())
+                    )?,
+                    Err(m) => writeln!(out, "{:6.1} s  the post's way is not taken: {m}", s.t_s)?,
+                }
+                if let Some(u) = uplink.as_mut() {
+                    u.composer.answer(&o.id);
+                }
+                orders.done.push(o.id);
             }
             orders.say_new(uplink.as_ref(), s.t_s, out)?;
         }

@@ -318,12 +318,11 @@ pub(crate) fn run_live(
             writeln!(out, "{}", pdr::alarm::event_line(e))?;
         }
         alarm_said = st.alarm_events.len();
-        for o in st.open_orders() {
-            if !orders_said.contains(&o.id) {
-                writeln!(out, "{}", pdr::live::order_line(st.snapshot.t_s, o))?;
-                orders_said.push(o.id.clone());
-            }
-        }
+        let own = cfg
+            .export
+            .origin()
+            .or(st.snapshot.gnss.georef.map(|g| g.origin));
+        super::rescue::say_orders(&mut out, &st, &mut orders_said, own.as_ref())?;
         if start.elapsed().as_secs_f64() < next_line {
             continue;
         }

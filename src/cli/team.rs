@@ -252,9 +252,31 @@ fn post_commands_from_stdin() -> std::sync::mpsc::Receiver<String> {
     rx
 }
 
+/// What the post says of a way it sent: to whom, to where, how well that is known.
+fn way_sent(o: &pdr::uplink::message::OrderMessage) -> String {
+    let Some(w) = &o.way else {
+        return format!("sent the way ({})", o.id);
+    };
+    let end = match (w.geo.last(), w.points.last()) {
+        (Some(g), _) => format!("{:.7},{:.7}", g[0], g[1]),
+        (None, Some(p)) => format!("local ({:.1}, {:.1}, {:.1}) m", p[0], p[1], p[2]),
+        (None, None) => "nowhere".into(),
+    };
+    format!(
+        "sent {} the way to {} ({} points, to {end} +-{:.1} m (95 %); {})",
+        o.to.join(", "),
+        w.walker,
+        w.points.len(),
+        w.ce95_m,
+        o.id
+    )
+}
+
 /// One command of the post: `evacuate [WALKER...]`, `roll-call` (or `par`), `ack
-/// WALKER` (the post has that walker's distress) and `checkin WALKER POINT` (the walker
-/// is at that known point of their points file). What it did, in words.
+/// WALKER` (the post has that walker's distress), `checkin WALKER POINT` (the walker
+/// is at that known point of their points file) and `way RESCUER [WALKER]` (the
+/// rescuer is sent the way to the walker, default the one in distress). What it did,
+/// in words.
 pub(crate) fn post_command(post: &CommandPost, line: &str) -> Result<String, String> {
     let mut words = line.split_whitespace();
     let Some(cmd) = words.next() else {
@@ -285,8 +307,18 @@ pub(crate) fn post_command(post: &CommandPost, line: &str) -> Result<String, Str
             let o = post.order("check-in", vec![w.clone()], &point)?;
             Ok(format!("told {w} they are at {point} ({})", o.id))
         }
+        "way" => {
+            let (Some(rescuer), None) = (to.first(), to.get(2)) else {
+                return Err(
+                    "way takes the rescuer, then the walker the way leads to (default: the one in distress)"
+                        .into(),
+                );
+            };
+            let o = post.send_way(rescuer, to.get(1).map(String::as_str))?;
+            Ok(way_sent(&o))
+        }
         other => Err(format!(
-            "{:?} is not evacuate [WALKER...], roll-call, ack WALKER or checkin WALKER POINT",
+            "{:?} is not evacuate [WALKER...], roll-call, ack WALKER, checkin WALKER POINT or way RESCUER [WALKER]",
             pdr::files::printable(other)
         )),
     }

@@ -12,6 +12,9 @@ use serde::{Deserialize, Serialize};
 
 use super::validate::Invalid;
 
+/// The floors pdr counts (and a message may carry): a thousand storeys either way.
+pub const FLOOR_RANGE: std::ops::RangeInclusive<i32> = -1000..=1000;
+
 /// `[nav.floors]`.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]

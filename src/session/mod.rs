@@ -9,6 +9,7 @@ pub mod gnss;
 mod link;
 mod live;
 mod replay;
+mod rescue;
 
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -20,6 +21,7 @@ pub use config::LiveConfig;
 pub use link::{DEGRADED_SHARE, LinkAlert, LinkState, LinkStatus};
 pub use live::{ByteSource, LiveSession, Opener, SessionSetup, serial_opener};
 pub use replay::{ReplaySession, ReplayWith};
+pub use rescue::way_to_of;
 
 /// The latest state of a session.
 #[derive(Debug, Clone, Default)]
@@ -42,6 +44,8 @@ pub struct LiveState {
     pub check_ins: Vec<CheckInAsk>,
     /// Check-ins made, in order.
     pub checked_in: Vec<CheckedInAt>,
+    /// The way to a walker who is down, as the post sent it (the latest).
+    pub way_to: Option<crate::way::WayTo>,
 }
 
 impl LiveState {
@@ -186,6 +190,7 @@ impl LiveState {
             orders_done: Vec::new(),
             check_ins: Vec::new(),
             checked_in: Vec::new(),
+            way_to: None,
         }
     }
 }
@@ -227,6 +232,9 @@ pub(crate) fn refresh_from(shared: &Mutex<LiveState>, st: &mut LiveState) {
     st.alarm = g.alarm;
     st.orders_done.clone_from(&g.orders_done);
     st.checked_in.clone_from(&g.checked_in);
+    if st.way_to.as_ref().map(|w| &w.order_id) != g.way_to.as_ref().map(|w| &w.order_id) {
+        st.way_to.clone_from(&g.way_to);
+    }
     match g.alarm_events.get(st.alarm_events.len()..) {
         Some(new) => st.alarm_events.extend_from_slice(new),
         None => st.alarm_events.clone_from(&g.alarm_events),
@@ -448,8 +456,10 @@ impl Outbox {
                 &o.order,
                 &format!("{} {}", o.id, o.words()),
             );
-            if o.order == "check-in" {
-                self.check_in_order(&mut g, &o);
+            match o.order.as_str() {
+                "check-in" => self.check_in_order(&mut g, &o),
+                "way" => self.way_order(&mut g, &o),
+                _ => {}
             }
         }
         self.last_publish = Instant::now();

@@ -152,6 +152,15 @@ pub struct App {
     /// The way back while it is on (`w`): the footfalls of the trail it follows (those
     /// walked before it was asked for).
     pub way_from: Option<usize>,
+    /// The post's way to a walker that the walker turned off (its order id).
+    pub way_to_off: Option<String>,
+}
+
+/// The way on the screen: its name ("WAY BACK", "WAY TO w1"), where it ends, the way.
+pub struct ShownWay {
+    pub title: String,
+    pub end: String,
+    pub way: crate::way::Way,
 }
 
 impl App {
@@ -177,7 +186,73 @@ impl App {
             points: Vec::new(),
             check_in_menu: None,
             way_from: None,
+            way_to_off: None,
         }
+    }
+
+    /// The way on the screen: the post's way to a walker while it is on (it comes on
+    /// when it arrives), else the way back while that is on.
+    pub fn shown_way(&self, st: &LiveState) -> Option<ShownWay> {
+        if let Some(to) = st
+            .way_to
+            .as_ref()
+            .filter(|w| self.way_to_off.as_ref() != Some(&w.order_id))
+        {
+            let sn = &st.snapshot;
+            if !sn.aligned {
+                return None;
+            }
+            let here = crate::way::here_from(
+                &st.footfalls,
+                sn.t_s,
+                sn.position_n,
+                sn.drift.uncertainty.ce95_m(),
+            );
+            let name = crate::files::printable(&to.walker).into_owned();
+            return Some(ShownWay {
+                // The downed walker's own uncertainty at its end; the shared start
+                // said, as it is an assumption.
+                title: format!(
+                    "WAY TO {name} +-{:.0} m{}",
+                    to.end_ce95_m,
+                    if to.shared_start {
+                        ", shared start"
+                    } else {
+                        ""
+                    }
+                ),
+                end: name,
+                way: crate::way::way_to_walker(to, here),
+            });
+        }
+        self.way_back(st).map(|way| ShownWay {
+            title: "WAY BACK".into(),
+            end: "the entry".into(),
+            way,
+        })
+    }
+
+    /// `w`: the way to a walker (when the post sent one), then the way back, then off.
+    fn cycle_way(&mut self, st: &LiveState) {
+        let to = st.way_to.as_ref();
+        let to_on = to.is_some_and(|w| self.way_to_off.as_ref() != Some(&w.order_id));
+        self.message = Some(if to_on {
+            self.way_to_off = to.map(|w| w.order_id.clone());
+            self.way_from = Some(st.footfalls.len());
+            "WAY BACK on: the trail so far, to the start (w: off)".into()
+        } else if self.way_from.is_some() {
+            self.way_from = None;
+            "way back off".into()
+        } else if let Some(w) = to {
+            self.way_to_off = None;
+            format!(
+                "WAY TO {} on: the post's way (w: the way back)",
+                crate::files::printable(&w.walker)
+            )
+        } else {
+            self.way_from = Some(st.footfalls.len());
+            "WAY BACK on: the trail so far, to the start (w: off)".into()
+        });
     }
 
     /// The way back from where the walker is now to the start, along the trail walked
@@ -320,20 +395,7 @@ impl App {
             KeyCode::Char('i') => self.open_check_in(st),
             KeyCode::Char('m') => return self.mark(st),
             KeyCode::Char('l') => self.show_loops = !self.show_loops,
-            KeyCode::Char('w') => {
-                self.way_from = match self.way_from {
-                    Some(_) => None,
-                    None => Some(st.footfalls.len()),
-                };
-                self.message = Some(
-                    if self.way_from.is_some() {
-                        "WAY BACK on: the trail so far, to the start (w: off)"
-                    } else {
-                        "way back off"
-                    }
-                    .into(),
-                );
-            }
+            KeyCode::Char('w') => self.cycle_way(st),
             KeyCode::Char('e') => return self.export().into_iter().collect(),
             KeyCode::Char('r') => self.confirm = Some(Confirm::ResetOrigin),
             _ => {}

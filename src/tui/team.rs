@@ -54,6 +54,8 @@ pub struct PostView {
     pub pan_m: (f64, f64),
     /// The first table row shown.
     pub scroll: usize,
+    /// What the last order key did (sent, or why not), on the footer.
+    pub said: Option<String>,
 }
 
 impl Default for PostView {
@@ -62,6 +64,7 @@ impl Default for PostView {
             zoom: 1.0,
             pan_m: (0.0, 0.0),
             scroll: 0,
+            said: None,
         }
     }
 }
@@ -196,7 +199,7 @@ pub fn draw(f: &mut Frame, st: &PostState, now_s: f64, cfg: &TeamConfig, view: &
             .block(
                 Block::default()
                     .borders(Borders::ALL)
-                    .title(" MAYDAY and orders: a acknowledges the oldest MAYDAY, E evacuates all, R calls the roll ")
+                    .title(" MAYDAY and orders: a acknowledges the oldest MAYDAY, g sends the nearest walker the way to it, E evacuates all, R calls the roll ")
                     .style(red),
             ),
             split[0],
@@ -217,6 +220,12 @@ pub fn draw(f: &mut Frame, st: &PostState, now_s: f64, cfg: &TeamConfig, view: &
         foot.push(Span::styled(
             format!(", {} refused", b.refused_total()),
             Style::default().fg(Color::Yellow),
+        ));
+    }
+    if let Some(m) = &view.said {
+        foot.push(Span::styled(
+            format!("  {}", crate::files::printable(m)),
+            Style::default().add_modifier(Modifier::BOLD),
         ));
     }
     if let Some(c) = &st.cot {
@@ -369,11 +378,21 @@ fn draw_tracks(f: &mut Frame, st: &PostState, r: Rect, view: &PostView) {
             )
         })
         .collect();
+    // The way the post sent last, from the rescuer to the walker it leads to.
+    let way = b.way_on_map();
+    let way_note = way.as_ref().map_or(String::new(), |w| {
+        format!(
+            "· WAY TO {} for {} (yellow) ",
+            crate::files::printable(&w.walker),
+            crate::files::printable(&w.rescuer)
+        )
+    });
+    let way: Vec<(f64, f64)> = way.map(|w| w.line).unwrap_or_default();
     let title = if off_map > 0 {
-        format!(" tracks (m from the shared start), {off_map} off the map at its edge ")
+        format!(" tracks (m from the shared start), {off_map} off the map at its edge {way_note}")
     } else {
         format!(
-            " tracks (m from the shared start), {:.0} m across ",
+            " tracks (m from the shared start), {:.0} m across {way_note}",
             2.0 * hw
         )
     };
@@ -387,6 +406,15 @@ fn draw_tracks(f: &mut Frame, st: &PostState, r: Rect, view: &PostView) {
                     coords: pts,
                     color: *c,
                 });
+            }
+            for w in way.windows(2) {
+                ctx.draw(&ratatui::widgets::canvas::Line::new(
+                    w[0].0,
+                    w[0].1,
+                    w[1].0,
+                    w[1].1,
+                    Color::Yellow,
+                ));
             }
             ctx.layer();
             ctx.print(
@@ -406,6 +434,25 @@ fn draw_tracks(f: &mut Frame, st: &PostState, r: Rect, view: &PostView) {
             }
         });
     f.render_widget(canvas, r);
+}
+
+/// `g`: the walker nearest to the one in distress is sent the way to it. What was
+/// done, or why not.
+fn send_nearest_the_way(post: &CommandPost) -> String {
+    let pair = {
+        let g = post.lock();
+        g.board.downed_walker("").and_then(|d| {
+            let r = g
+                .board
+                .nearest_rescuer(&d)
+                .ok_or_else(|| format!("no walker can be sent to {d}"))?;
+            Ok((r, d))
+        })
+    };
+    match pair.and_then(|(r, d)| post.send_way(&r, Some(&d)).map(|_| (r, d))) {
+        Ok((r, d)) => format!("sent {r} the way to {d}"),
+        Err(e) => format!("no way sent: {e}"),
+    }
 }
 
 /// Runs the post's screen until q, Esc, `stop` (a signal) or `duration`.
@@ -448,6 +495,8 @@ pub fn run_terminal(
             {
                 if k.code == KeyCode::Char('a') {
                     let _ = post.acknowledge(None);
+                } else if k.code == KeyCode::Char('g') {
+                    view.said = Some(send_nearest_the_way(post));
                 } else if k.code == KeyCode::Char('E') {
                     let _ = post.order("evacuate", Vec::new(), "");
                 } else if k.code == KeyCode::Char('R') {

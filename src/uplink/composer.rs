@@ -62,6 +62,12 @@ impl Composer {
         }
     }
 
+    /// Where the walk is on the earth now: a typed origin, else the one the walk's GNSS
+    /// fixes fitted (as the messages' latitude and longitude are made).
+    pub fn origin_now(&self, sn: &crate::nav::NavSnapshot) -> Option<crate::walk::geo::Origin> {
+        self.origin.or(sn.gnss.georef.map(|g| g.origin))
+    }
+
     /// The walker answers (or acknowledges) the post's order `id`: sent with the next
     /// sample, with the walker's position.
     pub fn answer(&mut self, id: &str) {
@@ -194,7 +200,7 @@ impl Composer {
         // The navigation frame starts at the walk's start: positions are relative to it.
         let rel = *p;
         // A typed origin wins; else the one the walk's GNSS fixes fitted, once they have.
-        let origin = self.origin.or(sn.gnss.georef.map(|g| g.origin));
+        let origin = self.origin_now(sn);
         let geo = origin.map(|o| o.geodetic(&rel));
         // The honest uncertainty; on the earth, with the origin's own error.
         let u = crate::nav::uncertainty::on_earth(

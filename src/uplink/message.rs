@@ -231,7 +231,7 @@ pub struct StateMessage {
 pub const ALARM_WORDS: [&str; 3] = ["alarm", "mayday", "cleared"];
 
 /// The floors a state message may carry.
-pub const FLOOR_RANGE: std::ops::RangeInclusive<i32> = -1000..=1000;
+pub use crate::nav::floors::FLOOR_RANGE;
 
 /// The `how` codes a state message may carry.
 pub const HOW_CODES: [&str; 3] = ["m-n", "m-g-n", "m-g"];
@@ -423,7 +423,7 @@ impl StatusMessage {
 pub const POST_LEVEL: &str = ".post";
 
 /// The orders a post gives.
-pub const ORDERS: [&str; 4] = ["evacuate", "roll-call", "ack-mayday", "check-in"];
+pub const ORDERS: [&str; 5] = ["evacuate", "roll-call", "ack-mayday", "check-in", "way"];
 
 /// An order from the command post, retained on `pdr/v1/TEAM/.post/order/ORDER`: the
 /// latest of each kind stays for a walker who joins later.
@@ -434,7 +434,8 @@ pub struct OrderMessage {
     pub id: String,
     /// `evacuate`, `roll-call`, `ack-mayday` (the post has the walker's distress) or
     /// `check-in` (the post says where one walker is: the known point named in `note`,
-    /// from the walker's own points file).
+    /// from the walker's own points file) or `way` (the way to a walker who is down,
+    /// for one rescuer: [`crate::uplink::rescue::WayPlan`]).
     pub order: String,
     /// The walkers it is for; empty: all of the team.
     #[serde(default)]
@@ -443,6 +444,9 @@ pub struct OrderMessage {
     /// Free text the post adds ("by the east stairs").
     #[serde(default, skip_serializing_if = "String::is_empty")]
     pub note: String,
+    /// A `way` order's way.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub way: Option<crate::uplink::rescue::WayPlan>,
     /// HMAC-SHA256 (hex) of the order without it, under the team's order key, when
     /// the post has one (`team.order_key`; walkers with `uplink.order_key` believe
     /// only orders it signed).
@@ -546,6 +550,14 @@ impl OrderMessage {
         if crate::walk::time::parse_iso(&o.t_utc).is_none() {
             return Err(Refusal::Invalid("t_utc is not a UTC time".into()));
         }
+        // A way order is for one rescuer (not the walker it leads to), with its way.
+        match (&o.way, o.order == "way") {
+            (Some(w), true) if o.to.len() == 1 && o.to[0] != w.walker => {
+                w.check().map_err(Refusal::Invalid)?
+            }
+            (None, false) => {}
+            _ => return Err(Refusal::Invalid("a way order is for one walker, not the one it leads to, and carries a way; no other order does".into())),
+        }
         if o.order == "check-in" && (o.to.len() != 1 || o.note.trim().is_empty()) {
             return Err(Refusal::Invalid(
                 "a check-in order is for one walker and names the point".into(),
@@ -561,7 +573,10 @@ impl OrderMessage {
 
     /// In words for a walker's screen: "EVACUATE (by the east stairs)".
     pub fn words(&self) -> String {
+        let to = self.way.as_ref().map_or("", |w| w.walker.as_str());
+        let way = format!("WAY TO {to}: the post sends you the way to them");
         let what = match self.order.as_str() {
+            "way" => way.as_str(),
             "evacuate" => "EVACUATE",
             "roll-call" => "ROLL CALL (PAR): answer",
             "check-in" => "CHECK-IN: the post says you are at",

@@ -22,6 +22,7 @@ mod events;
 pub mod message;
 pub mod orders;
 pub mod queue;
+pub mod rescue;
 pub mod team;
 
 use serde::{Deserialize, Serialize};

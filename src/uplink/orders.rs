@@ -37,8 +37,10 @@ impl OrderBook {
         match OrderMessage::receive_signed(team, topic, payload, key) {
             Ok(o) => {
                 let before = self.orders.clone();
-                self.orders.retain(|x| x.order != o.order);
+                // An order for others leaves this walker's own of its kind (a way sent
+                // to another rescuer is not this one's way taken away).
                 if o.is_for(walker) {
+                    self.orders.retain(|x| x.order != o.order);
                     self.orders.push(o);
                 }
                 self.orders
@@ -72,6 +74,7 @@ mod tests {
             to: to.iter().map(|s| s.to_string()).collect(),
             t_utc: "2026-12-16T12:00:00.000Z".into(),
             note: String::new(),
+            way: None,
             mac: None,
         })
         .unwrap()
@@ -130,5 +133,50 @@ mod tests {
         assert!(!b.on_publish("t", "w1", key, &topic, &tampered));
         assert_eq!(b.refused, 3);
         assert!(b.on_publish("t", "w1", key, &topic, &json));
+    }
+
+    #[test]
+    fn a_way_sent_to_another_rescuer_leaves_this_walkers_own() {
+        let way = |to: &str, id: &str| {
+            let mut o: OrderMessage = serde_json::from_slice(&order("way", &[to])).unwrap();
+            o.id = id.into();
+            o.way = Some(crate::uplink::rescue::WayPlan {
+                walker: "w9".into(),
+                points: vec![[0.0; 4]],
+                geo: Vec::new(),
+                ce95_m: 1.0,
+            });
+            serde_json::to_vec(&o).unwrap()
+        };
+        let topic = order_topic("t", "way");
+        let mut b = OrderBook::default();
+        assert!(b.on_publish("t", "w1", "", &topic, &way("w1", "p-1")));
+        assert!(!b.on_publish("t", "w1", "", &topic, &way("w2", "p-2")));
+        assert_eq!(b.orders.len(), 1);
+        assert_eq!(b.orders[0].id, "p-1");
+        assert!(b.on_publish("t", "w1", "", &topic, &way("w1", "p-3")));
+        assert_eq!(b.orders[0].id, "p-3");
+        assert_eq!(b.refused, 0);
+        // A way order for the walker it leads to, for no one, without its way; a way
+        // on another order: refused.
+        let mut bad: Vec<(String, Vec<u8>)> = Vec::new();
+        for to in [&["w9"][..], &[]] {
+            let mut o: OrderMessage = serde_json::from_slice(&way("w1", "p-4")).unwrap();
+            o.to = to.iter().map(|s| s.to_string()).collect();
+            bad.push((topic.clone(), serde_json::to_vec(&o).unwrap()));
+        }
+        let mut o: OrderMessage = serde_json::from_slice(&way("w1", "p-5")).unwrap();
+        o.way = None;
+        bad.push((topic.clone(), serde_json::to_vec(&o).unwrap()));
+        let mut o: OrderMessage = serde_json::from_slice(&way("w1", "p-6")).unwrap();
+        o.order = "evacuate".into();
+        bad.push((
+            order_topic("t", "evacuate"),
+            serde_json::to_vec(&o).unwrap(),
+        ));
+        for (topic, payload) in &bad {
+            assert!(!b.on_publish("t", "w1", "", topic, payload));
+        }
+        assert_eq!(b.refused, 4);
     }
 }

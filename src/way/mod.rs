@@ -75,6 +75,31 @@ pub struct Way {
     pub off_trail_m: f64,
 }
 
+/// The way to another walker, as a rescuer holds it: the other walker's trail from its
+/// entry to its last position (the post's [`crate::uplink`] order), in the rescuer's
+/// frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WayTo {
+    /// The post's order that sent it.
+    pub order_id: String,
+    /// The walker it leads to.
+    pub walker: String,
+    /// From that walker's entry to its last position.
+    pub trail: Vec<TrailPoint>,
+    /// That walker's 95 % radius at its last position, m.
+    pub end_ce95_m: f64,
+    /// The two walkers' local frames taken as one (they set off from the same marked
+    /// point facing the same way), not joined on the earth.
+    pub shared_start: bool,
+}
+
+/// The way from `here` to the walker of `to`: onto its trail at the point nearest here
+/// (on this level when one is), then along it to its last position, loops taken out.
+pub fn way_to_walker(to: &WayTo, here: Here) -> Way {
+    let towards: Vec<TrailPoint> = to.trail.iter().rev().copied().collect();
+    way_to_entry(&towards, here)
+}
+
 /// The trail from `entry` to `until_t_s`: the entry, then every footfall after it.
 pub fn trail(footfalls: &[Footfall], entry: TrailPoint, until_t_s: f64) -> Vec<TrailPoint> {
     let mut out = vec![entry];
@@ -303,13 +328,18 @@ impl Way {
     /// "WAY BACK turn left 90 deg in 4 m · 54 m to the entry · +-3 m", or how far the
     /// walker is off the trail.
     pub fn line(&self) -> String {
+        self.line_to("the entry")
+    }
+
+    /// [`Way::line`], to `end` ("the entry", "w1").
+    pub fn line_to(&self, end: &str) -> String {
         let off = if self.off_trail_m >= REACH_M {
             format!("OFF THE TRAIL by {:.0} m · ", self.off_trail_m)
         } else {
             String::new()
         };
         format!(
-            "{off}{} · {:.0} m to the entry · +-{:.0} m (95 %)",
+            "{off}{} · {:.0} m to {end} · +-{:.0} m (95 %)",
             next_words(&self.legs, self.here.floor),
             self.length_m,
             self.here.ce95_m

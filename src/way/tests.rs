@@ -156,3 +156,36 @@ fn the_legs_lead_to_the_entry_up_stairs_and_by_lift() {
         way.length_m
     );
 }
+
+#[test]
+fn the_way_to_a_walker_joins_its_trail_nearest_the_rescuer_and_leaves_its_loop_out() {
+    // The downed walker went along x, round a loop, and on to (20, 0); the rescuer
+    // stands 2 m beside the line at x = 6, facing along it.
+    let to = WayTo {
+        order_id: "p-1".into(),
+        walker: "w1".into(),
+        trail: loop_walk(),
+        end_ce95_m: 3.0,
+        shared_start: false,
+    };
+    let here = Here {
+        t_s: 0.0,
+        p: Vector3::new(6.0, -2.0, 0.0),
+        heading_rad: 0.0,
+        floor: 0,
+        ce95_m: 1.0,
+    };
+    let way = way_to_walker(&to, here);
+    assert!((way.off_trail_m - 2.0).abs() < 1e-9, "{}", way.off_trail_m);
+    assert_eq!(way.entry.p, Vector3::new(20.0, 0.0, 0.0));
+    // Along the line only: the loop (y > 1) is not walked.
+    assert!(way.points.iter().all(|p| p.p.y < 1.0), "{:?}", way.points);
+    let end = follow(&here, &way.legs);
+    assert!((end - way.entry.p).norm() < 1e-6, "{end:?}");
+    assert!(way.length_m < 18.0, "{}", way.length_m);
+    assert!(
+        way.line_to("w1").contains("m to w1"),
+        "{}",
+        way.line_to("w1")
+    );
+}

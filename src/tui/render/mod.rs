@@ -61,10 +61,10 @@ pub fn draw(f: &mut Frame, app: &App, st: &LiveState) {
         .direction(Direction::Horizontal)
         .constraints([Constraint::Length(left_w), Constraint::Min(10)])
         .split(rows[1]);
-    // The way back (when on) is planned once a frame, for the panel and the map.
-    let way = app.way_back(st);
+    // The way (to a walker, or back) is planned once a frame, for the panel and the map.
+    let way = app.shown_way(st);
     draw_panel(f, app, st, way.as_ref(), body[0]);
-    draw_track(f, app, st, way.as_ref(), body[1]);
+    draw_track(f, app, st, way.as_ref().map(|w| &w.way), body[1]);
     draw_footer(f, app, st.link.source == "serial", rows[2]);
     if app.show_loops && !app.loops.is_empty() {
         draw_loops(f, app, area);

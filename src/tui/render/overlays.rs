@@ -37,7 +37,7 @@ pub(super) fn draw_help(f: &mut Frame, area: Rect) {
         ("i", "check in at a known point (then its number)"),
         (
             "w",
-            "the way back to the start: the next turn, stairs, the distance",
+            "the way: to the walker the post sent it for, back to the start, off",
         ),
         ("any", "in a pre-alarm: you are fine"),
         ("?", "this help; any key closes it"),

@@ -48,7 +48,7 @@ pub(super) fn draw_panel(
     f: &mut Frame,
     app: &App,
     st: &LiveState,
-    way: Option<&crate::way::Way>,
+    way: Option<&super::super::ShownWay>,
     r: Rect,
 ) {
     let sn = &st.snapshot;
@@ -251,8 +251,11 @@ pub(super) fn draw_panel(
     }
     if let Some(way) = way {
         lines.push(Line::from(vec![
-            Span::styled("WAY BACK ", bold().add_modifier(Modifier::REVERSED)),
-            Span::styled(way.line(), bold()),
+            Span::styled(
+                format!("{} ", way.title),
+                bold().add_modifier(Modifier::REVERSED),
+            ),
+            Span::styled(way.way.line_to(&way.end), bold()),
         ]));
     }
     let b = sn.drift.gyro_bias_rps;

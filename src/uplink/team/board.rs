@@ -84,6 +84,8 @@ pub struct WalkerBoard {
     /// geodetic messages (so no other walker's latitude bends this one's shape), else
     /// the message's local x/y. [`TeamBoard::shared_track`] puts them on the map.
     pub track: Vec<(f64, f64)>,
+    /// Its footfalls in its own frame with floors, for the way to it.
+    pub trail: super::way::WalkerTrail,
     /// The walker's first geodetic position (lat, lon), when its messages have one.
     pub anchor: Option<(f64, f64)>,
     /// When the last message came (seconds on the post's clock).
@@ -308,6 +310,7 @@ impl TeamBoard {
                 name: walker.into(),
                 last: m.clone(),
                 track: Vec::new(),
+                trail: Default::default(),
                 anchor: None,
                 last_rx_s: now_s,
                 online: Some(true),
@@ -414,6 +417,7 @@ impl TeamBoard {
         }
         let pos = Self::position(&mut w.anchor, &m);
         w.track.push(pos);
+        w.trail.take(&m);
         if w.track.len() > TRACK_KEPT {
             let mut k = 0;
             w.track.retain(|_| {

@@ -272,6 +272,9 @@ fn write_team_kml(
         }
         s.push_str("  </Folder>\n");
     }
+    for w in super::way::ways_for_export(orders, origin.as_ref()) {
+        kml::line(&mut s, "  ", &w.name, &w.description, &w.points);
+    }
     s.push_str(kml::TAIL);
     out.write_all(s.as_bytes())
 }
@@ -361,6 +364,14 @@ pub fn export_team(
                 }
             }
         }
+        for w in super::way::ways_for_export(orders, origin.as_ref()) {
+            let coords: Vec<_> = w.points.iter().map(|(a, b, h)| [*b, *a, *h]).collect();
+            features.push(serde_json::json!({
+                "type": "Feature",
+                "properties": { "event": "way", "name": w.name, "description": w.description },
+                "geometry": { "type": "LineString", "coordinates": coords },
+            }));
+        }
         for ord in orders {
             features.push(serde_json::json!({
                 "type": "Feature",
@@ -404,6 +415,8 @@ pub fn export_team(
             }
         }
     }
+    // The ways the post sent to rescuers, as routes.
+    s.push_str(&super::way::gpx_routes(orders, origin.as_ref()));
     for w in walks {
         let o = origin.or(w.origin);
         s.push_str(&format!(

@@ -7,11 +7,13 @@
 //! - [`post`]: the post's connection to the broker, on a thread of its own, and its
 //!   record of every message;
 //! - [`debrief`]: the records read back, and the team's walks exported.
+//! - [`way`]: the way to a walker who is down, sent to a rescuer.
 
 pub mod board;
 pub mod debrief;
 pub mod events;
 pub mod post;
+pub mod way;
 
 use serde::{Deserialize, Serialize};
 

@@ -507,6 +507,17 @@ impl CommandPost {
         to: Vec<String>,
         note: &str,
     ) -> Result<crate::uplink::message::OrderMessage, String> {
+        self.order_with(order, to, note, None)
+    }
+
+    /// [`CommandPost::order`], with a way (a `way` order's).
+    pub fn order_with(
+        &self,
+        order: &str,
+        to: Vec<String>,
+        note: &str,
+        way: Option<crate::uplink::rescue::WayPlan>,
+    ) -> Result<crate::uplink::message::OrderMessage, String> {
         let n = self
             .order_count
             .fetch_add(1, std::sync::atomic::Ordering::Relaxed)
@@ -518,6 +529,7 @@ impl CommandPost {
             to,
             t_utc: crate::walk::time::iso_ms(crate::uplink::now_epoch_s()),
             note: note.into(),
+            way,
             mac: None,
         };
         if !self.order_key.is_empty() {
