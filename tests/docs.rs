@@ -1,6 +1,7 @@
 //! The README and docs stay true (issue 46): the README is short and starts with the
 //! set-up; its screen is the program's own; every command shown in a `sh` block of the
-//! README or docs/ runs; every inline `pdr WORD` is a real subcommand; the configuration
+//! README or docs/ runs; every inline `pdr ...` names real subcommands and options, and a
+//! concrete one is also shown in a `sh` block (so it runs); the configuration
 //! reference lists every key of `config/pdr.toml` with its default.
 //!
 //! `PDR_UPDATE_DOCS=1 cargo test --test docs` rewrites the screen capture and the
@@ -278,37 +279,143 @@ fn every_command_in_the_docs_runs() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-#[test]
-fn every_inline_pdr_command_is_a_real_subcommand() {
-    let help = Command::new(env!("CARGO_BIN_EXE_pdr"))
-        .arg("--help")
-        .output()
-        .unwrap();
-    let help = String::from_utf8_lossy(&help.stdout).to_string();
-    let subs: Vec<&str> = help
-        .lines()
+/// The subcommands a `pdr ... --help` lists.
+fn subcommands(help: &str) -> Vec<String> {
+    help.lines()
         .skip_while(|l| !l.starts_with("Commands:"))
         .skip(1)
         .take_while(|l| l.starts_with("  "))
         .filter_map(|l| l.split_whitespace().next())
-        .collect();
-    assert!(subs.contains(&"live") && subs.contains(&"team"), "{subs:?}");
-    for (p, t) in pages() {
-        for chunk in t.split("`pdr ").skip(1) {
-            let word: String = chunk
-                .chars()
-                .take_while(|c| c.is_ascii_alphanumeric() || *c == '-')
-                .collect();
-            if word.is_empty() || word.starts_with('-') {
-                continue;
-            }
-            assert!(
-                subs.contains(&word.as_str()),
-                "{}: `pdr {word}` is no subcommand ({subs:?})",
-                p.display()
-            );
+        .filter(|w| *w != "help")
+        .map(String::from)
+        .collect()
+}
+
+fn help_of(path: &[String]) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_pdr"))
+        .args(path)
+        .arg("--help")
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "pdr {} --help", path.join(" "));
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// A word of a synopsis that stands for what the user gives: `RECORDING`, `T_S`,
+/// `LAT,LON,ALT_M,HEADING_DEG`, `FILE.csv`, `gpsd://HOST:PORT`, `nmea:DEVICE`, a `[...]`
+/// or `a|b` choice.
+fn is_placeholder(w: &str) -> bool {
+    let caps = |s: &str| {
+        s.chars().next().is_some_and(|c| c.is_ascii_uppercase())
+            && s.chars()
+                .all(|c| c.is_ascii_uppercase() || c.is_ascii_digit() || "_,".contains(c))
+    };
+    w.contains('[')
+        || w.contains('|')
+        || w.contains("...")
+        || w.split(|c: char| !(c.is_ascii_alphanumeric() || "_,".contains(c)))
+            .any(caps)
+}
+
+/// The inline code spans of `text` that start with `pdr ` (fenced blocks left out),
+/// their whitespace made single spaces.
+fn inline_pdr_spans(text: &str) -> Vec<String> {
+    let mut prose = String::new();
+    let mut fenced = false;
+    for l in text.lines() {
+        if l.trim_start().starts_with("```") {
+            fenced = !fenced;
+        } else if !fenced {
+            prose.push_str(l);
+            prose.push('\n');
         }
     }
+    prose
+        .split('`')
+        .skip(1)
+        .step_by(2)
+        .map(|c| c.split_whitespace().collect::<Vec<_>>().join(" "))
+        .filter(|c| c.starts_with("pdr "))
+        .collect()
+}
+
+/// Every inline `pdr ...` of README.md and docs/ is one of three: a reference (`pdr
+/// SUB`, `pdr team export`, `pdr eval --json`: a subcommand and bare options), a
+/// synopsis (with placeholders: `pdr way RECORDING [--at T_S]`), both checked against
+/// the subcommand's own `--help` (the subcommand exists, every option is one of its
+/// options); or a concrete command, which must be one the page shows in a `sh` block
+/// (where [`every_command_in_the_docs_runs`] runs it). A concrete command added to the
+/// prose alone fails here.
+#[test]
+fn every_inline_pdr_command_is_real_and_every_concrete_one_is_run() {
+    let top = help_of(&[]);
+    let shown = shown_commands();
+    let mut helps: std::collections::BTreeMap<Vec<String>, String> = Default::default();
+    let mut checked = 0;
+    for (p, t) in pages() {
+        let page = p.file_name().unwrap().to_string_lossy().to_string();
+        for span in inline_pdr_spans(&t) {
+            // The command ends where the shell's plumbing starts (`| head -1`).
+            let words: Vec<&str> = span
+                .split_whitespace()
+                .skip(1)
+                .take_while(|w| !["|", ">", ">>", "<", "&&", ";"].contains(w))
+                .collect();
+            // The subcommand path: `team`, `team export`.
+            let mut path: Vec<String> = Vec::new();
+            let mut subs = subcommands(&top);
+            for w in &words {
+                if subs.iter().any(|s| s == w) {
+                    path.push(w.to_string());
+                    let h = helps
+                        .entry(path.clone())
+                        .or_insert_with(|| help_of(&path))
+                        .clone();
+                    subs = subcommands(&h);
+                } else {
+                    break;
+                }
+            }
+            let rest = &words[path.len()..];
+            assert!(
+                !path.is_empty() || rest.first().is_some_and(|w| w.starts_with('-')),
+                "{page}: `{span}`: {:?} is no subcommand of pdr",
+                words.first()
+            );
+            let help = helps
+                .entry(path.clone())
+                .or_insert_with(|| help_of(&path))
+                .clone();
+            let synopsis = rest.iter().any(|w| is_placeholder(w));
+            let concrete = !synopsis && rest.iter().any(|w| !w.starts_with('-'));
+            if concrete {
+                assert!(
+                    shown.iter().any(|(pg, c)| *pg == page && *c == span),
+                    "{page}: `{span}` is a concrete command in the prose: show it in a sh block \
+                     of the page (where it is run), or write what the user gives in capitals"
+                );
+            }
+            for w in rest {
+                let flag = w
+                    .trim_start_matches('[')
+                    .split(['=', ']', ',', ')'])
+                    .next()
+                    .unwrap_or_default();
+                if flag.starts_with('-') && flag.len() > 1 {
+                    let known = help
+                        .split(|c: char| c.is_whitespace() || c == ',')
+                        .any(|h| h == flag);
+                    assert!(
+                        known,
+                        "{page}: `{span}`: {flag} is no option of pdr {}",
+                        path.join(" ")
+                    );
+                }
+            }
+            checked += 1;
+        }
+    }
+    assert!(checked >= 50, "{checked} inline commands");
 }
 
 /// `check_range("NAME", x, A..=B)` in the sources: the range each key is held to,
