@@ -99,13 +99,22 @@ pub struct CotView {
     pub unsent: u64,
     /// Why nothing is sent although the link is up (no origin), said once.
     pub note: Option<String>,
+    /// Why the link last went down (kept once it is back up), and how often it did.
+    pub last_down: Option<String>,
+    pub downs: u64,
 }
 
 impl CotView {
     /// One line: "CoT ok: 42 events to tcp://HOST:PORT", "CoT down: why", ...
     pub fn line(&self) -> String {
         let base = match &self.state {
-            CotState::Connected => format!("CoT ok: {} events to {}", self.sent, self.url),
+            CotState::Connected => match &self.last_down {
+                Some(w) => format!(
+                    "CoT ok: {} events to {} (down {} times, last: {w})",
+                    self.sent, self.url, self.downs
+                ),
+                None => format!("CoT ok: {} events to {}", self.sent, self.url),
+            },
             CotState::Connecting => format!("CoT connecting to {}", self.url),
             CotState::Down(w) => format!("CoT down ({} sent): {w}", self.sent),
             CotState::Refused(w) => format!("CoT REFUSED: {w}"),
@@ -187,39 +196,6 @@ impl Conn {
             Conn::Udp(s, to) => s.send_to(xml.as_bytes(), *to).map(|_| ()),
         }
     }
-}
-
-/// What a server sends is read (and dropped) at most this much before each event:
-/// a server that talks back without end cannot starve the sender.
-const READ_BUDGET_BYTES: usize = 64 * 1024;
-
-/// A stream whose peer has closed it reads 0 at once: found before the write that
-/// would vanish into it (a server that restarted took none of it).
-fn check_open(s: &TcpStream) -> std::io::Result<()> {
-    s.set_nonblocking(true)?;
-    let mut buf = [0u8; 8192];
-    let mut read = 0;
-    let r = loop {
-        if read >= READ_BUDGET_BYTES {
-            // More is coming: the connection is open, and sending goes first.
-            break Ok(());
-        }
-        match (&*s).read(&mut buf) {
-            Ok(0) => {
-                break Err(std::io::Error::new(
-                    std::io::ErrorKind::ConnectionReset,
-                    "the server closed the connection",
-                ));
-            }
-            // A server may send (pings, other units): not ours to read here.
-            Ok(n) => read += n,
-            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break Ok(()),
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
-            Err(e) => break Err(e),
-        }
-    };
-    s.set_nonblocking(false)?;
-    r
 }
 
 /// The longest a TLS handshake may take.
@@ -446,7 +422,14 @@ fn run(
     view: &Mutex<CotView>,
 ) {
     let (m, cv) = shared;
-    let set = |s: CotState| lock(view).state = s;
+    let set = |s: CotState| {
+        let mut v = lock(view);
+        if let CotState::Down(w) = &s {
+            v.downs += u64::from(matches!(v.state, CotState::Connected));
+            v.last_down = Some(w.clone());
+        }
+        v.state = s;
+    };
     let mut backoff = 0.25f64;
     loop {
         if lock(m).stop && lock(m).pending.is_empty() {
@@ -492,6 +475,16 @@ fn run(
         // the front of the queue for the next connection.
         let mut in_flight: Option<CotEvent> = None;
         let confirms = conn.confirms();
+        // Whether a TLS server still answers (pinged when quiet), under a unit's uid.
+        let mut alive = alive::Alive::new(Instant::now());
+        let uid = || {
+            lock(m)
+                .latest
+                .keys()
+                .next()
+                .cloned()
+                .unwrap_or("pdr".into())
+        };
         let requeue = |e: Option<CotEvent>| {
             if let Some(ev) = e {
                 lock(m).pending.push_front(ev);
@@ -511,6 +504,15 @@ fn run(
                         Err(p) => p.into_inner(),
                     };
                     g = ng;
+                    if g.pending.is_empty() {
+                        drop(g);
+                        if let Err(why) = alive::tend(&mut conn, &mut alive, &uid()) {
+                            requeue(in_flight.take());
+                            set(CotState::Down(format!("{url}: {why}")));
+                            break 'send;
+                        }
+                        g = lock(m);
+                    }
                     if in_flight.is_some() && g.pending.is_empty() {
                         drop(g);
                         match conn.check() {
@@ -542,6 +544,12 @@ fn run(
                 g.pending.pop_front()
             };
             let Some(ev) = next else { continue };
+            if let Err(why) = alive::tend(&mut conn, &mut alive, &uid()) {
+                requeue(Some(ev));
+                requeue(in_flight.take());
+                set(CotState::Down(format!("{url}: {why}")));
+                break 'send;
+            }
             match conn.send(&ev.xml) {
                 Ok(()) => {
                     // The write's check found the connection open: what went before
@@ -564,5 +572,7 @@ fn run(
     }
 }
 
+mod alive;
+use alive::check_open;
 #[cfg(test)]
 mod tests;
