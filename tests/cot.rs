@@ -355,7 +355,7 @@ fn a_replay_puts_the_walker_on_a_plain_tcp_listener() {
         );
     }
     let uid = attr(&events[0], "event", "uid").unwrap();
-    assert_eq!(uid, "pdr--w1-replay");
+    assert_eq!(uid, "pdr-w1-replay");
     assert!(events.iter().all(|e| attr(e, "event", "uid") == Some(uid)));
     let last = events.last().unwrap();
     let p = (
@@ -827,7 +827,7 @@ fn a_real_tak_server_relays_the_walker_to_another_client() {
     let alerts_seen = || {
         got.lock()
             .unwrap()
-            .matches("uid=\"pdr--w1-replay-9-1-1\"")
+            .matches("uid=\"pdr-w1-replay-9-1-1\"")
             .count()
     };
     let unit_seen = || got.lock().unwrap().contains("callsign=\"w1 (replay)\"");
@@ -907,7 +907,7 @@ fn a_real_tak_server_relays_the_walker_to_another_client() {
     // takes the cancelled one off the map, link to it: those are not ours.)
     let ours: Vec<&str> = text
         .split("<event")
-        .filter(|e| e[..e.find('>').unwrap_or(e.len())].contains("uid=\"pdr--w1-replay-9-1-1\""))
+        .filter(|e| e[..e.find('>').unwrap_or(e.len())].contains("uid=\"pdr-w1-replay-9-1-1\""))
         .collect();
     let (cancels, alerts): (Vec<&str>, Vec<&str>) =
         ours.iter().partition(|e| e.contains("cancel=\"true\""));
@@ -921,7 +921,7 @@ fn a_real_tak_server_relays_the_walker_to_another_client() {
         .filter(|e| {
             !(e.contains("type=\"911 Alert\"")
                 && e.contains("relation=\"p-p\"")
-                && e.contains("uid=\"pdr--w1-replay\""))
+                && e.contains("uid=\"pdr-w1-replay\""))
         })
         .collect();
     assert!(alerts.len() >= 5 && odd.is_empty(), "{odd:?}");

@@ -89,6 +89,9 @@ const GPSD_EPV_TO_SIGMA: f64 = 1.0 / 1.96;
 /// `libgpsd_core.c`).
 const GPSD_P_UERE_M: f64 = 19.0;
 const GPSD_P_UERE_DGPS_M: f64 = 4.75;
+/// The receivers a gpsd may name that are kept (gpsd serves a handful; a forged stream
+/// of DEVICE reports must not grow the list without end).
+const MAX_DEVICES: usize = 64;
 
 /// gpsd's JSON watch stream.
 ///
@@ -194,11 +197,16 @@ impl GpsdParser {
         let device_report = |d: &serde_json::Value, list: &mut Vec<String>| {
             let path = d.get("path").and_then(|x| x.as_str());
             let driver = d.get("driver").and_then(|x| x.as_str());
-            if let (Some(p), Some(drv)) = (path, driver)
-                && drv.starts_with("NMEA")
-                && !list.iter().any(|x| x == p)
-            {
-                list.push(p.to_string());
+            // The receivers gpsd reads as NMEA, as it last said (a device it identified
+            // again under another driver leaves the list); at most a few dozen kept.
+            if let (Some(p), Some(drv)) = (path, driver) {
+                list.retain(|x| x != p);
+                if drv.starts_with("NMEA") {
+                    if list.len() >= MAX_DEVICES {
+                        list.remove(0);
+                    }
+                    list.push(p.to_string());
+                }
             }
         };
         match v.get("class").and_then(|c| c.as_str()) {
@@ -425,5 +433,24 @@ mod tests {
         assert!(p.line(r#"{"class":"TPV","device":"/dev/ttyUSB0","mode":1,"time":"2014-12-31T03:07:21.000Z"}"#).is_none());
         assert!(p.flush().is_some_and(|f| f.mode == FixMode::ThreeD));
         assert_eq!(p.counters.fixes, 3);
+    }
+
+    #[test]
+    fn the_receivers_read_as_nmea_are_as_gpsd_last_said_and_bounded() {
+        let mut g = GpsdParser::default();
+        let dev = |path: &str, driver: &str| {
+            format!(r#"{{"class":"DEVICE","path":"{path}","driver":"{driver}"}}"#)
+        };
+        assert!(g.line(&dev("/dev/ttyUSB0", "NMEA0183")).is_none());
+        assert_eq!(g.nmea_devices, ["/dev/ttyUSB0"]);
+        // Identified again as a u-blox: no longer NMEA.
+        assert!(g.line(&dev("/dev/ttyUSB0", "u-blox")).is_none());
+        assert!(g.nmea_devices.is_empty());
+        // A stream of forged DEVICE reports keeps at most MAX_DEVICES, the newest.
+        for k in 0..1000 {
+            let _ = g.line(&dev(&format!("/dev/x{k}"), "NMEA0183"));
+        }
+        assert_eq!(g.nmea_devices.len(), MAX_DEVICES);
+        assert_eq!(g.nmea_devices.last().map(String::as_str), Some("/dev/x999"));
     }
 }

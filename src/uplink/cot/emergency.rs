@@ -139,6 +139,15 @@ mod tests {
                 .contains("<contact callsign=\"w1\" endpoint=\"*:-1:stcp\"/>")
         );
         assert!(!ev.xml.contains("REPLAY"));
+        assert!(
+            ev.xml.contains("<__pdr floor=\"2\"/><remarks>"),
+            "{}",
+            ev.xml
+        );
+        // A walker of no team: no empty level in its uid.
+        let mut lone = msg(0.0, None);
+        lone.team = String::new();
+        assert_eq!(live.uid(&lone, true), "pdr-w1");
         // A replay at 10x: its own uid and callsign, it says so, and its times are the
         // wall clock's: the walk's 100 s are 10 s after the first event.
         let mut replay = CotEmitter::new(&CotConfig {

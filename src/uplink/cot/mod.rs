@@ -55,6 +55,11 @@ pub struct CotConfig {
     pub ca_file: String,
     pub client_cert: String,
     pub client_key: String,
+    /// `udp://` to a multicast group: how many routers its datagrams may cross (1: this
+    /// network only), and the IPv4 address of the interface they leave by ("": the
+    /// system's choice, by its routes).
+    pub multicast_ttl: u32,
+    pub multicast_interface: String,
     /// Set by `pdr replay` (its speed; 0 as fast as it goes): the events are a
     /// replay's, never a live unit's (a uid and a callsign of their own, the remarks
     /// say so) and carry wall-clock times (the walk's clock over the speed from the
@@ -82,6 +87,8 @@ impl Default for CotConfig {
             ca_file: String::new(),
             client_cert: String::new(),
             client_key: String::new(),
+            multicast_ttl: 1,
+            multicast_interface: String::new(),
             replay_speed: None,
         }
     }
@@ -109,6 +116,18 @@ impl CotConfig {
         let c = |e: Invalid| e.within("cot");
         check_range("min_interval_s", self.min_interval_s, 0.1..=3600.0).map_err(c)?;
         check_range("stale_s", self.stale_s, 3.0..=86_400.0).map_err(c)?;
+        check_range("multicast_ttl", f64::from(self.multicast_ttl), 1.0..=255.0).map_err(c)?;
+        if !self.multicast_interface.is_empty()
+            && self
+                .multicast_interface
+                .parse::<std::net::Ipv4Addr>()
+                .is_err()
+        {
+            return Err(Invalid::new(
+                "cot.multicast_interface",
+                "must be an interface's IPv4 address (\"\": the system's choice)",
+            ));
+        }
         for (k, v) in [
             ("callsign", &self.callsign),
             ("uid", &self.uid),
@@ -190,10 +209,13 @@ impl CotEmitter {
     }
 
     /// The uid of a walker: the configured one for the walker that sends itself, else
-    /// `pdr-TEAM-WALKER` (the same whoever sends it: walker or command post).
+    /// `pdr-TEAM-WALKER` (the same whoever sends it: walker or command post), and
+    /// `pdr-WALKER` for a walker of no team (no gateway relays it).
     pub fn uid(&self, m: &StateMessage, own: bool) -> String {
         let base = if own && !self.cfg.uid.is_empty() {
             self.cfg.uid.clone()
+        } else if m.team.is_empty() {
+            format!("pdr-{}", m.walker)
         } else {
             format!("pdr-{}-{}", m.team, m.walker)
         };
@@ -384,10 +406,14 @@ impl CotEmitter {
         let mut s = self.envelope(m, uid, &cot_type, stale_s, (lat, lon));
         let _ = write!(
             s,
-            "<detail><contact callsign=\"{}\" endpoint=\"{ENDPOINT}\"/><__group name=\"{}\" role=\"{}\"/><track course=\"{course:.1}\" speed=\"{speed:.2}\"/><precisionlocation geopointsrc=\"DR\" altsrc=\"DR\"/><remarks>{}pdr dead reckoning: steps {}, {:.1} m walked, {}, {}{}</remarks></detail></event>",
+            "<detail><contact callsign=\"{}\" endpoint=\"{ENDPOINT}\"/><__group name=\"{}\" role=\"{}\"/><track course=\"{course:.1}\" speed=\"{speed:.2}\"/><precisionlocation geopointsrc=\"DR\" altsrc=\"DR\"/>{}<remarks>{}pdr dead reckoning: steps {}, {:.1} m walked, {}, {}{}</remarks></detail></event>",
             esc(&callsign),
             esc(&self.cfg.group),
             esc(&self.cfg.role),
+            // ATAK has no floor detail: pdr's own, beside the remarks, for a reader
+            // that wants the number (ATAK shows the remarks, which say it in words).
+            m.floor
+                .map_or(String::new(), |f| format!("<__pdr floor=\"{f}\"/>")),
             self.remarks_head(m),
             m.steps,
             m.distance_m,

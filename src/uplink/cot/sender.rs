@@ -35,6 +35,8 @@ pub struct CotUrl {
     pub transport: Transport,
     pub host: String,
     pub port: u16,
+    /// To a multicast group: the TTL, and the interface's address (None: the system's).
+    pub multicast: (u32, Option<std::net::Ipv4Addr>),
 }
 
 impl CotUrl {
@@ -63,6 +65,7 @@ impl CotUrl {
             transport,
             host,
             port,
+            multicast: (1, None),
         })
     }
 }
@@ -264,6 +267,16 @@ fn connect(url: &CotUrl, tls: Option<&Arc<rustls::ClientConfig>>) -> Result<Conn
                 "[::]:0"
             };
             let s = UdpSocket::bind(bind).map_err(io)?;
+            if let std::net::IpAddr::V4(group) = addr.ip()
+                && group.is_multicast()
+            {
+                s.set_multicast_ttl_v4(url.multicast.0).map_err(io)?;
+                if let Some(via) = &url.multicast.1 {
+                    socket2::SockRef::from(&s)
+                        .set_multicast_if_v4(via)
+                        .map_err(|e| (format!("cot.multicast_interface {via}: {e}"), false))?;
+                }
+            }
             Ok(Conn::Udp(s, addr))
         }
         Transport::Tcp | Transport::Tls => {
@@ -328,7 +341,8 @@ impl CotSender {
     /// Starts the link of `cfg.url`.
     pub fn start(cfg: &CotConfig) -> Result<Self, String> {
         cfg.validate().map_err(|e| e.to_string())?;
-        let url = CotUrl::parse(&cfg.url)?;
+        let mut url = CotUrl::parse(&cfg.url)?;
+        url.multicast = (cfg.multicast_ttl, cfg.multicast_interface.parse().ok());
         let tls = if url.transport == Transport::Tls {
             let up = crate::uplink::UplinkConfig {
                 ca_file: cfg.ca_file.clone(),

@@ -116,3 +116,41 @@ fn a_stalled_tls_handshake_is_given_up_within_its_deadline() {
     assert!(why.contains("did not finish") && retry, "{why}");
     assert!((9.5..13.0).contains(&took), "{took} s");
 }
+
+#[test]
+fn multicast_leaves_by_the_chosen_interface_and_bad_settings_are_named() {
+    use std::net::{Ipv4Addr, UdpSocket};
+    let group = Ipv4Addr::new(239, 2, 3, 1);
+    // A receiver in the group on the loopback interface only (no traffic leaves it).
+    let r = UdpSocket::bind("0.0.0.0:0").unwrap();
+    let port = r.local_addr().unwrap().port();
+    r.join_multicast_v4(&group, &Ipv4Addr::LOCALHOST).unwrap();
+    r.set_read_timeout(Some(Duration::from_secs(3))).unwrap();
+    let cfg = CotConfig {
+        url: format!("udp://{group}:{port}"),
+        multicast_ttl: 3,
+        multicast_interface: "127.0.0.1".into(),
+        ..CotConfig::default()
+    };
+    let snd = CotSender::start(&cfg).unwrap();
+    snd.send(event(7));
+    let mut buf = [0u8; 512];
+    let (n, from) = r.recv_from(&mut buf).expect("the event, by loopback");
+    assert!(String::from_utf8_lossy(&buf[..n]).contains("uid=\"u7\""));
+    assert_eq!(from.ip(), std::net::IpAddr::V4(Ipv4Addr::LOCALHOST));
+    snd.stop(Duration::from_millis(200));
+    // Out of range or not an address: refused by name.
+    for bad in [
+        CotConfig {
+            multicast_ttl: 0,
+            ..cfg.clone()
+        },
+        CotConfig {
+            multicast_interface: "eth0".into(),
+            ..cfg.clone()
+        },
+    ] {
+        let e = bad.validate().unwrap_err().to_string();
+        assert!(e.contains("cot.multicast"), "{e}");
+    }
+}
