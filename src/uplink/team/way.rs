@@ -13,8 +13,9 @@ use crate::uplink::rescue::{MAX_WAY_POINTS, WayPlan};
 use crate::walk::geo::Origin;
 use crate::way::TrailPoint;
 
-/// Footfalls a walker's trail keeps before every other one is let go (a day's walk).
-const TRAIL_KEPT: usize = 50_000;
+/// Footfalls a walker's trail keeps before every other one is let go (about three
+/// hours' walk at full resolution; the loop search is quadratic in them).
+const TRAIL_KEPT: usize = 10_000;
 
 /// A walker's footfalls in its newest session: local x/y/z, floor, and on the earth when
 /// the message said.
@@ -226,7 +227,9 @@ impl CommandPost {
     /// Sends `rescuer` the way to `to` (None: the walker in distress): that walker's
     /// trail from its entry to its last position, as a `way` order. The order sent.
     pub fn send_way(&self, rescuer: &str, to: Option<&str>) -> Result<OrderMessage, String> {
-        let plan = {
+        // The walker's board taken out of the lock; the way planned outside it (the
+        // loop search takes a while on a long walk, and the post's link waits on it).
+        let downed = {
             let g = self.lock();
             if !g.board.walkers.contains_key(rescuer) {
                 return Err(format!("no walker {rescuer} has been heard from"));
@@ -238,13 +241,13 @@ impl CommandPost {
             if to == rescuer {
                 return Err(format!("{rescuer} cannot be sent the way to themselves"));
             }
-            let w = g
-                .board
+            g.board
                 .walkers
                 .get(&to)
-                .ok_or_else(|| format!("no walker {to} has been heard from"))?;
-            plan_to(w)?
+                .cloned()
+                .ok_or_else(|| format!("no walker {to} has been heard from"))?
         };
+        let plan = plan_to(&downed)?;
         self.order_with("way", vec![rescuer.to_string()], "", Some(plan))
     }
 }
