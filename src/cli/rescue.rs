@@ -12,12 +12,7 @@ pub(crate) fn way_to_lines(
     sn: &pdr::nav::NavSnapshot,
     own: Option<&pdr::walk::geo::Origin>,
 ) -> String {
-    let here = pdr::way::here_from(
-        footfalls,
-        sn.t_s,
-        sn.position_n,
-        sn.drift.uncertainty.ce95_m(),
-    );
+    let here = pdr::way::here_now(footfalls, sn);
     let way = pdr::way::way_to_walker(w, here);
     let name = pdr::files::printable(&w.walker);
     let end = way.entry.p;

@@ -202,12 +202,7 @@ impl App {
             if !sn.aligned {
                 return None;
             }
-            let here = crate::way::here_from(
-                &st.footfalls,
-                sn.t_s,
-                sn.position_n,
-                sn.drift.uncertainty.ce95_m(),
-            );
+            let here = crate::way::here_now(&st.footfalls, sn);
             let name = crate::files::printable(&to.walker).into_owned();
             return Some(ShownWay {
                 // The downed walker's own uncertainty at its end; the shared start
@@ -270,12 +265,7 @@ impl App {
             floor: trail_ff.first().map_or(0, |f| f.floor),
         };
         let trail = crate::way::trail(trail_ff, entry, f64::INFINITY);
-        let here = crate::way::here_from(
-            &st.footfalls,
-            sn.t_s,
-            sn.position_n,
-            sn.drift.uncertainty.ce95_m(),
-        );
+        let here = crate::way::here_now(&st.footfalls, sn);
         Some(crate::way::way_to_entry(&trail, here))
     }
 

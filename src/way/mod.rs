@@ -234,6 +234,17 @@ pub fn here_from(footfalls: &[Footfall], t_s: f64, p: Vector3<f64>, ce95_m: f64)
     }
 }
 
+/// The walker of a running session now: where its navigation says it is, with its
+/// footfalls so far and its honest 95 % radius.
+pub fn here_now(footfalls: &[Footfall], sn: &crate::nav::NavSnapshot) -> Here {
+    here_from(
+        footfalls,
+        sn.t_s,
+        sn.position_n,
+        sn.drift.uncertainty.ce95_m(),
+    )
+}
+
 /// A recorded walk's entry named `name`: a mark's label or a check-in's point (the
 /// last of that name before `before_t_s`), or `start` (or nothing): the walk's start.
 /// None when there is none of that name.
