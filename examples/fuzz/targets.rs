@@ -124,6 +124,7 @@ pub fn mutate(seed: &[u8], rng: &mut Rng) -> Vec<u8> {
 }
 
 /// A target: its name, its seed, and what it runs.
+#[derive(Clone)]
 pub struct Target {
     pub name: &'static str,
     pub seed: fn() -> Vec<u8>,
