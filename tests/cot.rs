@@ -656,182 +656,20 @@ fn tmp_dir(name: &str) -> PathBuf {
     tmp(name)
 }
 
-/// A real TAK server on loopback: FreeTAKServer (PyPI, in a virtual environment of its
-/// own, configured through its environment instead of its first-start questions)
-/// relays the walker's events to a second client that connected first.
+/// A real TAK server on loopback: FreeTAKServer (see `common::fts`) relays the walker's
+/// events to a second client that connected first.
 #[test]
 fn a_real_tak_server_relays_the_walker_to_another_client() {
-    let py = std::env::var_os("PDR_FTS_PYTHON")
-        .map(PathBuf::from)
-        .filter(|p| p.exists());
-    let Some(py) = py else {
-        if std::env::var_os("CI").is_some() {
-            panic!("PDR_FTS_PYTHON (a Python with FreeTAKServer) is missing: .ci/run installs it");
-        }
-        common::skipped(
-            "FreeTAKServer",
-            "PDR_FTS_PYTHON not set (a venv with FreeTAKServer 2.2.1)",
-        );
+    let Some(py) = common::fts::python("FreeTAKServer") else {
         return;
     };
-    use std::os::unix::process::CommandExt;
     let d = tmp("fts");
-    for sub in [
-        "certs",
-        "logs",
-        "dp",
-        "excheck/checklist",
-        "excheck/template",
-        "clientpackages",
-    ] {
-        std::fs::create_dir_all(d.join(sub)).unwrap();
-    }
-    let cot_port = free_port();
-    let ports: Vec<String> = (0..4).map(|_| free_port().to_string()).collect();
-    let p = |s: &str| d.join(s).display().to_string();
-    let mut fts = Command::new(py);
-    fts.args([
-        "-m",
-        "FreeTAKServer.controllers.services.FTS",
-        "-CoTIP",
-        "127.0.0.1",
-        "-CoTPort",
-    ])
-    .arg(cot_port.to_string())
-    .args(["-SSLCoTIP", "127.0.0.1", "-SSLCoTPort", &ports[0]])
-    .args(["-DataPackageIP", "127.0.0.1", "-DataPackagePort", &ports[1]])
-    .args([
-        "-SSLDataPackageIP",
-        "127.0.0.1",
-        "-SSLDataPackagePort",
-        &ports[2],
-    ])
-    .args(["-RestAPIIP", "127.0.0.1", "-RestAPIPort", &ports[3]])
-    .current_dir(&d)
-    .env("FTS_FIRST_START", "false")
-    .env("FTS_PERSISTENCE_PATH", p(""))
-    .env("FTS_DB_PATH", p("fts.db"))
-    .env("FTS_CERTS_PATH", p("certs"))
-    // Every certificate and key in the test's folder too: their defaults are under
-    // /opt/fts whatever FTS_CERTS_PATH says (the CA among them: without these, a machine
-    // with no /opt/fts/certs gets a server that exits at once).
-    .envs(
-        [
-            ("FTS_SERVER_KEYDIR", "server.key"),
-            ("FTS_SERVER_PEMDIR", "server.pem"),
-            ("FTS_TESTCLIENT_PEMDIR", "server.pem"),
-            ("FTS_TESTCLIENT_KEYDIR", "server.key"),
-            ("FTS_UNENCRYPTED_KEYDIR", "server.key.unencrypted"),
-            ("FTS_SERVER_P12DIR", "server.p12"),
-            ("FTS_CADIR", "ca.pem"),
-            ("FTS_CAKEYDIR", "ca.key"),
-            ("FTS_FEDERATION_CERTDIR", "server.pem"),
-            ("FTS_FEDERATION_KEYDIR", "server.key"),
-            ("FTS_CRLDIR", "FTS_CRL.json"),
-        ]
-        .map(|(k, f)| (k, p(&format!("certs/{f}")))),
-    )
-    .env("FTS_LOGFILE_PATH", p("logs"))
-    .env("FTS_DATAPACKAGE_PATH", p("dp"))
-    .env("FTS_EXCHECK_PATH", p("excheck"))
-    .env("FTS_EXCHECK_CHECKLIST_PATH", p("excheck/checklist"))
-    .env("FTS_EXCHECK_TEMPLATE_PATH", p("excheck/template"))
-    .env("FTS_CLIENT_PACKAGES_PATH", p("clientpackages"))
-    .env("FTS_DP_ADDRESS", "127.0.0.1")
-    .env("FTS_USER_ADDRESS", "127.0.0.1")
-    .env("FTS_API_ADDRESS", "127.0.0.1")
-    .stdout(Stdio::from(
-        std::fs::File::create(d.join("fts.log")).unwrap(),
-    ))
-    .stderr(Stdio::from(
-        std::fs::File::create(d.join("fts.err")).unwrap(),
-    ))
-    .process_group(0);
-    let mut server = fts.spawn().unwrap();
-    // Its own processes go with it, however the test ends.
-    struct Group(u32);
-    impl Drop for Group {
-        fn drop(&mut self) {
-            let _ = Command::new("kill")
-                .args(["-TERM", "--", &format!("-{}", self.0)])
-                .status();
-            std::thread::sleep(Duration::from_millis(500));
-            let _ = Command::new("kill")
-                .args(["-KILL", "--", &format!("-{}", self.0)])
-                .status();
-        }
-    }
-    let _group = Group(server.id());
-    let t = Instant::now();
-    let mut reader = loop {
-        if let Ok(s) = std::net::TcpStream::connect(("127.0.0.1", cot_port)) {
-            break s;
-        }
-        if let Ok(Some(st)) = server.try_wait() {
-            panic!(
-                "FreeTAKServer ended ({st}): {}",
-                std::fs::read_to_string(d.join("fts.err")).unwrap_or_default()
-            );
-        }
-        assert!(
-            t.elapsed() < Duration::from_secs(120),
-            "FreeTAKServer never listened on {cot_port}"
-        );
-        std::thread::sleep(Duration::from_millis(250));
-    };
-    eprintln!(
-        "FreeTAKServer listened after {:.1} s",
-        t.elapsed().as_secs_f64()
-    );
-    // The second client says who it is (a TAK server relays to known clients).
-    {
-        use std::io::Write;
-        let now = "2026-12-17T12:00:00.000Z";
-        let me = format!(
-            "<?xml version=\"1.0\" encoding=\"UTF-8\" standalone=\"yes\"?>\n<event version=\"2.0\" uid=\"reader-1\" type=\"a-f-G-U-C\" how=\"h-e\" time=\"{now}\" start=\"{now}\" stale=\"2099-01-01T00:00:00.000Z\"><point lat=\"0\" lon=\"0\" hae=\"0\" ce=\"9999999\" le=\"9999999\"/><detail><contact callsign=\"reader\"/><__group name=\"Cyan\" role=\"Team Member\"/></detail></event>"
-        );
-        reader.write_all(me.as_bytes()).unwrap();
-    }
+    let server = common::fts::Fts::start(py, &d);
+    let cot_port = server.cot_port;
+    let reader = common::fts::TakReader::start(cot_port);
     std::thread::sleep(Duration::from_secs(2));
-    reader
-        .set_read_timeout(Some(Duration::from_millis(300)))
-        .unwrap();
-    // What the second client gets, read as it comes.
-    let got = std::sync::Arc::new(std::sync::Mutex::new(String::new()));
-    // Until 8 s after the walker has ended.
-    let ended = std::sync::Arc::new(std::sync::Mutex::new(None::<Instant>));
-    let reading = {
-        let (got, ended) = (std::sync::Arc::clone(&got), std::sync::Arc::clone(&ended));
-        std::thread::spawn(move || {
-            let mut buf = vec![0u8; 65536];
-            let mut quiet = Instant::now();
-            let over = || {
-                ended
-                    .lock()
-                    .unwrap()
-                    .is_some_and(|t| t.elapsed() > Duration::from_secs(8))
-            };
-            while !over() && quiet.elapsed() < Duration::from_secs(60) {
-                match reader.read(&mut buf) {
-                    Ok(0) => break,
-                    Ok(n) => {
-                        got.lock()
-                            .unwrap()
-                            .push_str(&String::from_utf8_lossy(&buf[..n]));
-                        quiet = Instant::now();
-                    }
-                    Err(_) => {}
-                }
-            }
-        })
-    };
-    let alerts_seen = || {
-        got.lock()
-            .unwrap()
-            .matches("uid=\"pdr-w1-replay-9-1-1\"")
-            .count()
-    };
-    let unit_seen = || got.lock().unwrap().contains("callsign=\"w1 (replay)\"");
+    let alerts_seen = || reader.text().matches("uid=\"pdr-w1-replay-9-1-1\"").count();
+    let unit_seen = || reader.text().contains("callsign=\"w1 (replay)\"");
     // The walker calls a mayday (a line on its standard input) once the server relays
     // it: ATAK's 911 alert goes out with its positions, every 5 s of the walk.
     let mut walker = pdr(&d)
@@ -865,11 +703,11 @@ fn a_real_tak_server_relays_the_walker_to_another_client() {
         writeln!(stdin, "cancel").unwrap();
     }
     let o = walker.wait_with_output().unwrap();
-    *ended.lock().unwrap() = Some(Instant::now());
     assert!(o.status.success(), "{}", out(&o));
     assert!(out(&o).contains("MAYDAY called"), "{}", out(&o));
-    let _ = reading.join();
-    let text = got.lock().unwrap().clone();
+    // What the server still had to relay.
+    std::thread::sleep(Duration::from_secs(8));
+    let text = reader.stop();
     let relayed = text.matches("callsign=\"w1 (replay)\"").count();
     // The steps of the unit events relayed (the remarks say them). FreeTAKServer 2.2.1
     // under the other tests' load relays a new client's events only after a while: at
@@ -927,7 +765,123 @@ fn a_real_tak_server_relays_the_walker_to_another_client() {
         .collect();
     assert!(alerts.len() >= 5 && odd.is_empty(), "{odd:?}");
     assert!(!cancels.is_empty(), "no cancel relayed: {ours:?}");
-    let _ = server.kill();
+    drop(server);
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// The steps of a walker's unit events in what a TAK client got (their remarks say them).
+fn steps_relayed(text: &str, walker: &str) -> std::collections::BTreeSet<u64> {
+    let callsign = format!("callsign=\"{walker} (replay)\"");
+    text.split("<event")
+        .filter(|e| e.contains(&callsign))
+        .filter_map(|e| {
+            let at = e.find("steps ")? + 6;
+            e[at..].split(',').next()?.parse().ok()
+        })
+        .collect()
+}
+
+/// How many of the steps `from..=to` are in `got`, as a fraction: an undercount of the
+/// events relayed, as a step within `cot.min_interval_s` of the one before has no event
+/// of its own (the demo walk's step 45).
+fn share(got: &std::collections::BTreeSet<u64>, from: u64, to: u64) -> f64 {
+    let n = (from..=to).filter(|s| got.contains(s)).count();
+    n as f64 / (to + 1).saturating_sub(from).max(1) as f64
+}
+
+/// Through FreeTAKServer, as a TAK client sends: a gateway started after two walkers set
+/// off, and a server restarted mid-walk. A second client, connected throughout (again
+/// once the server is back), gets at least 95 % of each walker's events after the
+/// gateway's connect, and after its reconnect (what waited while the server was down
+/// among them). FreeTAKServer reads a new connection's first read as the client's own
+/// event, and any read that ends inside an event as a broken client: a backlog written
+/// at once lost a fifth of the walkers' events after a restart.
+#[test]
+fn a_late_gateway_and_a_restarted_tak_server_lose_no_walker() {
+    let Some(py) = common::fts::python("FreeTAKServer restart") else {
+        return;
+    };
+    let Some(bin) = mosquitto("a_late_gateway_and_a_restarted_tak_server_lose_no_walker") else {
+        return;
+    };
+    let d = tmp_dir("fts-restart");
+    let b = Broker::start(bin, &d, "");
+    let mut server = common::fts::Fts::start(py, &d.join("fts"));
+    let reader = common::fts::TakReader::start(server.cot_port);
+    std::thread::sleep(Duration::from_secs(2));
+    let cfg = config(&d);
+    let walkers: Vec<std::process::Child> = ["w1", "w2"]
+        .iter()
+        .map(|w| {
+            walker(
+                &d,
+                &b.url(false),
+                w,
+                "3",
+                &["--config", cfg.to_str().unwrap()],
+            )
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+        })
+        .collect();
+    // The walk takes 41 s at 3x.
+    std::thread::sleep(Duration::from_secs(6));
+    let tak = format!("tcp://127.0.0.1:{}", server.cot_port);
+    let gateway_at = Instant::now();
+    let p = post(&d, &b.url(false), 42.0, &["--cot", &tak]);
+    // Mid-walk (about step 40 of 88), the server goes down and comes back.
+    std::thread::sleep(Duration::from_secs(13));
+    let killed_at = Instant::now();
+    server.restart();
+    let back_at = Instant::now();
+    eprintln!(
+        "FreeTAKServer down for {:.1} s",
+        (back_at - killed_at).as_secs_f64()
+    );
+    for w in walkers {
+        let o = w.wait_with_output().unwrap();
+        assert!(o.status.success(), "{}", out(&o));
+    }
+    let post_out = wait_out(p);
+    std::thread::sleep(Duration::from_secs(3));
+    // The gateway's first events: each walker's latest (the broker's retained state).
+    for w in ["w1", "w2"] {
+        let first = reader.first_at(&format!("callsign=\"{w} (replay)\""));
+        let after = first.map(|t| (t - gateway_at).as_secs_f64());
+        eprintln!("{w}: first relayed {after:?} s after the gateway started");
+        assert!(
+            after.is_some_and(|s| s < 10.0),
+            "{w}: first relayed after {after:?} s"
+        );
+    }
+    let before = reader.text_until(killed_at);
+    let after = reader.text_since(back_at);
+    let connects = reader.connects();
+    drop(reader);
+    for w in ["w1", "w2"] {
+        let s1 = steps_relayed(&before, w);
+        let s2 = steps_relayed(&after, w);
+        eprintln!("{w}: before the restart {s1:?}, after it {s2:?}");
+        let (Some(&f1), Some(&l1)) = (s1.first(), s1.last()) else {
+            panic!("{w}: nothing relayed before the restart: {post_out}");
+        };
+        assert!(
+            share(&s1, f1, l1) >= 0.95,
+            "{w}: after the gateway's connect, steps {s1:?}"
+        );
+        assert!(
+            share(&s2, l1 + 1, DEMO_STEPS) >= 0.95,
+            "{w}: after the restart (the last step before it {l1}), steps {s2:?}; \
+             the reader connected at {:?}; {post_out}",
+            connects
+                .iter()
+                .map(|c| (*c - gateway_at).as_secs_f64())
+                .collect::<Vec<_>>()
+        );
+    }
+    drop(server);
     let _ = std::fs::remove_dir_all(&d);
 }
 

@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 pub mod broker;
+pub mod fts;
 pub mod gait;
 pub mod gnss_chk;
 pub mod live;

@@ -491,6 +491,7 @@ fn run(
         let confirms = conn.confirms();
         // Whether a TLS server still answers (pinged when quiet), under a unit's uid.
         let mut alive = alive::Alive::new(Instant::now());
+        let mut pace = pace::Pace::new(!matches!(conn, Conn::Udp(..)));
         let uid = || {
             lock(m)
                 .latest
@@ -564,7 +565,10 @@ fn run(
                 set(CotState::Down(format!("{url}: {why}")));
                 break 'send;
             }
-            match conn.send(&ev.xml) {
+            pace.wait();
+            let sent = conn.send(&ev.xml);
+            pace.wrote(Instant::now());
+            match sent {
                 Ok(()) => {
                     // The write's check found the connection open: what went before
                     // it arrived.
@@ -587,6 +591,7 @@ fn run(
 }
 
 mod alive;
+mod pace;
 use alive::check_open;
 #[cfg(test)]
 mod tests;
