@@ -673,7 +673,7 @@ fn a_real_tak_server_relays_the_walker_to_another_client() {
     // The walker calls a mayday (a line on its standard input) once the server relays
     // it: ATAK's 911 alert goes out with its positions, every 5 s of the walk.
     let mut walker = pdr(&d)
-        .args(["replay", DEMO, "--no-tui", "--speed", "2", "--config"])
+        .args(["replay", DEMO, "--no-tui", "--speed", "4", "--config"])
         .arg(config(&d))
         .args([
             "--cot",
@@ -695,7 +695,7 @@ fn a_real_tak_server_relays_the_walker_to_another_client() {
         }
         writeln!(stdin, "mayday").unwrap();
         // ... and cancels it once the second client has had five alerts (or 20 s on,
-        // of the 62 s the walk takes at 2x).
+        // of the 31 s the walk takes at 4x).
         let t = Instant::now();
         while alerts_seen() < 5 && t.elapsed() < Duration::from_secs(20) {
             std::thread::sleep(Duration::from_millis(100));
@@ -706,14 +706,14 @@ fn a_real_tak_server_relays_the_walker_to_another_client() {
     assert!(o.status.success(), "{}", out(&o));
     assert!(out(&o).contains("MAYDAY called"), "{}", out(&o));
     // What the server still had to relay.
-    std::thread::sleep(Duration::from_secs(8));
+    std::thread::sleep(Duration::from_secs(5));
     let text = reader.stop();
     let relayed = text.matches("callsign=\"w1 (replay)\"").count();
     // The steps of the unit events relayed (the remarks say them). FreeTAKServer 2.2.1
-    // under the other tests' load relays a new client's events only after a while: at
-    // 20x it relayed only the walk's second half, at 5x in CI only from step 53 (15 s
-    // on); idle, at 5x all but one. The walker waits for it (the mayday once the
-    // server relays the unit), at 2x.
+    // under the other tests' load relayed a new client's events only after a while
+    // (at 5x in CI only from step 53) while the link wrote its second event before
+    // the server's handshake read of the first (see the pacing in docs/team.md); the
+    // walker still waits for it (the mayday once the server relays the unit).
     // What is held is that from the first event relayed on, the walk's every step is,
     // for at least the last quarter of the walk.
     let steps: std::collections::BTreeSet<u64> = text
@@ -881,6 +881,66 @@ fn a_late_gateway_and_a_restarted_tak_server_lose_no_walker() {
                 .collect::<Vec<_>>()
         );
     }
+    drop(server);
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// A second real TAK server: OpenTAKServer (see `common::ots`) relays a walker's every
+/// event to a second client, from the first one on.
+#[test]
+fn open_tak_server_relays_the_walker_to_another_client() {
+    let Some(needs) = common::ots::needs("OpenTAKServer") else {
+        return;
+    };
+    let d = tmp_dir("ots");
+    let server = common::ots::Ots::start(needs, &d);
+    let reader = common::fts::TakReader::start_with(server.cot_port, Duration::from_secs(1));
+    let t = Instant::now();
+    while reader.connects().is_empty() && t.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    std::thread::sleep(Duration::from_secs(1));
+    let started = Instant::now();
+    let o = pdr(&d)
+        .args(["replay", DEMO, "--no-tui", "--speed", "5", "--config"])
+        .arg(config(&d))
+        .args([
+            "--cot",
+            &format!("tcp://127.0.0.1:{}", server.cot_port),
+            "--walker",
+            "w1",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", out(&o));
+    std::thread::sleep(Duration::from_secs(3));
+    let first = reader
+        .first_at("callsign=\"w1 (replay)\"")
+        .map(|t| (t - started).as_secs_f64());
+    let text = reader.stop();
+    let steps = steps_relayed(&text, "w1");
+    eprintln!(
+        "OpenTAKServer relayed steps {steps:?}, the first {first:?} s after the walker started"
+    );
+    assert!(
+        first.is_some_and(|s| s < 5.0),
+        "first relayed after {first:?} s"
+    );
+    assert!(
+        steps.first() == Some(&0) && share(&steps, 0, DEMO_STEPS) >= 0.95,
+        "steps relayed {steps:?}: {}",
+        &text[..text.len().min(2000)]
+    );
+    // As it relays them: the contact ATAK lists the unit by.
+    let events = split_events(&text);
+    let ours: Vec<&String> = events
+        .iter()
+        .filter(|e| attr(e, "contact", "callsign") == Some("w1 (replay)"))
+        .collect();
+    assert!(
+        ours.iter()
+            .all(|e| attr(e, "contact", "endpoint") == Some("*:-1:stcp"))
+    );
     drop(server);
     let _ = std::fs::remove_dir_all(&d);
 }

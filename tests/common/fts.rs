@@ -1,8 +1,8 @@
 //! A real TAK server on loopback for the tests: FreeTAKServer (PyPI, in a virtual
 //! environment of its own, `PDR_FTS_PYTHON`), configured through its environment instead
 //! of its first-start questions, and stopped with its processes however the test ends;
-//! and a second TAK client that reads what the server relays, reconnecting (and saying
-//! who it is again) when the server goes away.
+//! and a second TAK client that reads what a server relays (this one or OpenTAKServer,
+//! `ots.rs`), reconnecting (and saying who it is again) when the server goes away.
 
 use std::io::{Read, Write};
 use std::net::TcpStream;
@@ -194,7 +194,15 @@ pub struct TakReader {
 }
 
 impl TakReader {
+    /// Says who it is as soon as it is connected.
     pub fn start(port: u16) -> TakReader {
+        Self::start_with(port, Duration::ZERO)
+    }
+
+    /// Says who it is `hello_after` after connecting (OpenTAKServer gives a client its
+    /// queue only if its first event comes once the server's RabbitMQ channel for it
+    /// is open).
+    pub fn start_with(port: u16, hello_after: Duration) -> TakReader {
         let got = Arc::new(Mutex::new(Vec::new()));
         let connects = Arc::new(Mutex::new(Vec::new()));
         let stop = Arc::new(Mutex::new(false));
@@ -207,6 +215,7 @@ impl TakReader {
                         std::thread::sleep(Duration::from_millis(100));
                         continue;
                     };
+                    std::thread::sleep(hello_after);
                     let now = "2026-12-17T12:00:00.000Z";
                     let me = format!(
                         "<?xml version=\"1.0\" encoding=\"UTF-8\" standalone=\"yes\"?>\n<event version=\"2.0\" uid=\"reader-1\" type=\"a-f-G-U-C\" how=\"h-e\" time=\"{now}\" start=\"{now}\" stale=\"2099-01-01T00:00:00.000Z\"><point lat=\"0\" lon=\"0\" hae=\"0\" ce=\"9999999\" le=\"9999999\"/><detail><contact callsign=\"reader\"/><__group name=\"Cyan\" role=\"Team Member\"/></detail></event>"

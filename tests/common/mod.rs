@@ -6,6 +6,7 @@ pub mod fts;
 pub mod gait;
 pub mod gnss_chk;
 pub mod live;
+pub mod ots;
 pub mod peak;
 pub mod slow_link;
 
