@@ -849,10 +849,14 @@ fn a_late_gateway_and_a_restarted_tak_server_lose_no_walker() {
     // The gateway's first events: each walker's latest (the broker's retained state).
     for w in ["w1", "w2"] {
         let first = reader.first_at(&format!("callsign=\"{w} (replay)\""));
-        let after = first.map(|t| (t - gateway_at).as_secs_f64());
+        let after = first.map(|t| {
+            t.checked_duration_since(gateway_at)
+                .map(|d| d.as_secs_f64())
+        });
         eprintln!("{w}: first relayed {after:?} s after the gateway started");
+        // (None: before it, another server's, not this one's.)
         assert!(
-            after.is_some_and(|s| s < 10.0),
+            after.is_some_and(|s| s.is_some_and(|s| s < 10.0)),
             "{w}: first relayed after {after:?} s"
         );
     }

@@ -35,6 +35,9 @@ pub struct Fts {
     py: PathBuf,
     dir: PathBuf,
     pub cot_port: u16,
+    /// SSL CoT, data packages (plain and SSL), REST API; then its own services' ports
+    /// (routing proxy, integration manager, federation), which default to fixed ones:
+    /// two servers on those would talk to each other's clients.
     ports: Vec<String>,
     child: Option<Child>,
 }
@@ -56,7 +59,7 @@ impl Fts {
             py,
             dir: dir.to_path_buf(),
             cot_port: free_port(),
-            ports: (0..4).map(|_| free_port().to_string()).collect(),
+            ports: (0..10).map(|_| free_port().to_string()).collect(),
             child: None,
         };
         f.run();
@@ -116,6 +119,12 @@ impl Fts {
         .args(["-RestAPIIP", "127.0.0.1", "-RestAPIPort", &ports[3]])
         .current_dir(d)
         .env("FTS_FIRST_START", "false")
+        .env("FTS_ROUTING_PROXY_SUBSCRIBE_PORT", &ports[4])
+        .env("FTS_ROUTING_PROXY_PUBLISHER_PORT", &ports[5])
+        .env("FTS_ROUTING_PROXY_SERVER_PORT", &ports[6])
+        .env("FTS_INTEGRATION_MANAGER_PULLER_PORT", &ports[7])
+        .env("FTS_INTEGRATION_MANAGER_PUBLISHER_PORT", &ports[8])
+        .env("FTS_FED_PORT", &ports[9])
         .env("FTS_PERSISTENCE_PATH", p(""))
         .env("FTS_DB_PATH", p("fts.db"))
         .env("FTS_CERTS_PATH", p("certs"))
