@@ -334,6 +334,25 @@ impl ErrorBudget {
         }
     }
 
+    /// A bearing measured between the start (or the last check-in) and here, against
+    /// the bearing walked, has the heading error now plus, for a gyro scale factor
+    /// error `e`, `e * f` with `f` this (rad per unit of `e`; `None` before a stride):
+    /// a heading error `e * theta_k` on each stride `dp_k` moves the end by `e * R90 *
+    /// sum theta_k dp_k`, whose part across the way `D` walked, over `|D|`, is `e * (D^
+    /// . s / |D|)`, while the error now is `e * theta`. On a straight way `f` is 0; on
+    /// an out-and-back it is several radians: the bearing then says little of the
+    /// heading now.
+    pub fn bearing_scale_lever(&self) -> Option<f64> {
+        let d = self.last_p - self.p0?;
+        let n = d.norm();
+        (n > 0.0).then(|| d.dot(&self.s) / (n * n) - self.theta)
+    }
+
+    /// The gyro scale factor's share of the honest heading variance now, rad^2.
+    pub fn scale_heading_var(&self) -> f64 {
+        (self.cfg.gyro_scale_sigma * self.theta).powi(2)
+    }
+
     /// The strides' own errors since the start (or the last check-in), summed, m^2.
     pub fn strides_var(&self) -> f64 {
         self.own_var

@@ -358,3 +358,61 @@ pub fn odometer_at(footfalls: &[Footfall], t: f64) -> f64 {
         .map(|f| f.stride_length_m)
         .sum()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nav::CheckIn;
+
+    /// A check-in as the foot lands, before that stance's footfall is counted, loses
+    /// nothing of the stride under way: the steps and the distance walked are as
+    /// without it (once, a check-in set the stride's start to the checked-in position:
+    /// the stride walked so far left the odometer and, short, the step count).
+    #[test]
+    fn a_check_in_as_the_foot_lands_keeps_the_stride_under_way() {
+        let (h, rec) = crate::imu::recording::parse_pdr_recording(
+            include_str!("../../assets/demo/walk.csv"),
+            std::path::Path::new("walk.csv"),
+        )
+        .unwrap();
+        let cfg = NavConfig::default();
+        let plain = navigate(&rec.samples, &cfg, h.rate_hz);
+        // Every tenth footfall, a check-in 30 ms before its stance instant, at the
+        // walk's own position then, a metre off to the side and known to 0.1 m.
+        let check_ins: Vec<CheckIn> = plain
+            .footfalls
+            .iter()
+            .skip(5)
+            .step_by(10)
+            .map(|f| {
+                let t = f.t_s - 0.03;
+                let p = plain.position_at(t);
+                CheckIn {
+                    t_s: t,
+                    x_m: p.x + 1.0,
+                    y_m: p.y,
+                    sigma_m: 0.1,
+                    floor: None,
+                }
+            })
+            .collect();
+        assert!(check_ins.len() >= 8);
+        let checked = navigate_checked(
+            rec.samples.iter().copied(),
+            &[],
+            &check_ins,
+            &cfg,
+            h.rate_hz,
+            &TrackKeep::every_sample(),
+            &mut |_, _| {},
+        );
+        let (a, b) = (&plain.final_state, &checked.final_state);
+        assert_eq!(a.steps, b.steps);
+        assert!(
+            (a.distance_m - b.distance_m).abs() < 0.01 * a.distance_m,
+            "{} m without check-ins, {} m with",
+            a.distance_m,
+            b.distance_m
+        );
+    }
+}

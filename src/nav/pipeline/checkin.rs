@@ -93,10 +93,20 @@ impl Pipeline {
                 // points' (a stretched track keeps its bearings; a turned one is
                 // what is measured). And the bearing gives the mean heading error
                 // over the way, not the one at its end: a drifting heading's differs
-                // by about half its growth (bounded by half the honest heading's).
+                // by about half its growth (bounded by half the honest heading's);
+                // the gyro scale factor's, by its lever over the way's turns (see
+                // `bearing_scale_lever`: nothing on a straight way, most on a way
+                // out and back).
+                let g = nav.budget.config().gyro_scale_sigma;
+                let scale = nav
+                    .budget
+                    .bearing_scale_lever()
+                    .map_or(nav.budget.scale_heading_var() / 4.0, |f| (g * f).powi(2));
                 let var = (prev.sigma_m.powi(2) + sigma * sigma + nav.budget.strides_var())
                     / dm.norm_squared()
-                    + honest.heading_sigma_rad.powi(2) / 4.0;
+                    + (honest.heading_sigma_rad.powi(2) - nav.budget.scale_heading_var()).max(0.0)
+                        / 4.0
+                    + scale;
                 if let Some(dx) = nav.kf.cov.update_scalar(TH, 2, dpsi, var) {
                     inject(nav, &dx);
                     heading_rad = Some(dx[TH].z);
@@ -121,8 +131,11 @@ impl Pipeline {
         let hv = nav.kf.cov.b[TH][TH][(2, 2)];
         let p = nav.sd.p_n;
         nav.budget.restart(&p, hv, heading_rad.is_some());
-        nav.last_fall_p.x = p.x;
-        nav.last_fall_p.y = p.y;
+        // The stride under way keeps its length: its start moves with the position
+        // (as a GNSS fix moves it), not to it, which would lose the stride walked so
+        // far from the odometer and the step count.
+        nav.last_fall_p.x += shift.x;
+        nav.last_fall_p.y += shift.y;
         self.last_check_in = Some(LastCheckIn {
             est,
             at,
