@@ -33,18 +33,13 @@ fn a_walkers_mayday_orders_and_answers_are_recorded_exported_and_replayed() {
     let d = tmp("alarm-record");
     let b = Broker::start(bin, &d, "");
     common::broker::share_order_key(&d);
-    let mut post = pdr(&d)
-        .args(["team", "--broker", &b.url(false), "--team", "t", "--no-tui"])
-        .args(["--duration", "40", "--record"])
-        .arg(d.join("post"))
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut post_in = post.stdin.take().unwrap();
-    let post_rx = lines_of(post.stdout.take().unwrap());
-    std::thread::sleep(Duration::from_millis(800));
+    let rec = d.join("post");
+    let (mut post, mut post_in, post_rx) = common::broker::talking_post(
+        &d,
+        &b.url(false),
+        40.0,
+        &["--record", rec.to_str().unwrap()],
+    );
 
     // The demo walk's first 30 s, as a CSV board sends it, on a pty at 200 Hz.
     let lines = demo_lines(6000);

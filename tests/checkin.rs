@@ -127,17 +127,8 @@ fn the_post_checks_a_walker_in_at_a_named_point_and_the_replay_does_it_again() {
         "[[point]]\nname = \"Stairwell B\"\nx_m = 12.0\ny_m = 3.0\nsigma_m = 0.5\n",
     )
     .unwrap();
-    let mut post = pdr(&d)
-        .args(["team", "--broker", &b.url(false), "--team", "t", "--no-tui"])
-        .args(["--duration", "30"])
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut post_in = post.stdin.take().unwrap();
-    let post_rx = lines_of(post.stdout.take().unwrap());
-    std::thread::sleep(Duration::from_millis(800));
+    let (mut post, mut post_in, post_rx) =
+        common::broker::talking_post(&d, &b.url(false), 30.0, &[]);
     let lines = demo_lines(4000);
     let (mut master, pty) = common::live::pty();
     let rec_dir = d.join("rec");
@@ -299,20 +290,9 @@ mod rescue {
             .output()
             .unwrap();
         assert!(o.status.success(), "{}", common::broker::out(&o));
-        let mut post = pdr(&d)
-            .args([
-                "team", "--broker", &url, "--team", "t", "--no-tui", "--record",
-            ])
-            .arg(d.join("rec"))
-            .args(["--duration", "60"])
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
-        let mut post_in = post.stdin.take().unwrap();
-        let post_rx = lines_of(post.stdout.take().unwrap());
-        std::thread::sleep(Duration::from_millis(800));
+        let rec = d.join("rec");
+        let (mut post, mut post_in, post_rx) =
+            common::broker::talking_post(&d, &url, 60.0, &["--record", rec.to_str().unwrap()]);
         // Two origins metres apart, the local frames turned 45 degrees to each other.
         let walker = |name: &str, walk: &str, speed: &str, origin: &str| {
             pdr(&d)

@@ -50,6 +50,16 @@ fn config(dir: &Path) -> PathBuf {
 }
 
 /// The events of a TAK protocol version 0 stream: split after `</event>`.
+/// The demo walk replayed at `speed` with the config `cfg`, as walker `walker`, its
+/// events to the TAK link `url`.
+fn replay_to_tak(d: &Path, speed: &str, cfg: &Path, url: &str, walker: &str) -> Command {
+    let mut c = pdr(d);
+    c.args(["replay", DEMO, "--no-tui", "--speed", speed, "--config"])
+        .arg(cfg)
+        .args(["--cot", url, "--walker", walker]);
+    c
+}
+
 fn split_events(text: &str) -> Vec<String> {
     let mut out = Vec::new();
     let mut rest = text;
@@ -301,10 +311,7 @@ fn a_replay_puts_the_walker_on_a_plain_tcp_listener() {
     let d = tmp_dir("cot-tcp");
     let l = TcpListener::bind("127.0.0.1:0").unwrap();
     let url = format!("tcp://{}", l.local_addr().unwrap());
-    let mut w = pdr(&d)
-        .args(["replay", DEMO, "--no-tui", "--speed", "20", "--config"])
-        .arg(config(&d))
-        .args(["--cot", &url, "--walker", "w1"])
+    let mut w = replay_to_tak(&d, "20", &config(&d), &url, "w1")
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -379,10 +386,7 @@ fn a_restarted_server_gets_the_latest_position_again_and_udp_and_no_origin() {
     let d = tmp_dir("cot-restart");
     let l = TcpListener::bind("127.0.0.1:0").unwrap();
     let addr = l.local_addr().unwrap();
-    let mut w = pdr(&d)
-        .args(["replay", DEMO, "--no-tui", "--speed", "4", "--config"])
-        .arg(config(&d))
-        .args(["--cot", &format!("tcp://{addr}"), "--walker", "w1"])
+    let mut w = replay_to_tak(&d, "4", &config(&d), &format!("tcp://{addr}"), "w1")
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -418,17 +422,15 @@ fn a_restarted_server_gets_the_latest_position_again_and_udp_and_no_origin() {
     // UDP: each datagram one event.
     let u = UdpSocket::bind("127.0.0.1:0").unwrap();
     u.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
-    let o = pdr(&d)
-        .args(["replay", DEMO, "--no-tui", "--speed", "50", "--config"])
-        .arg(config(&d))
-        .args([
-            "--cot",
-            &format!("udp://{}", u.local_addr().unwrap()),
-            "--walker",
-            "w2",
-        ])
-        .output()
-        .unwrap();
+    let o = replay_to_tak(
+        &d,
+        "50",
+        &config(&d),
+        &format!("udp://{}", u.local_addr().unwrap()),
+        "w2",
+    )
+    .output()
+    .unwrap();
     assert!(o.status.success(), "{}", out(&o));
     let mut buf = vec![0u8; 65536];
     let mut n_events = 0;
@@ -672,20 +674,18 @@ fn a_real_tak_server_relays_the_walker_to_another_client() {
     let unit_seen = || reader.text().contains("callsign=\"w1 (replay)\"");
     // The walker calls a mayday (a line on its standard input) once the server relays
     // it: ATAK's 911 alert goes out with its positions, every 5 s of the walk.
-    let mut walker = pdr(&d)
-        .args(["replay", DEMO, "--no-tui", "--speed", "4", "--config"])
-        .arg(config(&d))
-        .args([
-            "--cot",
-            &format!("tcp://127.0.0.1:{cot_port}"),
-            "--walker",
-            "w1",
-        ])
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut walker = replay_to_tak(
+        &d,
+        "4",
+        &config(&d),
+        &format!("tcp://127.0.0.1:{cot_port}"),
+        "w1",
+    )
+    .stdin(Stdio::piped())
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .spawn()
+    .unwrap();
     {
         use std::io::Write;
         let mut stdin = walker.stdin.take().unwrap();
@@ -905,17 +905,15 @@ fn open_tak_server_relays_the_walker_to_another_client() {
     }
     std::thread::sleep(Duration::from_secs(1));
     let started = Instant::now();
-    let o = pdr(&d)
-        .args(["replay", DEMO, "--no-tui", "--speed", "5", "--config"])
-        .arg(config(&d))
-        .args([
-            "--cot",
-            &format!("tcp://127.0.0.1:{}", server.cot_port),
-            "--walker",
-            "w1",
-        ])
-        .output()
-        .unwrap();
+    let o = replay_to_tak(
+        &d,
+        "5",
+        &config(&d),
+        &format!("tcp://127.0.0.1:{}", server.cot_port),
+        "w1",
+    )
+    .output()
+    .unwrap();
     assert!(o.status.success(), "{}", out(&o));
     std::thread::sleep(Duration::from_secs(3));
     let first = reader
@@ -996,15 +994,7 @@ fn tls_reaches_a_server_with_a_trusted_certificate_only() {
         ),
     )
     .unwrap();
-    let o = pdr(&d)
-        .args(["replay", DEMO, "--no-tui", "--speed", "50", "--config"])
-        .arg(&cfg)
-        .args([
-            "--cot",
-            &format!("tls://127.0.0.1:{port}"),
-            "--walker",
-            "w1",
-        ])
+    let o = replay_to_tak(&d, "50", &cfg, &format!("tls://127.0.0.1:{port}"), "w1")
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", out(&o));
@@ -1029,15 +1019,7 @@ fn tls_reaches_a_server_with_a_trusted_certificate_only() {
     let lport = free_port();
     let mut server = s_server(lport);
     std::thread::sleep(Duration::from_millis(500));
-    let o = pdr(&d)
-        .args(["replay", DEMO, "--no-tui", "--speed", "0", "--config"])
-        .arg(&cfg)
-        .args([
-            "--cot",
-            &format!("tls://127.0.0.1:{lport}"),
-            "--walker",
-            "w1",
-        ])
+    let o = replay_to_tak(&d, "0", &cfg, &format!("tls://127.0.0.1:{lport}"), "w1")
         .output()
         .unwrap();
     let _ = server.kill();
@@ -1119,7 +1101,8 @@ mod tls_alive {
     use std::sync::mpsc::{Receiver, channel};
     use std::time::{Duration, Instant};
 
-    use common::broker::{DEMO, pdr, test_certificates, tmp};
+    use super::replay_to_tak;
+    use common::broker::{test_certificates, tmp};
     use common::live::{lines_of, wait_for};
     use rustls_pki_types::pem::PemObject;
     use rustls_pki_types::{CertificateDer, PrivateKeyDer};
@@ -1200,15 +1183,7 @@ mod tls_alive {
             ),
         )
         .unwrap();
-        let mut walker = pdr(&d)
-            .args(["replay", DEMO, "--no-tui", "--speed", "1", "--config"])
-            .arg(&cfg)
-            .args([
-                "--cot",
-                &format!("tls://127.0.0.1:{port}"),
-                "--walker",
-                "w1",
-            ])
+        let mut walker = replay_to_tak(&d, "1", &cfg, &format!("tls://127.0.0.1:{port}"), "w1")
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())

@@ -348,6 +348,15 @@ impl ErrorBudget {
         (n > 0.0).then(|| d.dot(&self.s) / (n * n) - self.theta)
     }
 
+    /// The gyro scale factor's variance in such a bearing, rad^2: `(s_g * f)^2`; before
+    /// a stride, a quarter of its share of the heading's.
+    pub fn bearing_scale_var(&self) -> f64 {
+        self.bearing_scale_lever()
+            .map_or(self.scale_heading_var() / 4.0, |f| {
+                (self.cfg.gyro_scale_sigma * f).powi(2)
+            })
+    }
+
     /// The gyro scale factor's share of the honest heading variance now, rad^2.
     pub fn scale_heading_var(&self) -> f64 {
         (self.cfg.gyro_scale_sigma * self.theta).powi(2)

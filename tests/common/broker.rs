@@ -210,6 +210,34 @@ pub fn post(dir: &Path, url: &str, seconds: f64, extra: &[&str]) -> Child {
         .expect("pdr team")
 }
 
+/// A command post the test speaks to: `pdr team --no-tui` of team `t` for `seconds`,
+/// with `extra`; its standard input, and its output's lines as they come, once it has
+/// had 0.8 s to subscribe.
+pub fn talking_post(
+    dir: &Path,
+    url: &str,
+    seconds: f64,
+    extra: &[&str],
+) -> (
+    Child,
+    std::process::ChildStdin,
+    std::sync::mpsc::Receiver<String>,
+) {
+    let mut post = pdr(dir)
+        .args(["team", "--broker", url, "--team", "t", "--no-tui"])
+        .args(["--duration", &seconds.to_string()])
+        .args(extra)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("pdr team");
+    let stdin = post.stdin.take().expect("the post's standard input");
+    let lines = super::live::lines_of(post.stdout.take().expect("the post's output"));
+    std::thread::sleep(Duration::from_millis(800));
+    (post, stdin, lines)
+}
+
 /// A second command post under its own MQTT client id (a session of its own at the
 /// broker), not recording.
 pub fn other_post(dir: &Path, url: &str, seconds: f64, client_id: &str) -> Child {

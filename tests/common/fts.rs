@@ -7,7 +7,7 @@
 use std::io::{Read, Write};
 use std::net::TcpStream;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -39,7 +39,7 @@ pub struct Fts {
     /// (routing proxy, integration manager, federation), which default to fixed ones:
     /// two servers on those would talk to each other's clients.
     ports: Vec<String>,
-    child: Option<Child>,
+    child: Option<super::ProcessGroup>,
 }
 
 impl Fts {
@@ -75,14 +75,7 @@ impl Fts {
 
     /// Stops it and its processes.
     pub fn stop(&mut self) {
-        if let Some(c) = self.child.take() {
-            let g = format!("-{}", c.id());
-            let _ = Command::new("kill").args(["-TERM", "--", &g]).status();
-            std::thread::sleep(Duration::from_millis(500));
-            let _ = Command::new("kill").args(["-KILL", "--", &g]).status();
-            let mut c = c;
-            let _ = c.wait();
-        }
+        self.child = None;
     }
 
     fn run(&mut self) {
@@ -182,13 +175,7 @@ impl Fts {
             "FreeTAKServer listened after {:.1} s",
             t.elapsed().as_secs_f64()
         );
-        self.child = Some(child);
-    }
-}
-
-impl Drop for Fts {
-    fn drop(&mut self) {
-        self.stop();
+        self.child = Some(super::ProcessGroup(child));
     }
 }
 

@@ -9,9 +9,10 @@
 
 use std::net::TcpStream;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use super::ProcessGroup;
 use super::broker::free_port;
 
 /// The port OpenTAKServer reaches RabbitMQ on: its configuration names the host only.
@@ -61,32 +62,13 @@ pub fn needs(test: &str) -> Option<(PathBuf, PathBuf, PathBuf)> {
     None
 }
 
-/// A process and its group, stopped however the test ends.
-struct Group(Child);
-
-impl Drop for Group {
-    fn drop(&mut self) {
-        let g = format!("-{}", self.0.id());
-        let _ = Command::new("kill").args(["-TERM", "--", &g]).status();
-        let t = Instant::now();
-        while t.elapsed() < Duration::from_secs(3) {
-            if let Ok(Some(_)) = self.0.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(100));
-        }
-        let _ = Command::new("kill").args(["-KILL", "--", &g]).status();
-        let _ = self.0.wait();
-    }
-}
-
-fn spawn(mut c: Command, dir: &Path, log: &str) -> Group {
+fn spawn(mut c: Command, dir: &Path, log: &str) -> ProcessGroup {
     use std::os::unix::process::CommandExt;
     let f = std::fs::File::create(dir.join(log)).unwrap();
     c.stdout(Stdio::from(f.try_clone().unwrap()))
         .stderr(Stdio::from(f))
         .process_group(0);
-    Group(c.spawn().unwrap_or_else(|e| panic!("{log}: {e}")))
+    ProcessGroup(c.spawn().unwrap_or_else(|e| panic!("{log}: {e}")))
 }
 
 fn wait_port(port: u16, what: &str, dir: &Path, log: &str) {
@@ -106,9 +88,9 @@ fn wait_port(port: u16, what: &str, dir: &Path, log: &str) {
 pub struct Ots {
     pub cot_port: u16,
     // Dropped in this order: the server's processes, then what they stand on.
-    _ots: Vec<Group>,
-    _pg: Group,
-    _rabbit: Group,
+    _ots: Vec<ProcessGroup>,
+    _pg: ProcessGroup,
+    _rabbit: ProcessGroup,
 }
 
 /// What OpenTAKServer's start does before its streaming input relays: the database
@@ -241,7 +223,7 @@ impl Ots {
             String::from_utf8_lossy(&o.stderr)
         );
         let bin = py.parent().unwrap().to_path_buf();
-        let ots: Vec<Group> = ["eud_handler", "cot_parser"]
+        let ots: Vec<ProcessGroup> = ["eud_handler", "cot_parser"]
             .iter()
             .map(|b| {
                 let mut c = Command::new(bin.join(b));

@@ -97,16 +97,11 @@ impl Pipeline {
                 // the gyro scale factor's, by its lever over the way's turns (see
                 // `bearing_scale_lever`: nothing on a straight way, most on a way
                 // out and back).
-                let g = nav.budget.config().gyro_scale_sigma;
-                let scale = nav
-                    .budget
-                    .bearing_scale_lever()
-                    .map_or(nav.budget.scale_heading_var() / 4.0, |f| (g * f).powi(2));
+                let scale_now = nav.budget.scale_heading_var();
                 let var = (prev.sigma_m.powi(2) + sigma * sigma + nav.budget.strides_var())
                     / dm.norm_squared()
-                    + (honest.heading_sigma_rad.powi(2) - nav.budget.scale_heading_var()).max(0.0)
-                        / 4.0
-                    + scale;
+                    + (honest.heading_sigma_rad.powi(2) - scale_now).max(0.0) / 4.0
+                    + nav.budget.bearing_scale_var();
                 if let Some(dx) = nav.kf.cov.update_scalar(TH, 2, dpsi, var) {
                     inject(nav, &dx);
                     heading_rad = Some(dx[TH].z);
